@@ -1,0 +1,31 @@
+"""shield_ik_core: exact inverse kinematics of a shield machine's thrust mechanism.
+
+Pure Python + numpy, no ROS. Frames and conventions: docs/conventions.md. Equation numbers refer
+to "Kinematic Analysis and Virtual Prototype Simulation of the Thrust Mechanism for Shield
+Machine" (Applied Sciences, 2022).
+"""
+
+from .config import (default_config_path, default_machine, load_machine, load_parameters,
+                     machine_from_parameters, MACHINE_PARAMETERS, NODE_NAME)
+from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ring_from_shield,
+                         solve, strokes, Violation)
+from .machine import ConfigError, Machine
+from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
+                        check_quaternion, euler_accelerations_from_angular, euler_rate_matrix,
+                        euler_rate_matrix_derivative, euler_rates_from_angular_velocity,
+                        euler_zyx_from_matrix, GimbalLockError, inverse_euler_rate_matrix,
+                        matrix_from_euler_zyx, matrix_from_quaternion, quaternion_from_matrix,
+                        QuaternionError)
+
+__version__ = '0.1.0'
+
+__all__ = [
+    'angular_acceleration_from_euler', 'angular_velocity_from_euler_rates', 'as_rotation',
+    'check_quaternion', 'ConfigError', 'default_config_path', 'default_machine',
+    'euler_accelerations_from_angular', 'euler_rate_matrix', 'euler_rate_matrix_derivative',
+    'euler_rates_from_angular_velocity', 'euler_zyx_from_matrix', 'GimbalLockError',
+    'IKSolution', 'inverse_euler_rate_matrix', 'load_machine', 'load_parameters', 'Machine',
+    'MACHINE_PARAMETERS', 'machine_from_parameters', 'matrix_from_euler_zyx',
+    'matrix_from_quaternion', 'NODE_NAME', 'paper_stroke_accelerations', 'quaternion_from_matrix',
+    'QuaternionError', 'ring_from_shield', 'solve', 'strokes', 'Violation',
+]

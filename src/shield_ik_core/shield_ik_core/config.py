@@ -1,0 +1,163 @@
+"""Machine configuration from the ROS 2 parameters YAML shared with the node.
+
+The file has the node's layout, ``shield_ik_node: ros__parameters: {geometry, limits, groups}``
+(``/**`` is accepted as the node key too). Parameters are handled as the node sees them: flat,
+with dotted names such as ``geometry.ring_radius_m``; :func:`machine_from_parameters` is the one
+place where they become a :class:`~shield_ik_core.machine.Machine`.
+"""
+
+import importlib.resources
+import math
+
+from .machine import ConfigError, Machine
+
+__all__ = ['NODE_NAME', 'MACHINE_PARAMETERS', 'default_config_path', 'default_machine',
+           'load_parameters', 'load_machine', 'machine_from_parameters', 'flatten']
+
+NODE_NAME = 'shield_ik_node'
+
+#: Machine parameters: name -> (default, description). Shared with the node's declarations.
+MACHINE_PARAMETERS = {
+    'geometry.layout': ('uniform', "'uniform' (Eq. 4, clock angles) or 'explicit' point lists"),
+    'geometry.cylinder_count': (27, 'number of thrust cylinders (uniform layout)'),
+    'geometry.ring_radius_m': (2.990, 'R0 of the circle of shoes on the segment ring, m'),
+    'geometry.shield_radius_m': (2.990, 'radius of the circle of front hinges on the backplane, m'),
+    'geometry.first_cylinder_angle_deg': (0.0, "clock angle of cylinder 1 from 12 o'clock "
+                                          'toward the left (+y), deg'),
+    'geometry.numbering': ('counterclockwise', "'counterclockwise' or 'clockwise' as seen "
+                           'looking in the advance direction'),
+    'geometry.closed_length_m': (2.600, 'hinge-to-hinge length at zero stroke, m'),
+    'geometry.ring_points_m': (None, 'explicit layout: flat [x1, y1, z1, ...] ring points A_i, m'),
+    'geometry.shield_points_m': (None, 'explicit layout: flat [x1, y1, z1, ...] shield points '
+                                 'B_i, m'),
+    'geometry.closed_lengths_m': (None, 'explicit layout: one closed length per cylinder, m'),
+    'limits.stroke_min_m': (0.0, 'smallest stroke, m'),
+    'limits.stroke_max_m': (2.150, 'largest stroke, m'),
+    'limits.max_speed_m_s': (0.10, 'largest |stroke velocity|, m/s (0 disables)'),
+    'limits.max_accel_m_s2': (0.02, 'largest |stroke acceleration|, m/s^2 (0 disables)'),
+    'limits.max_sway_angle_deg': (5.0, 'largest sway angle of either spherical joint, deg '
+                                  '(0 disables)'),
+    'limits.max_condition_number': (1000.0, 'largest condition number of the steering Jacobian '
+                                    '(0 disables)'),
+    'groups.names': (['A', 'B', 'C', 'D'], 'pressure zone names; with no member lists, the '
+                     'sectors centred on top, left, bottom, right'),
+}
+
+
+def default_config_path():
+    """Path of the embedded default file: the paper's machine (Table 1)."""
+    return str(importlib.resources.files('shield_ik_core') / 'config' / 'paper_machine.yaml')
+
+
+def flatten(tree, prefix=''):
+    """Nested YAML mapping -> dict of dotted names, as ROS 2 sees parameters."""
+    flat = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameters(path, node_name=NODE_NAME):
+    """Read a ROS 2 parameters YAML and return the node's parameters, flat (dotted names)."""
+    import yaml  # only needed for files
+
+    try:
+        with open(path, encoding='utf-8') as f:
+            doc = yaml.safe_load(f)
+    except OSError as exc:
+        raise ConfigError('config file', str(path), f'a readable file ({exc.strerror})') from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, 'problem_mark', None)
+        line = f' at line {where.line + 1}' if where else ''
+        raise ConfigError('config file', str(path), f'valid YAML{line}') from None
+    if not isinstance(doc, dict):
+        raise ConfigError('config file', str(path),
+                          f'a mapping with "{node_name}: ros__parameters:"')
+    for key in (node_name, '/' + node_name, '/**'):
+        section = doc.get(key)
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            return flatten(section['ros__parameters'])
+    raise ConfigError('config file', str(path), f'a "{node_name}: ros__parameters:" section')
+
+
+def _get(params, name):
+    value = params.get(name)
+    return MACHINE_PARAMETERS[name][0] if value is None else value
+
+
+def _is_unset(value):
+    return value is None or (isinstance(value, (list, tuple)) and len(value) == 0)
+
+
+def _points(params, name, n_expected=None):
+    flat = params.get(name)
+    if _is_unset(flat):
+        raise ConfigError(name, flat, 'a flat list [x1, y1, z1, ...] for the explicit layout')
+    if isinstance(flat, (str, bytes)) or not hasattr(flat, '__len__'):
+        raise ConfigError(name, flat, 'a flat list [x1, y1, z1, ...] of numbers, m')
+    if len(flat) % 3 != 0:
+        raise ConfigError(name, flat, f'a multiple of 3 values, got {len(flat)}')
+    for x in flat:
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise ConfigError(name, flat, f'finite numbers, but found {x!r}')
+    pts = [list(flat[i:i + 3]) for i in range(0, len(flat), 3)]
+    if n_expected is not None and len(pts) != n_expected:
+        raise ConfigError(name, flat, f'{n_expected} points like geometry.ring_points_m, '
+                          f'got {len(pts)}')
+    return pts
+
+
+def machine_from_parameters(params):
+    """Build a :class:`Machine` from flat ROS-style parameters; raises :class:`ConfigError`."""
+    limits = {
+        'max_speed': _get(params, 'limits.max_speed_m_s'),
+        'max_accel': _get(params, 'limits.max_accel_m_s2'),
+        'max_sway_angle_deg': _get(params, 'limits.max_sway_angle_deg'),
+        'max_condition_number': _get(params, 'limits.max_condition_number'),
+    }
+    for key, name in (('max_speed', 'limits.max_speed_m_s'),
+                      ('max_accel', 'limits.max_accel_m_s2')):
+        value = limits[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(name, value, 'a non-negative number (0 disables the limit)')
+    names = _get(params, 'groups.names')
+    if isinstance(names, str) or not all(isinstance(g, str) and g for g in names):
+        raise ConfigError('groups.names', names, 'a list of non-empty group names')
+    if len(set(names)) != len(names):
+        raise ConfigError('groups.names', names, 'distinct group names')
+    groups = {g: list(params.get(f'groups.{g}') or []) for g in names}
+    common = dict(stroke_min=_get(params, 'limits.stroke_min_m'),
+                  stroke_max=_get(params, 'limits.stroke_max_m'), groups=groups, **limits)
+    layout = _get(params, 'geometry.layout')
+    closed = _get(params, 'geometry.closed_length_m')
+    if layout == 'uniform':
+        return Machine.uniform(
+            _get(params, 'geometry.cylinder_count'), _get(params, 'geometry.ring_radius_m'),
+            closed, shield_radius=_get(params, 'geometry.shield_radius_m'),
+            first_cylinder_angle_deg=_get(params, 'geometry.first_cylinder_angle_deg'),
+            numbering=_get(params, 'geometry.numbering'), **common)
+    if layout == 'explicit':
+        ring = _points(params, 'geometry.ring_points_m')
+        shield = _points(params, 'geometry.shield_points_m', len(ring))
+        lengths = params.get('geometry.closed_lengths_m')
+        if not _is_unset(lengths):
+            if len(lengths) != len(ring):
+                raise ConfigError('geometry.closed_lengths_m', lengths,
+                                  f'{len(ring)} values, one per cylinder')
+            closed = lengths
+        return Machine(ring, shield, closed, **common)
+    raise ConfigError('geometry.layout', layout, "'uniform' or 'explicit'")
+
+
+def load_machine(path=None):
+    """Machine from a parameters file; the embedded default (the paper's machine) if None."""
+    return machine_from_parameters(load_parameters(path or default_config_path()))
+
+
+def default_machine():
+    """The paper's machine (Table 1) with the stated assumptions of the default file."""
+    return load_machine(None)

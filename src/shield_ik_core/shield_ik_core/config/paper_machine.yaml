@@ -1,0 +1,30 @@
+# The paper's shield machine (Applied Sciences 2022, Table 1) as ROS 2 parameters.
+# One file for the node (`--ros-args --params-file`) and for the core's `shield-ik --config`.
+# Values marked ASSUMPTION are not given by the paper: override them for a real machine.
+# SI units throughout (REP-103): metres, seconds, degrees only where the name says _deg.
+shield_ik_node:
+  ros__parameters:
+    geometry:
+      layout: uniform                 # 'uniform' (Eq. 4, clock angles) or 'explicit'
+      cylinder_count: 27              # Table 1
+      ring_radius_m: 2.990            # R0, Table 1 (circle of shoes on the segment ring)
+      shield_radius_m: 2.990          # R0, Table 1 (circle of front hinges on the backplane)
+      first_cylinder_angle_deg: 0.0   # cylinder 1 at 12 o'clock (paper Figs. 10-13)
+      numbering: counterclockwise     # as seen looking forward: No. 4 top-left, No. 11 bottom-left
+      closed_length_m: 2.600          # ASSUMPTION: hinge-to-hinge length at zero stroke (not in the paper)
+      # Explicit layout (layout: explicit) adds flat [x1, y1, z1, x2, ...] lists in metres:
+      #   ring_points_m: [...]        # A_i in the ring frame
+      #   shield_points_m: [...]      # B_i in the shield frame
+      #   closed_lengths_m: [...]     # optional, one per cylinder; default closed_length_m for all
+    limits:
+      stroke_min_m: 0.0               # fully retracted
+      stroke_max_m: 2.150             # Table 1: 220/180 x 2150 mm cylinders
+      max_speed_m_s: 0.10             # ASSUMPTION: |stroke velocity| limit; 0 disables (Eq. 37 peaks at 0.047)
+      max_accel_m_s2: 0.02            # ASSUMPTION: |stroke acceleration| limit; 0 disables (Eq. 37 peaks at 0.0015)
+      max_sway_angle_deg: 5.0         # ASSUMPTION: cone half-angle of both spherical joints; 0 disables
+      max_condition_number: 1000.0    # steering Jacobian (advance, pitch, yaw columns); 0 disables
+    groups:
+      # Pressure zones. Four names and no member lists mean the default 90-degree sectors
+      # centred on top, left, bottom and right, in that order (the paper's Fig. 4). Explicit
+      # zones list 1-based cylinder numbers under each name, for example `A: [1, 2, 3, 25]`.
+      names: [A, B, C, D]

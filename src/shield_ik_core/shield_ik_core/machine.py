@@ -1,0 +1,320 @@
+"""The thrust mechanism's geometry and limits: ring points, shield points, closed lengths, groups.
+
+A :class:`Machine` is immutable and fully validated on construction; every bad value raises
+:class:`ConfigError` naming the parameter, the value and what was expected.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+__all__ = ['ConfigError', 'Machine', 'clock_angles_deg', 'uniform_points', 'DEFAULT_GROUP_NAMES',
+           'MIN_CYLINDERS']
+
+#: Fewest cylinders accepted: the steering Jacobian (advance, pitch, yaw) needs rank 3.
+MIN_CYLINDERS = 3
+#: Default pressure zones: 90-degree sectors centred on top, left, bottom and right.
+DEFAULT_GROUP_NAMES = ('A', 'B', 'C', 'D')
+#: Two hinge points closer than this (m) are the same point.
+DUPLICATE_POINT_TOLERANCE_M = 1e-6
+
+
+class ConfigError(ValueError):
+    """A machine description that cannot be built; names the parameter, value and expectation."""
+
+    def __init__(self, parameter, value, expected):
+        self.parameter = parameter
+        self.value = value
+        self.expected = expected
+        super().__init__(f'{parameter} = {_short(value)}: expected {expected}')
+
+
+def _short(value):
+    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    return text if len(text) <= 80 else text[:77] + '...'
+
+
+def clock_angles_deg(cylinder_count, first_cylinder_angle_deg=0.0, numbering='counterclockwise'):
+    """Clock angle of each cylinder in degrees from 12 o'clock toward the left (+y).
+
+    ``numbering`` is as seen looking in the advance direction: 'counterclockwise' runs from
+    12 o'clock toward 9 o'clock (the +y side), 'clockwise' toward 3 o'clock.
+    """
+    sign = {'counterclockwise': 1.0, 'clockwise': -1.0}[numbering]
+    return (first_cylinder_angle_deg
+            + sign * 360.0 * np.arange(cylinder_count) / cylinder_count) % 360.0
+
+
+def uniform_points(radius, angles_deg):
+    """Points ``(0, R sin beta, R cos beta)`` on a circle in the plane x = 0 (Eq. 4), shape (n, 3)."""
+    beta = np.radians(angles_deg)
+    return np.stack([np.zeros_like(beta), radius * np.sin(beta), radius * np.cos(beta)], axis=1)
+
+
+def _finite_array(name, value, shape_desc, ndim_shape):
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(name, value, f'a numeric array of {shape_desc}') from None
+    if arr.shape != ndim_shape:
+        raise ConfigError(name, value, f'{shape_desc}, got shape {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(name, value, 'finite numbers (no NaN or inf)')
+    return arr
+
+
+def _finite_scalar(name, value, condition=None, expected=None):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ConfigError(name, value, expected or 'a number')
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(name, value, expected or 'a finite number')
+    if condition is not None and not condition(value):
+        raise ConfigError(name, value, expected)
+    return value
+
+
+def _check_distinct(name, points):
+    gaps = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    gaps[np.diag_indices(len(points))] = np.inf
+    i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+    if gaps[i, j] < DUPLICATE_POINT_TOLERANCE_M:
+        raise ConfigError(name, points[i], f'distinct points, but cylinders {min(i, j) + 1} and '
+                          f'{max(i, j) + 1} share this point')
+
+
+def _optional_limit(name, value, unit):
+    """Per-cylinder limit from a scalar or list; 0 or None disables it (stored as +inf)."""
+    if value is None:
+        return None
+    arr = np.atleast_1d(np.array(value, dtype=float))
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ConfigError(name, value, f'a non-negative limit in {unit} (0 disables it)')
+    return np.where(arr == 0.0, np.inf, arr)
+
+
+@dataclass(frozen=True, eq=False)
+class Machine:
+    """Geometry and limits of an n-cylinder thrust mechanism.
+
+    Parameters
+    ----------
+    ring_points : array-like, shape (n, 3)
+        A_i, cylinder shoe centres on the segment ring, in the ring frame {A} (m).
+    shield_points : array-like, shape (n, 3)
+        B_i, front hinge centres on the backplane, in the shield frame {B} (m).
+    closed_lengths : float or array-like, shape (n,)
+        L_i, hinge-to-hinge distance at zero stroke (m), the paper's L (Eq. 7-8).
+    stroke_min, stroke_max : float or array-like, shape (n,)
+        Stroke range (m).
+    max_speed : float or array-like or None
+        Largest |stroke velocity| (m/s); None or 0 means no limit.
+    max_accel : float or array-like or None
+        Largest |stroke acceleration| (m/s^2); None or 0 means no limit.
+    max_sway_angle_deg : float or None
+        Largest angle between the cylinder axis and the ring axis at A_i, and between the cylinder
+        axis and the shield axis at B_i (deg); None or 0 means no limit.
+    max_condition_number : float or None
+        Largest condition number of the steering Jacobian (see :mod:`.kinematics`).
+    groups : dict of str to sequence of int, optional
+        Pressure zones as 1-based cylinder numbers. Default: four 90-degree sectors.
+    """
+
+    ring_points: np.ndarray
+    shield_points: np.ndarray
+    closed_lengths: np.ndarray
+    stroke_min: np.ndarray
+    stroke_max: np.ndarray
+    max_speed: np.ndarray = None
+    max_accel: np.ndarray = None
+    max_sway_angle_deg: float = None
+    max_condition_number: float = None
+    groups: dict = None
+    # Derived, hot-path layouts (components in rows, cylinders in columns).
+    _derived: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        try:
+            n = len(self.ring_points)
+        except TypeError:
+            raise ConfigError('geometry.ring_points_m', self.ring_points,
+                              'a list of (x, y, z) points') from None
+        if n < MIN_CYLINDERS:
+            raise ConfigError('geometry.cylinder_count', n, f'at least {MIN_CYLINDERS} cylinders')
+        ring = _finite_array('geometry.ring_points_m', self.ring_points, f'shape ({n}, 3)', (n, 3))
+        shield = _finite_array('geometry.shield_points_m', self.shield_points,
+                               f'shape ({n}, 3) like the ring points', (n, 3))
+        _check_distinct('geometry.ring_points_m', ring)
+        _check_distinct('geometry.shield_points_m', shield)
+
+        def per_cylinder(name, value):
+            if np.ndim(value) == 0:
+                return np.full(n, _finite_scalar(name, value))
+            return _finite_array(name, value, f'{n} values, one per cylinder', (n,))
+
+        closed = per_cylinder('geometry.closed_length_m', self.closed_lengths)
+        if np.any(closed <= 0):
+            raise ConfigError('geometry.closed_length_m', self.closed_lengths,
+                              'a positive length in m')
+        smin = per_cylinder('limits.stroke_min_m', self.stroke_min)
+        smax = per_cylinder('limits.stroke_max_m', self.stroke_max)
+        if np.any(smin >= smax):
+            raise ConfigError('limits.stroke_max_m', self.stroke_max,
+                              f'a value greater than limits.stroke_min_m = {_short(self.stroke_min)}')
+        if np.any(closed + smin <= 0):
+            raise ConfigError('limits.stroke_min_m', self.stroke_min,
+                              'closed_length + stroke_min > 0 (a cylinder cannot be shorter than 0)')
+        vmax = _optional_limit('limits.max_speed_m_s', self.max_speed, 'm/s')
+        amax = _optional_limit('limits.max_accel_m_s2', self.max_accel, 'm/s^2')
+        sway = self.max_sway_angle_deg
+        if sway is not None:
+            sway = _finite_scalar('limits.max_sway_angle_deg', sway, lambda s: 0 <= s < 90,
+                                  'an angle in [0, 90) deg (0 disables the limit)') or None
+        cond = self.max_condition_number
+        if cond is not None:
+            cond = _finite_scalar('limits.max_condition_number', cond, lambda c: c == 0 or c >= 1,
+                                  'a condition number >= 1 (0 disables the check)') or None
+        groups = _build_groups(self.groups, ring)
+
+        set_ = object.__setattr__
+        for name, value in (('ring_points', ring), ('shield_points', shield),
+                            ('closed_lengths', closed), ('stroke_min', smin),
+                            ('stroke_max', smax), ('max_speed', vmax), ('max_accel', amax),
+                            ('max_sway_angle_deg', sway), ('max_condition_number', cond),
+                            ('groups', groups)):
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            set_(self, name, value)
+        group_matrix = np.zeros((len(groups), n))
+        for g, members in enumerate(groups.values()):
+            group_matrix[g, np.asarray(members) - 1] = 1.0 / len(members)
+        inf = np.full(n, np.inf)
+        set_(self, '_derived', {
+            'ring_T': np.ascontiguousarray(ring.T),
+            'shield_T': np.ascontiguousarray(shield.T),
+            'vmax': inf if vmax is None else np.broadcast_to(vmax, (n,)).copy(),
+            'amax': inf if amax is None else np.broadcast_to(amax, (n,)).copy(),
+            # cos of the sway limit; -2 never trips, so "no limit" costs no branch.
+            'cos_sway': -2.0 if sway is None else math.cos(math.radians(sway)),
+            'group_matrix_T': np.ascontiguousarray(group_matrix.T),
+            # Characteristic length that makes the pitch/yaw Jacobian columns dimensionless.
+            'steering_length': float(np.mean(np.linalg.norm(shield[:, 1:], axis=1))) or 1.0,
+        })
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def uniform(cls, cylinder_count, ring_radius, closed_length, stroke_min, stroke_max, *,
+                shield_radius=None, first_cylinder_angle_deg=0.0, numbering='counterclockwise',
+                **limits):
+        """Uniform layout (Eq. 4): A_i and B_i on circles in the planes x = 0 of their frames.
+
+        Cylinder 1 sits at ``first_cylinder_angle_deg`` from 12 o'clock; numbering runs
+        'counterclockwise' (toward +y, the left) or 'clockwise' as seen looking forward.
+        """
+        if isinstance(cylinder_count, bool) or not isinstance(cylinder_count, (int, np.integer)) \
+                or cylinder_count < MIN_CYLINDERS:
+            raise ConfigError('geometry.cylinder_count', cylinder_count,
+                              f'an integer >= {MIN_CYLINDERS}')
+        ring_radius = _finite_scalar('geometry.ring_radius_m', ring_radius, lambda r: r > 0,
+                                     'a positive radius in m')
+        shield_radius = ring_radius if shield_radius is None else _finite_scalar(
+            'geometry.shield_radius_m', shield_radius, lambda r: r > 0, 'a positive radius in m')
+        first = _finite_scalar('geometry.first_cylinder_angle_deg', first_cylinder_angle_deg)
+        if numbering not in ('counterclockwise', 'clockwise'):
+            raise ConfigError('geometry.numbering', numbering,
+                              "'counterclockwise' or 'clockwise' (as seen looking forward)")
+        angles = clock_angles_deg(int(cylinder_count), first, numbering)
+        return cls(uniform_points(ring_radius, angles), uniform_points(shield_radius, angles),
+                   closed_length, stroke_min, stroke_max, **limits)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def cylinder_count(self):
+        """Number of cylinders n."""
+        return len(self.ring_points)
+
+    @property
+    def cylinder_names(self):
+        """ROS joint names ``cylinder_01`` ... in cylinder order."""
+        width = max(2, len(str(self.cylinder_count)))
+        return [f'cylinder_{i + 1:0{width}d}' for i in range(self.cylinder_count)]
+
+    @property
+    def group_names(self):
+        """Names of the pressure zones, in order."""
+        return list(self.groups)
+
+    @property
+    def clock_angles_deg(self):
+        """Clock angle of each ring point, degrees from 12 o'clock toward the left (+y)."""
+        return np.degrees(np.arctan2(self.ring_points[:, 1], self.ring_points[:, 2])) % 360.0
+
+    def retracted_position(self):
+        """Shield origin P with zero attitude that puts every stroke at stroke_min (m).
+
+        Exact for layouts whose ring and shield points differ only along x (the uniform layout);
+        the least-squares choice otherwise.
+        """
+        lateral = self.shield_points[:, 1:] - self.ring_points[:, 1:]
+        axial = np.sqrt(np.maximum((self.closed_lengths + self.stroke_min) ** 2
+                                   - np.sum(lateral ** 2, axis=1), 0.0))
+        x = float(np.mean(self.ring_points[:, 0] + axial - self.shield_points[:, 0]))
+        return np.array([x, 0.0, 0.0])
+
+    def renumbered(self, order):
+        """The same machine with cylinders taken in ``order`` (0-based indices into this one)."""
+        order = np.asarray(order)
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(len(order))
+        groups = {g: sorted(int(inverse[m - 1]) + 1 for m in members)
+                  for g, members in self.groups.items()}
+
+        def pick(arr):
+            return None if arr is None else arr[order]
+        return Machine(self.ring_points[order], self.shield_points[order],
+                       self.closed_lengths[order], self.stroke_min[order], self.stroke_max[order],
+                       max_speed=pick(self.max_speed), max_accel=pick(self.max_accel),
+                       max_sway_angle_deg=self.max_sway_angle_deg,
+                       max_condition_number=self.max_condition_number, groups=groups)
+
+
+def _build_groups(groups, ring):
+    """Validate pressure zones; the default is four 90-degree sectors (top, left, bottom, right)."""
+    n = len(ring)
+    if groups is None or all(len(m) == 0 for m in groups.values()):
+        names = list(groups) if groups else list(DEFAULT_GROUP_NAMES)
+        if len(names) != 4:
+            raise ConfigError('groups.names', names,
+                              'four names for the default sectors (top, left, bottom, right), '
+                              'or member lists for every group')
+        angles = np.degrees(np.arctan2(ring[:, 1], ring[:, 2]))
+        sector = np.floor(((angles + 45.0) % 360.0) / 90.0).astype(int)
+        result = {name: [int(i) + 1 for i in np.flatnonzero(sector == k)]
+                  for k, name in enumerate(names)}
+        empty = [name for name, members in result.items() if not members]
+        if empty:
+            raise ConfigError(f'groups.{empty[0]}', [], 'at least one cylinder in the sector')
+        return result
+    result = {}
+    owner = {}
+    for name, members in groups.items():
+        if not isinstance(name, str) or not name:
+            raise ConfigError('groups.names', list(groups), 'non-empty group names')
+        try:
+            members = [int(m) for m in members]
+        except (TypeError, ValueError):
+            raise ConfigError(f'groups.{name}', members, '1-based cylinder numbers') from None
+        if not members:
+            raise ConfigError(f'groups.{name}', members,
+                              'at least one cylinder (all groups explicit, or none)')
+        for m in members:
+            if not 1 <= m <= n:
+                raise ConfigError(f'groups.{name}', members,
+                                  f'cylinder numbers 1..{n}, but {m} does not exist')
+            if m in owner:
+                raise ConfigError(f'groups.{name}', members,
+                                  f'each cylinder in one group, but {m} is also in {owner[m]}')
+            owner[m] = name
+        result[name] = sorted(members)
+    return result

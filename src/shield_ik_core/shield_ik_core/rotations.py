@@ -1,0 +1,251 @@
+"""Rotations: quaternions (ROS order), Z-Y-X Euler angles and the paper's Euler-rate maps.
+
+Conventions (see docs/conventions.md):
+
+* ``R = ring_R_shield`` rotates shield-frame vectors into the ring frame (active, right-handed).
+* Quaternions are in ROS order ``(x, y, z, w)``.
+* Euler angles are the paper's Z-Y-X angles (Eq. 2): ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
+  Arrays of Euler angles are ordered ``(roll, pitch, yaw)`` = the paper's ``(psi, theta, phi)``.
+* Angular velocity ``omega`` and acceleration ``alpha`` are expressed in the ring frame {A}.
+
+All functions accept a leading batch dimension where the docstring says ``shape (..., k)``.
+"""
+
+import math
+
+import numpy as np
+
+__all__ = [
+    'GimbalLockError',
+    'QuaternionError',
+    'check_quaternion',
+    'matrix_from_quaternion',
+    'quaternion_from_matrix',
+    'matrix_from_euler_zyx',
+    'euler_zyx_from_matrix',
+    'euler_rate_matrix',
+    'inverse_euler_rate_matrix',
+    'euler_rate_matrix_derivative',
+    'angular_velocity_from_euler_rates',
+    'euler_rates_from_angular_velocity',
+    'angular_acceleration_from_euler',
+    'euler_accelerations_from_angular',
+    'skew',
+]
+
+#: A quaternion whose norm differs from 1 by at most this much is normalised silently.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+#: |cos(pitch)| below this is treated as gimbal lock by the Euler-rate maps.
+GIMBAL_LOCK_COS_TOLERANCE = 1e-9
+
+
+class QuaternionError(ValueError):
+    """A quaternion that is zero, non-finite or too far from unit norm to be a rotation."""
+
+
+class GimbalLockError(ValueError):
+    """The Z-Y-X Euler-rate map is singular: cos(pitch) = 0 (Eq. 31 divides by it)."""
+
+
+def check_quaternion(quaternion, tolerance=QUATERNION_NORM_TOLERANCE):
+    """Return the unit quaternion ``(x, y, z, w)``, normalising one that is nearly unit.
+
+    Parameters
+    ----------
+    quaternion : array-like, shape (..., 4)
+        ROS order ``(x, y, z, w)``.
+    tolerance : float
+        Largest accepted ``| |q| - 1 |``.
+
+    Raises
+    ------
+    QuaternionError
+        If any entry is non-finite, the norm is zero, or ``| |q| - 1 | > tolerance``.
+    """
+    q = np.asarray(quaternion, dtype=float)
+    if q.shape[-1:] != (4,):
+        raise QuaternionError(f'quaternion must have shape (..., 4) in (x, y, z, w) order, '
+                              f'got shape {q.shape}')
+    if not np.all(np.isfinite(q)):
+        raise QuaternionError(f'quaternion has non-finite entries: {q.tolist()}')
+    norm = np.linalg.norm(q, axis=-1)
+    if np.any(norm == 0.0):
+        raise QuaternionError('quaternion is zero; a rotation needs |q| = 1')
+    error = np.abs(norm - 1.0)
+    if np.any(error > tolerance):
+        worst = float(np.atleast_1d(norm)[np.argmax(np.atleast_1d(error))])
+        raise QuaternionError(f'quaternion norm {worst:.6g} is not 1 '
+                              f'(|norm - 1| = {abs(worst - 1.0):.3g} > tolerance {tolerance:g})')
+    return q / norm[..., None]
+
+
+def matrix_from_quaternion(quaternion, tolerance=QUATERNION_NORM_TOLERANCE):
+    """Rotation matrix from a quaternion ``(x, y, z, w)``, shape (..., 4) -> (..., 3, 3)."""
+    x, y, z, w = np.moveaxis(check_quaternion(quaternion, tolerance), -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    m = np.stack([
+        1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+        2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+        2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
+    ], axis=-1)
+    return m.reshape(m.shape[:-1] + (3, 3))
+
+
+def quaternion_from_matrix(rotation):
+    """Unit quaternion ``(x, y, z, w)`` with ``w >= 0`` from a rotation matrix, shape (..., 3, 3).
+
+    Uses the numerically stable branch (largest diagonal term) per matrix.
+    """
+    m = np.asarray(rotation, dtype=float)
+    if m.shape[-2:] != (3, 3):
+        raise ValueError(f'rotation must have shape (..., 3, 3), got {m.shape}')
+    batch = m.shape[:-2]
+    m = m.reshape(-1, 3, 3)
+    q = np.empty((m.shape[0], 4))
+    for k, r in enumerate(m):
+        tr = r[0, 0] + r[1, 1] + r[2, 2]
+        if tr > 0:
+            s = 2.0 * math.sqrt(tr + 1.0)
+            q[k] = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
+        elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+            s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+            q[k] = [s / 4, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s]
+        elif r[1, 1] > r[2, 2]:
+            s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+            q[k] = [(r[0, 1] + r[1, 0]) / s, s / 4, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s]
+        else:
+            s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+            q[k] = [(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, s / 4, (r[1, 0] - r[0, 1]) / s]
+    q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q.reshape(batch + (4,))
+
+
+def matrix_from_euler_zyx(roll, pitch, yaw):
+    """``R = Rz(yaw) Ry(pitch) Rx(roll)`` (Eq. 2); angles in rad, any broadcastable shape."""
+    roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (roll, pitch, yaw)))
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    m = np.stack([
+        cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+        sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+        -sp, cp * sr, cp * cr,
+    ], axis=-1)
+    return m.reshape(m.shape[:-1] + (3, 3))
+
+
+def euler_zyx_from_matrix(rotation):
+    """``(roll, pitch, yaw)`` in rad from ``R = Rz(yaw) Ry(pitch) Rx(roll)``, shape (..., 3).
+
+    Pitch is in [-pi/2, pi/2]. At gimbal lock (cos(pitch) = 0) roll is set to 0 and the whole
+    rotation about z is given to yaw.
+    """
+    m = np.asarray(rotation, dtype=float)
+    pitch = np.arcsin(np.clip(-m[..., 2, 0], -1.0, 1.0))
+    roll = np.arctan2(m[..., 2, 1], m[..., 2, 2])
+    yaw = np.arctan2(m[..., 1, 0], m[..., 0, 0])
+    locked = np.hypot(m[..., 0, 0], m[..., 1, 0]) < GIMBAL_LOCK_COS_TOLERANCE
+    if np.any(locked):
+        roll = np.where(locked, 0.0, roll)
+        yaw = np.where(locked, np.arctan2(-m[..., 0, 1], m[..., 1, 1]), yaw)
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def _split_angles(euler):
+    e = np.asarray(euler, dtype=float)
+    if e.shape[-1:] != (3,):
+        raise ValueError(f'Euler angles must have shape (..., 3) as (roll, pitch, yaw), got {e.shape}')
+    return e[..., 0], e[..., 1], e[..., 2]
+
+
+def euler_rate_matrix(euler):
+    """T0 of Eq. 29: ``omega = T0 @ (roll_rate, pitch_rate, yaw_rate)``; shape (..., 3, 3).
+
+    Only pitch and yaw enter; T0 exists everywhere but is singular at cos(pitch) = 0.
+    """
+    _, pitch, yaw = _split_angles(euler)
+    cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    zero, one = np.zeros_like(cp), np.ones_like(cp)
+    m = np.stack([cy * cp, -sy, zero,
+                  sy * cp, cy, zero,
+                  -sp, zero, one], axis=-1)
+    return m.reshape(m.shape[:-1] + (3, 3))
+
+
+def _check_gimbal(pitch):
+    cp = np.cos(pitch)
+    if np.any(np.abs(cp) < GIMBAL_LOCK_COS_TOLERANCE):
+        bad = float(np.atleast_1d(pitch)[np.argmin(np.abs(np.atleast_1d(cp)))])
+        raise GimbalLockError(f'Euler-rate map is singular at pitch = {math.degrees(bad):.6g} deg '
+                              f'(cos(pitch) = 0, gimbal lock of the Z-Y-X angles)')
+    return cp
+
+
+def inverse_euler_rate_matrix(euler):
+    """T0^-1 of Eq. 31: ``(roll_rate, pitch_rate, yaw_rate) = T0^-1 @ omega``; shape (..., 3, 3).
+
+    Raises
+    ------
+    GimbalLockError
+        If cos(pitch) = 0.
+    """
+    _, pitch, yaw = _split_angles(euler)
+    cp = _check_gimbal(pitch)
+    sp, cy, sy = np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    zero, one = np.zeros_like(cp), np.ones_like(cp)
+    tp = sp / cp
+    m = np.stack([cy / cp, sy / cp, zero,
+                  -sy, cy, zero,
+                  cy * tp, sy * tp, one], axis=-1)
+    return m.reshape(m.shape[:-1] + (3, 3))
+
+
+def euler_rate_matrix_derivative(euler, euler_rates):
+    """dT0/dt of Eq. 36, shape (..., 3, 3), from angles and their rates (roll, pitch, yaw)."""
+    _, pitch, yaw = _split_angles(euler)
+    _, dpitch, dyaw = _split_angles(euler_rates)
+    cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    zero = np.zeros_like(cp * dpitch)
+    m = np.stack([-dyaw * sy * cp - dpitch * cy * sp, -dyaw * cy, zero,
+                  dyaw * cy * cp - dpitch * sy * sp, -dyaw * sy, zero,
+                  -dpitch * cp, zero, zero], axis=-1)
+    return m.reshape(m.shape[:-1] + (3, 3))
+
+
+def angular_velocity_from_euler_rates(euler, euler_rates):
+    """Eq. 28: ring-frame ``omega`` (rad/s) from Z-Y-X angles and their rates, shape (..., 3)."""
+    return np.einsum('...ij,...j->...i', euler_rate_matrix(euler), np.asarray(euler_rates, float))
+
+
+def euler_rates_from_angular_velocity(euler, omega):
+    """Eq. 30: ``(roll_rate, pitch_rate, yaw_rate)`` from ring-frame ``omega``; gimbal lock raises."""
+    return np.einsum('...ij,...j->...i', inverse_euler_rate_matrix(euler), np.asarray(omega, float))
+
+
+def angular_acceleration_from_euler(euler, euler_rates, euler_accelerations):
+    """Eq. 35: ring-frame ``alpha = dT0/dt @ rates + T0 @ accelerations`` (rad/s^2)."""
+    rates = np.asarray(euler_rates, float)
+    return (np.einsum('...ij,...j->...i', euler_rate_matrix_derivative(euler, rates), rates)
+            + np.einsum('...ij,...j->...i', euler_rate_matrix(euler),
+                        np.asarray(euler_accelerations, float)))
+
+
+def euler_accelerations_from_angular(euler, euler_rates, alpha):
+    """Eq. 35 solved for the Euler accelerations: ``T0^-1 (alpha - dT0/dt @ rates)``."""
+    rates = np.asarray(euler_rates, float)
+    rhs = np.asarray(alpha, float) - np.einsum(
+        '...ij,...j->...i', euler_rate_matrix_derivative(euler, rates), rates)
+    return np.einsum('...ij,...j->...i', inverse_euler_rate_matrix(euler), rhs)
+
+
+def skew(vector):
+    """The cross-product matrix ``[w]x`` of Eq. 26, shape (..., 3) -> (..., 3, 3)."""
+    w = np.asarray(vector, dtype=float)
+    x, y, z = w[..., 0], w[..., 1], w[..., 2]
+    zero = np.zeros_like(x)
+    m = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1)
+    return m.reshape(m.shape[:-1] + (3, 3))
