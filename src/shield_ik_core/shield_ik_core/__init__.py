@@ -10,6 +10,8 @@ from .config import (default_config_path, default_machine, load_machine, load_pa
 from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ring_from_shield,
                          solve, strokes, Violation)
 from .machine import ConfigError, Machine
+from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
+                     twist_from_poses)
 from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
                         check_quaternion, euler_accelerations_from_angular, euler_rate_matrix,
                         euler_rate_matrix_derivative, euler_rates_from_angular_velocity,
@@ -28,4 +30,6 @@ __all__ = [
     'MACHINE_PARAMETERS', 'machine_from_parameters', 'matrix_from_euler_zyx',
     'matrix_from_quaternion', 'NODE_NAME', 'paper_stroke_accelerations', 'quaternion_from_matrix',
     'QuaternionError', 'ring_from_shield', 'solve', 'strokes', 'Violation',
+    'derivatives_from_samples', 'extrapolate', 'rotation_exp', 'rotation_log', 'Target',
+    'twist_from_poses',
 ]

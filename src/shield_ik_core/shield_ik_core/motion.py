@@ -1,0 +1,109 @@
+"""Target motion helpers: rotation exponential/log, extrapolation, and twists from sampled poses.
+
+Used by the node (extrapolating the latest target to each tick's time, deriving a twist from
+successive poses) and by the CLI's batch mode (derivatives of a sampled trajectory). All vectors
+are in the ring frame {A}.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ['Target', 'rotation_exp', 'rotation_log', 'extrapolate', 'twist_from_poses',
+           'derivatives_from_samples']
+
+
+@dataclass(frozen=True)
+class Target:
+    """A target motion at one instant: pose, twist and accel of {B} in {A} (SI units)."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    acceleration: np.ndarray
+    angular_acceleration: np.ndarray
+
+
+def rotation_exp(rotation_vector):
+    """Rodrigues: rotation matrix of the rotation vector ``theta`` (rad), shape (..., 3)."""
+    th = np.asarray(rotation_vector, dtype=float)
+    angle = np.linalg.norm(th, axis=-1)[..., None, None]
+    k = np.zeros(th.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -th[..., 2], th[..., 1], -th[..., 0]
+    k[..., 1, 0], k[..., 2, 0], k[..., 2, 1] = th[..., 2], -th[..., 1], th[..., 0]
+    small = angle < 1e-8
+    safe = np.where(small, 1.0, angle)
+    # Series for small angles keeps full precision (sin x / x, (1 - cos x) / x^2).
+    a = np.where(small, 1.0 - angle ** 2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - angle ** 2 / 24.0, (1.0 - np.cos(safe)) / safe ** 2)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def rotation_log(rotation):
+    """Rotation vector (rad) of a rotation matrix, shape (..., 3, 3) -> (..., 3); angle < pi."""
+    m = np.asarray(rotation, dtype=float)
+    cos = np.clip((np.trace(m, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    vee = np.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
+                    m[..., 1, 0] - m[..., 0, 1]], axis=-1)
+    sin = np.sin(angle)
+    small = sin < 1e-8
+    scale = np.where(small, 0.5 + angle ** 2 / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
+    return vee * scale[..., None]
+
+
+def extrapolate(target, dt):
+    """The target ``dt`` seconds later, assuming constant linear and angular acceleration.
+
+    Position: ``P + v dt + a dt^2 / 2``; velocity ``v + a dt``. Attitude: ``Exp(omega dt +
+    alpha dt^2 / 2) R`` (second order in dt, exact for constant omega), ``omega + alpha dt``.
+    The accelerations are held.
+    """
+    half = 0.5 * dt * dt
+    return Target(
+        position=target.position + target.velocity * dt + target.acceleration * half,
+        rotation=rotation_exp(target.angular_velocity * dt
+                              + target.angular_acceleration * half) @ target.rotation,
+        velocity=target.velocity + target.acceleration * dt,
+        angular_velocity=target.angular_velocity + target.angular_acceleration * dt,
+        acceleration=target.acceleration,
+        angular_acceleration=target.angular_acceleration)
+
+
+def twist_from_poses(position0, rotation0, position1, rotation1, dt):
+    """Backward difference of two poses ``dt`` apart: ``(v, omega)`` in {A} at the second pose.
+
+    ``omega = Log(R1 R0^T) / dt`` is the constant ring-frame angular velocity taking R0 to R1.
+    """
+    if not dt > 0:
+        raise ValueError(f'poses must be at increasing times, got dt = {dt!r} s')
+    v = (np.asarray(position1, float) - np.asarray(position0, float)) / dt
+    w = rotation_log(np.asarray(rotation1, float) @ np.swapaxes(np.asarray(rotation0, float),
+                                                                -1, -2)) / dt
+    return v, w
+
+
+def derivatives_from_samples(times, positions, rotations):
+    """Twist and accel of a sampled trajectory by finite differences (for files without them).
+
+    Velocities: central differences of position and of the attitude increment
+    (``Log(R_{k+1} R_{k-1}^T) / (t_{k+1} - t_{k-1})``), one-sided at the ends. Accelerations: the
+    same differences applied to the velocities. Second-order accurate for uniform sampling.
+
+    Returns ``(v, omega, a, alpha)``, each shape (N, 3).
+    """
+    t = np.asarray(times, dtype=float)
+    p = np.asarray(positions, dtype=float)
+    r = np.asarray(rotations, dtype=float)
+    if t.ndim != 1 or len(t) < 3:
+        raise ValueError(f'need at least 3 samples to derive twist and accel, got {len(t)}')
+    if not np.all(np.diff(t) > 0):
+        raise ValueError('sample times must be strictly increasing')
+    v = np.gradient(p, t, axis=0)
+    # Angular velocity: the rotation between neighbours, divided by their time gap.
+    w = np.empty_like(p)
+    w[1:-1] = rotation_log(r[2:] @ np.swapaxes(r[:-2], -1, -2)) / (t[2:] - t[:-2])[:, None]
+    w[0] = rotation_log(r[1] @ r[0].T) / (t[1] - t[0])
+    w[-1] = rotation_log(r[-1] @ r[-2].T) / (t[-1] - t[-2])
+    return v, w, np.gradient(v, t, axis=0), np.gradient(w, t, axis=0)
