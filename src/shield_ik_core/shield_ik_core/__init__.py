@@ -12,6 +12,7 @@ from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ri
 from .machine import ConfigError, Machine
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
+from .trajectories import paper_trajectory, steering_manoeuvre, Trajectory
 from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
                         check_quaternion, euler_accelerations_from_angular, euler_rate_matrix,
                         euler_rate_matrix_derivative, euler_rates_from_angular_velocity,
@@ -31,5 +32,5 @@ __all__ = [
     'matrix_from_quaternion', 'NODE_NAME', 'paper_stroke_accelerations', 'quaternion_from_matrix',
     'QuaternionError', 'ring_from_shield', 'solve', 'strokes', 'Violation',
     'derivatives_from_samples', 'extrapolate', 'rotation_exp', 'rotation_log', 'Target',
-    'twist_from_poses',
+    'twist_from_poses', 'paper_trajectory', 'steering_manoeuvre', 'Trajectory',
 ]

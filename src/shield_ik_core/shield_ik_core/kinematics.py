@@ -17,10 +17,12 @@ import math
 
 import numpy as np
 
-from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
+from .machine import STROKE_TOLERANCE_M
+from .rotations import matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
 
-__all__ = ['IKSolution', 'Violation', 'solve', 'paper_stroke_accelerations', 'strokes',
+__all__ = ['STROKE_TOLERANCE_M', 'IKSolution', 'Violation', 'solve', 'paper_stroke_accelerations', 'strokes',
            'as_rotation', 'ring_from_shield', 'LIMITS']
+
 
 #: Limit names used in :class:`Violation`.
 LIMITS = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shield_sway',
@@ -263,7 +265,7 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
     condition = np.where(eig[..., 0] > 0, condition, np.inf)
     # Written as "all within" so that NaN anywhere counts as a violation.
     cos_sway = der['cos_sway']
-    ok = ((l >= machine.stroke_min) & (l <= machine.stroke_max)
+    ok = ((l >= der['stroke_lo']) & (l <= der['stroke_hi'])
           & (np.abs(ldot) <= der['vmax']) & (np.abs(lddot) <= der['amax'])
           & (cos_ring >= cos_sway) & (cos_shield >= cos_sway))
     max_cond = machine.max_condition_number
@@ -312,8 +314,8 @@ def _violations(sol):
     l = np.atleast_2d(sol.strokes)
     single = np.ndim(sol.strokes) == 1
     rows = {
-        'stroke_min': (l, np.broadcast_to(m.stroke_min, l.shape), lambda x, b: x >= b),
-        'stroke_max': (l, np.broadcast_to(m.stroke_max, l.shape), lambda x, b: x <= b),
+        'stroke_min': (l, m.stroke_min, lambda x, b: x >= der['stroke_lo']),
+        'stroke_max': (l, m.stroke_max, lambda x, b: x <= der['stroke_hi']),
         'speed': (np.atleast_2d(sol.velocities), der['vmax'], lambda x, b: np.abs(x) <= b),
         'acceleration': (np.atleast_2d(sol.accelerations), der['amax'],
                          lambda x, b: np.abs(x) <= b),

@@ -16,6 +16,8 @@ __all__ = ['ConfigError', 'Machine', 'clock_angles_deg', 'uniform_points', 'DEFA
 MIN_CYLINDERS = 3
 #: Default pressure zones: 90-degree sectors centred on top, left, bottom and right.
 DEFAULT_GROUP_NAMES = ('A', 'B', 'C', 'D')
+#: Strokes within this much (m) of a stroke limit count as on it (rounding at the limits).
+STROKE_TOLERANCE_M = 1e-9
 #: Two hinge points closer than this (m) are the same point.
 DUPLICATE_POINT_TOLERANCE_M = 1e-6
 
@@ -193,6 +195,8 @@ class Machine:
         set_(self, '_derived', {
             'ring_T': np.ascontiguousarray(ring.T),
             'shield_T': np.ascontiguousarray(shield.T),
+            'stroke_lo': smin - STROKE_TOLERANCE_M,
+            'stroke_hi': smax + STROKE_TOLERANCE_M,
             'vmax': inf if vmax is None else np.broadcast_to(vmax, (n,)).copy(),
             'amax': inf if amax is None else np.broadcast_to(amax, (n,)).copy(),
             # cos of the sway limit; -2 never trips, so "no limit" costs no branch.

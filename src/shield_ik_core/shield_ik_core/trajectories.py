@@ -1,0 +1,110 @@
+"""Reference target trajectories: the paper's Eq. 37 run and a harder steering manoeuvre.
+
+Each returns a :class:`Trajectory` of mutually consistent pose, twist and accel samples in the
+ring frame {A}, built from Z-Y-X Euler angles and their analytic derivatives through the
+Euler-rate maps (Eq. 28, 35), so that omega and alpha are exact, not finite differences.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
+                        matrix_from_euler_zyx)
+
+__all__ = ['Trajectory', 'from_euler', 'paper_trajectory', 'steering_manoeuvre',
+           'PAPER_DURATION_S', 'PAPER_ATTITUDE_DEG']
+
+#: Duration of the paper's run (Sec. 4.2 (f)).
+PAPER_DURATION_S = 50.0
+#: ASSUMED final attitude of the Eq. 37 run: the axis turns toward the chord of the path,
+#: atan(0.025 / 1.5) up (negative pitch) and to the left (positive yaw). Fig. 6 is not in the text.
+PAPER_ATTITUDE_DEG = math.degrees(math.atan2(0.025, 1.5))
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of a target motion; arrays shape (N, 3) except rotations (N, 3, 3), times (N,).
+
+    ``positions`` are absolute shield-origin positions in {A} (the start pose included);
+    ``euler`` holds (roll, pitch, yaw) in rad for plotting.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    velocities: np.ndarray
+    angular_velocities: np.ndarray
+    accelerations: np.ndarray
+    angular_accelerations: np.ndarray
+    euler: np.ndarray
+
+    def solve(self, machine):
+        """Inverse kinematics at every sample (one vectorised call)."""
+        from .kinematics import solve
+        return solve(machine, self.positions, self.rotations, self.velocities,
+                     self.angular_velocities, self.accelerations, self.angular_accelerations)
+
+
+def from_euler(times, start_position, position, velocity, acceleration, euler, euler_rates,
+               euler_accels):
+    """Trajectory from relative position and Euler-angle profiles with their derivatives."""
+    euler = np.asarray(euler, float)
+    return Trajectory(
+        times=np.asarray(times, float),
+        positions=np.asarray(start_position, float) + np.asarray(position, float),
+        rotations=matrix_from_euler_zyx(euler[:, 0], euler[:, 1], euler[:, 2]),
+        velocities=np.asarray(velocity, float),
+        angular_velocities=angular_velocity_from_euler_rates(euler, euler_rates),
+        accelerations=np.asarray(acceleration, float),
+        angular_accelerations=angular_acceleration_from_euler(euler, euler_rates, euler_accels),
+        euler=euler)
+
+
+def paper_trajectory(times, start_position=(0.0, 0.0, 0.0),
+                     attitude_deg=(0.0, -PAPER_ATTITUDE_DEG, PAPER_ATTITUDE_DEG)):
+    """The paper's validation run (Eq. 37) with the stated attitude assumption.
+
+    Position relative to ``start_position`` (use ``machine.retracted_position()``):
+    ``x = 1.5 sin(pi t / 100)``, ``y = z = 0.025 sin(pi t / 100)`` (m). Attitude (ASSUMPTION):
+    ``(roll, pitch, yaw) = attitude_deg * sin(pi t / 100)``, by default 0, -0.955 and +0.955 deg
+    at 50 s: the machine axis turns up and to the left in proportion to the advance.
+    """
+    t = np.asarray(times, dtype=float)
+    w = math.pi / 100.0
+    s, c = np.sin(w * t), np.cos(w * t)
+    profile = np.array([1.5, 0.025, 0.025])
+    att = np.radians(np.asarray(attitude_deg, float))
+    return from_euler(t, start_position, s[:, None] * profile, w * c[:, None] * profile,
+                      -w * w * s[:, None] * profile, s[:, None] * att, w * c[:, None] * att,
+                      -w * w * s[:, None] * att)
+
+
+def steering_manoeuvre(times, start_position=(0.0, 0.0, 0.0), advance_m_s=0.02,
+                       pitch_amplitude_deg=1.5, yaw_amplitude_deg=1.5, period_s=30.0):
+    """A harder run: steady advance with pitch and yaw weaving at visible rates.
+
+    Meant for 0 <= t <= 60 s from 0.5 m of stroke (``start_position`` + 0.5 m along x); with the
+    defaults it stays inside the default machine's stroke, speed and acceleration limits.
+
+    ``x = advance t``, ``pitch = A_p sin(2 pi t / T)``, ``yaw = A_y sin(4 pi t / T)``,
+    ``roll = 0.2 deg sin(2 pi t / T)``, and the small lateral drift the attitude implies
+    (``y = 0.02 (1 - cos(2 pi t / T))``, ``z = -0.01 sin(4 pi t / T)`` m).
+    """
+    t = np.asarray(times, dtype=float)
+    w1 = 2.0 * math.pi / period_s
+    w2 = 2.0 * w1
+    zeros = np.zeros_like(t)
+    pos = np.stack([advance_m_s * t, 0.02 * (1 - np.cos(w1 * t)), -0.01 * np.sin(w2 * t)], 1)
+    vel = np.stack([np.full_like(t, advance_m_s), 0.02 * w1 * np.sin(w1 * t),
+                    -0.01 * w2 * np.cos(w2 * t)], 1)
+    acc = np.stack([zeros, 0.02 * w1 ** 2 * np.cos(w1 * t), 0.01 * w2 ** 2 * np.sin(w2 * t)], 1)
+    ar, ap, ay = (math.radians(x) for x in (0.2, pitch_amplitude_deg, yaw_amplitude_deg))
+    eul = np.stack([ar * np.sin(w1 * t), ap * np.sin(w1 * t), ay * np.sin(w2 * t)], 1)
+    rates = np.stack([ar * w1 * np.cos(w1 * t), ap * w1 * np.cos(w1 * t),
+                      ay * w2 * np.cos(w2 * t)], 1)
+    accs = np.stack([-ar * w1 ** 2 * np.sin(w1 * t), -ap * w1 ** 2 * np.sin(w1 * t),
+                     -ay * w2 ** 2 * np.sin(w2 * t)], 1)
+    start = np.asarray(start_position, float) + np.array([0.5, 0.0, 0.0])
+    return from_euler(t, start, pos, vel, acc, eul, rates, accs)
