@@ -88,7 +88,7 @@ def derivatives_from_samples(times, positions, rotations):
     """Twist and accel of a sampled trajectory by finite differences (for files without them).
 
     Velocities: central differences of position and of the attitude increment
-    (``Log(R_{k+1} R_{k-1}^T) / (t_{k+1} - t_{k-1})``), one-sided at the ends. Accelerations: the
+    (``Log(R_{k+1} R_{k-1}^T) / (t_{k+1} - t_{k-1})``), second-order one-sided at the ends. Accelerations: the
     same differences applied to the velocities. Second-order accurate for uniform sampling.
 
     Returns ``(v, omega, a, alpha)``, each shape (N, 3).
@@ -100,10 +100,19 @@ def derivatives_from_samples(times, positions, rotations):
         raise ValueError(f'need at least 3 samples to derive twist and accel, got {len(t)}')
     if not np.all(np.diff(t) > 0):
         raise ValueError('sample times must be strictly increasing')
-    v = np.gradient(p, t, axis=0)
+    v = np.gradient(p, t, axis=0, edge_order=2)
     # Angular velocity: the rotation between neighbours, divided by their time gap.
     w = np.empty_like(p)
     w[1:-1] = rotation_log(r[2:] @ np.swapaxes(r[:-2], -1, -2)) / (t[2:] - t[:-2])[:, None]
-    w[0] = rotation_log(r[1] @ r[0].T) / (t[1] - t[0])
-    w[-1] = rotation_log(r[-1] @ r[-2].T) / (t[-1] - t[-2])
-    return v, w, np.gradient(v, t, axis=0), np.gradient(w, t, axis=0)
+    w[0] = _one_sided(rotation_log(r[1] @ r[0].T), rotation_log(r[2] @ r[0].T),
+                      t[1] - t[0], t[2] - t[1])
+    w[-1] = -_one_sided(rotation_log(r[-2] @ r[-1].T), rotation_log(r[-3] @ r[-1].T),
+                        t[-1] - t[-2], t[-2] - t[-3])
+    return (v, w, np.gradient(v, t, axis=0, edge_order=2),
+            np.gradient(w, t, axis=0, edge_order=2))
+
+
+def _one_sided(f1, f2, h1, h2):
+    """Second-order derivative at 0 of f with f(0) = 0, f(h1) = f1, f(h1 + h2) = f2."""
+    h12 = h1 + h2
+    return (f1 * h12 * h12 - f2 * h1 * h1) / (h1 * h12 * h2)

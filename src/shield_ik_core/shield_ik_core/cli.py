@@ -1,0 +1,338 @@
+"""``shield-ik``: the core's command-line tool for offline work, SI units throughout.
+
+Subcommands:
+
+* ``solve``: one pose (+ optional twist and accel) -> JSON with strokes, velocities, accelerations,
+  feasibility and violations.
+* ``batch``: a trajectory CSV -> setpoints CSV (derives twist and accel when the file lacks them).
+* ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
+
+Errors are one line on stderr and a non-zero exit: 2 for bad arguments or files, 1 when a
+trajectory contains unreachable poses and ``--strict`` is given.
+"""
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+from .config import default_config_path, load_machine
+from .kinematics import paper_stroke_accelerations, solve
+from .machine import ConfigError
+from .motion import derivatives_from_samples
+from .rotations import matrix_from_quaternion, quaternion_from_matrix, QuaternionError
+from .trajectories import PAPER_ATTITUDE_DEG, PAPER_DURATION_S, paper_trajectory
+
+POSE_COLUMNS = ['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw']
+TWIST_COLUMNS = ['vx', 'vy', 'vz', 'wx', 'wy', 'wz']
+ACCEL_COLUMNS = ['ax', 'ay', 'az', 'bx', 'by', 'bz']
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise CliError(message)
+
+
+def _finite_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'{text!r} is not finite')
+    return value
+
+
+def _add_config(parser):
+    parser.add_argument('--config', metavar='FILE',
+                        help='ROS 2 parameters YAML (shield_ik_node: ros__parameters:); '
+                             f'default: the paper\'s machine, {os.path.basename(default_config_path())}')
+
+
+def build_parser():
+    """The argument parser (exposed for documentation and tests)."""
+    parser = _Parser(prog='shield-ik', description='Inverse kinematics of a shield machine\'s '
+                     'thrust cylinders (ring frame, SI units, quaternions x y z w).')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser('solve', help='one pose -> JSON setpoints and feasibility')
+    _add_config(p)
+    p.add_argument('--pose', nargs=7, type=_finite_float, required=True,
+                   metavar=('X', 'Y', 'Z', 'QX', 'QY', 'QZ', 'QW'),
+                   help='shield origin in the ring frame (m) and orientation quaternion')
+    p.add_argument('--twist', nargs=6, type=_finite_float,
+                   metavar=('VX', 'VY', 'VZ', 'WX', 'WY', 'WZ'),
+                   help='linear (m/s) and angular (rad/s) velocity in the ring frame')
+    p.add_argument('--accel', nargs=6, type=_finite_float,
+                   metavar=('AX', 'AY', 'AZ', 'BX', 'BY', 'BZ'),
+                   help='linear (m/s^2) and angular (rad/s^2) acceleration in the ring frame')
+    p.add_argument('--paper-accel', action='store_true',
+                   help="also print the paper's Eq. 32/34 accelerations for comparison")
+    p.set_defaults(handler=_cmd_solve)
+
+    p = sub.add_parser('batch', help='trajectory CSV -> setpoints CSV')
+    _add_config(p)
+    p.add_argument('input', metavar='TRAJECTORY.csv',
+                   help='header ' + ','.join(POSE_COLUMNS) + '[,' + ','.join(TWIST_COLUMNS)
+                   + '[,' + ','.join(ACCEL_COLUMNS) + ']]')
+    p.add_argument('-o', '--output', metavar='SETPOINTS.csv', help='default: standard output')
+    p.add_argument('--strict', action='store_true', help='exit 1 if any pose is infeasible')
+    p.set_defaults(handler=_cmd_batch)
+
+    p = sub.add_parser('paper', help="the paper's Eq. 37 run: summary, plot and CSV files")
+    _add_config(p)
+    p.add_argument('--duration', type=_finite_float, default=PAPER_DURATION_S, metavar='S')
+    p.add_argument('--step', type=_finite_float, default=0.1, metavar='S', help='sample period')
+    p.add_argument('--plot', metavar='FILE.png', help='write a plot (needs matplotlib)')
+    p.add_argument('--trajectory-csv', metavar='FILE',
+                   help='write the target trajectory in the batch input format')
+    p.add_argument('--setpoints-csv', metavar='FILE', help='write the setpoints CSV')
+    p.set_defaults(handler=_cmd_paper)
+
+    _add_workspace_command(sub)
+    return parser
+
+
+def _add_workspace_command(sub):
+    """Hook for the ``workspace`` subcommand (see workspace.py), when present."""
+    try:
+        from . import workspace
+    except ImportError:
+        return
+    add = getattr(workspace, 'add_cli_command', None)
+    if add is not None:
+        add(sub, _add_config, _finite_float)
+
+
+def _load(args):
+    return load_machine(args.config)
+
+
+def _cmd_solve(args, out):
+    machine = _load(args)
+    x, y, z, *quat = args.pose
+    twist = args.twist or [0.0] * 6
+    accel = args.accel or [0.0] * 6
+    rotation = matrix_from_quaternion(quat)
+    sol = solve(machine, [x, y, z], rotation, twist[:3], twist[3:], accel[:3], accel[3:])
+    result = sol.to_dict()
+    if args.paper_accel:
+        result['paper_accelerations'] = paper_stroke_accelerations(
+            machine, [x, y, z], rotation, twist[:3], twist[3:], accel[:3], accel[3:]).tolist()
+    json.dump(result, out, indent=2)
+    out.write('\n')
+    return 0
+
+
+def read_trajectory_csv(path):
+    """Read a trajectory CSV; returns (times, positions, rotations, twist or None, accel or None).
+
+    Raises CliError naming the file, line and column of the first bad value.
+    """
+    try:
+        with open(path, newline='', encoding='utf-8') as f:
+            rows = list(csv.reader(f))
+    except OSError as exc:
+        raise CliError(f'cannot read {path}: {exc.strerror}') from None
+    if not rows:
+        raise CliError(f'{path}: empty file, expected a header ' + ','.join(POSE_COLUMNS))
+    header = [h.strip() for h in rows[0]]
+    allowed = (POSE_COLUMNS, POSE_COLUMNS + TWIST_COLUMNS,
+               POSE_COLUMNS + TWIST_COLUMNS + ACCEL_COLUMNS)
+    if header not in [list(a) for a in allowed]:
+        raise CliError(f'{path}: header {",".join(header)!r} is not one of '
+                       + ' | '.join(','.join(a) for a in allowed))
+    data = np.empty((len(rows) - 1, len(header)))
+    for k, row in enumerate(rows[1:]):
+        if len(row) != len(header):
+            raise CliError(f'{path}:{k + 2}: {len(row)} values, expected {len(header)}')
+        for j, cell in enumerate(row):
+            try:
+                data[k, j] = float(cell)
+            except ValueError:
+                raise CliError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is not a '
+                               'number') from None
+            if not math.isfinite(data[k, j]):
+                raise CliError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is not finite')
+    if len(data) == 0:
+        raise CliError(f'{path}: no samples after the header')
+    t = data[:, 0]
+    if np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0))
+        raise CliError(f'{path}:{k + 3}: t = {t[k + 1]:g} does not increase (previous {t[k]:g})')
+    try:
+        rotations = matrix_from_quaternion(data[:, 4:8])
+    except QuaternionError as exc:
+        norms = np.linalg.norm(data[:, 4:8], axis=1)
+        k = int(np.argmax(np.abs(norms - 1.0)))
+        raise CliError(f'{path}:{k + 2}: {exc}') from None
+    twist = data[:, 8:14] if len(header) >= 14 else None
+    accel = data[:, 14:20] if len(header) == 20 else None
+    return t, data[:, 1:4], rotations, twist, accel
+
+
+def write_trajectory_csv(path, times, positions, rotations, velocities=None,
+                         angular_velocities=None, accelerations=None, angular_accelerations=None):
+    """Write a trajectory in the batch input format (twist and accel columns when given)."""
+    header = list(POSE_COLUMNS)
+    cols = [np.asarray(times)[:, None], positions, quaternion_from_matrix(rotations)]
+    if velocities is not None:
+        header += TWIST_COLUMNS
+        cols += [velocities, angular_velocities]
+        if accelerations is not None:
+            header += ACCEL_COLUMNS
+            cols += [accelerations, angular_accelerations]
+    _write_csv(path, header, np.hstack(cols))
+
+
+def _write_csv(path_or_file, header, data):
+    own = isinstance(path_or_file, (str, os.PathLike))
+    f = open(path_or_file, 'w', newline='', encoding='utf-8') if own else path_or_file
+    try:
+        w = csv.writer(f)
+        w.writerow(header)
+        for row in data:
+            w.writerow([repr(float(x)) if not isinstance(x, str) else x for x in row])
+    finally:
+        if own:
+            f.close()
+
+
+def _setpoint_table(machine, times, sol):
+    names = [n.replace('cylinder_', '') for n in machine.cylinder_names]
+    header = (['t', 'feasible'] + [f'stroke_{n}' for n in names]
+              + [f'velocity_{n}' for n in names] + [f'acceleration_{n}' for n in names])
+    data = np.hstack([np.asarray(times)[:, None], np.asarray(sol.feasible, float)[:, None],
+                      sol.strokes, sol.velocities, sol.accelerations])
+    return header, data
+
+
+def _cmd_batch(args, out):
+    machine = _load(args)
+    t, positions, rotations, twist, accel = read_trajectory_csv(args.input)
+    if twist is None or accel is None:
+        v, w, a, alpha = derivatives_from_samples(t, positions, rotations)
+        what = 'twist and accel' if twist is None else 'accel'
+        print(f'shield-ik: {args.input} has no {what} columns: derived by central finite '
+              'differences of the poses (second order, one-sided at the ends)', file=sys.stderr)
+        if twist is not None:
+            v, w = twist[:, :3], twist[:, 3:]
+    else:
+        v, w, a, alpha = twist[:, :3], twist[:, 3:], accel[:, :3], accel[:, 3:]
+    sol = solve(machine, positions, rotations, v, w, a, alpha)
+    header, data = _setpoint_table(machine, t, sol)
+    if args.output:
+        _write_csv(args.output, header, data)
+    else:
+        _write_csv(out, header, data)
+    bad = int(np.count_nonzero(~sol.feasible))
+    if bad:
+        first = sol.violations[0]
+        print(f'shield-ik: {bad} of {len(t)} poses infeasible; first: t = {t[first.sample]:g} s, '
+              f'{first}', file=sys.stderr)
+    return 1 if (bad and args.strict) else 0
+
+
+def paper_summary(machine, times, sol):
+    """Text summary of a trajectory solution (the paper's run)."""
+    lines = []
+    v = sol.velocities
+    a = sol.accelerations
+    iv = np.unravel_index(np.argmax(np.abs(v)), v.shape)
+    ia = np.unravel_index(np.argmax(np.abs(a)), a.shape)
+    lines.append(f'machine: {machine.cylinder_count} cylinders, groups '
+                 + ', '.join(f'{g} {m[0]}..{m[-1]}' if m == list(range(m[0], m[-1] + 1))
+                             else f'{g} {m}' for g, m in machine.groups.items()))
+    lines.append(f'trajectory: Eq. 37 over {times[0]:g}..{times[-1]:g} s, {len(times)} samples; '
+                 f'assumed attitude: pitch -{PAPER_ATTITUDE_DEG:.3f} deg, yaw '
+                 f'+{PAPER_ATTITUDE_DEG:.3f} deg at 50 s, in proportion to the advance')
+    lines.append('final mean stroke per group: ' + ', '.join(
+        f'{g} {1000 * s:.1f} mm' for g, s in zip(machine.group_names, sol.group_mean_strokes[-1])))
+    for k in (3, 10, 17, 24):
+        if k < machine.cylinder_count:
+            lines.append(f'cylinder {k + 1:2d}: final stroke {1000 * sol.strokes[-1, k]:.1f} mm, '
+                         f'velocity {1000 * v[0, k]:.2f} -> {1000 * v[-1, k]:.2f} mm/s')
+    lines.append(f'largest |velocity| {1000 * abs(v[iv]):.3f} mm/s (cylinder {iv[1] + 1} at '
+                 f't = {times[iv[0]]:g} s); largest |acceleration| {1000 * abs(a[ia]):.4f} '
+                 f'mm/s^2 (cylinder {ia[1] + 1} at t = {times[ia[0]]:g} s)')
+    bad = int(np.count_nonzero(~np.asarray(sol.feasible)))
+    lines.append(f'feasible: {len(times) - bad} of {len(times)} samples'
+                 + ('' if not bad else f'; first violation: {sol.violations[0]}'))
+    return '\n'.join(lines)
+
+
+def plot_paper(machine, times, sol, path):
+    """Group mean strokes and cylinders 4, 11, 18, 25 over time, as a PNG."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), constrained_layout=True)
+    for g, name in enumerate(machine.group_names):
+        axes[0].plot(times, 1000 * sol.group_mean_strokes[:, g], label=f'group {name}')
+    axes[0].set(xlabel='time (s)', ylabel='mean stroke (mm)', title='Group mean strokes')
+    picks = [k for k in (3, 10, 17, 24) if k < machine.cylinder_count]
+    for k in picks:
+        axes[1].plot(times, 1000 * sol.velocities[:, k], label=f'No. {k + 1}')
+        axes[2].plot(times, 1000 * sol.accelerations[:, k], label=f'No. {k + 1}')
+    axes[1].set(xlabel='time (s)', ylabel='stroke velocity (mm/s)', title='Velocities')
+    axes[2].set(xlabel='time (s)', ylabel='stroke acceleration (mm/s$^2$)',
+                title='Accelerations (exact form)')
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    fig.suptitle('shield_ik: Eq. 37 run on the configured machine')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _cmd_paper(args, out):
+    machine = _load(args)
+    if not 0 < args.step <= args.duration:
+        raise CliError(f'--step {args.step:g} must be in (0, --duration {args.duration:g}]')
+    times = np.arange(0.0, args.duration + 0.5 * args.step, args.step)
+    traj = paper_trajectory(times, machine.retracted_position())
+    sol = traj.solve(machine)
+    out.write(paper_summary(machine, times, sol) + '\n')
+    if args.trajectory_csv:
+        write_trajectory_csv(args.trajectory_csv, times, traj.positions, traj.rotations,
+                             traj.velocities, traj.angular_velocities, traj.accelerations,
+                             traj.angular_accelerations)
+        out.write(f'wrote {args.trajectory_csv}\n')
+    if args.setpoints_csv:
+        _write_csv(args.setpoints_csv, *_setpoint_table(machine, times, sol))
+        out.write(f'wrote {args.setpoints_csv}\n')
+    if args.plot:
+        plot_paper(machine, times, sol, args.plot)
+        out.write(f'wrote {args.plot}\n')
+    return 0
+
+
+def main(argv=None, out=None):
+    """Entry point; returns the exit code (errors as one line on stderr, never a traceback)."""
+    out = out or sys.stdout
+    try:
+        args = build_parser().parse_args(argv)
+        return args.handler(args, out)
+    except CliError as exc:
+        print(f'shield-ik: error: {exc}', file=sys.stderr)
+        return 2
+    except (ConfigError, QuaternionError, ValueError) as exc:
+        print(f'shield-ik: error: {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f'shield-ik: error: {exc.filename or ""}: {exc.strerror}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
