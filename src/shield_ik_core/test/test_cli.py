@@ -1,0 +1,199 @@
+"""The ``shield-ik`` command-line tool: results match the library, errors are one clear line."""
+
+import csv
+import io
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shield_ik_core import default_machine, matrix_from_euler_zyx, paper_trajectory, solve
+from shield_ik_core.cli import main, write_trajectory_csv
+
+CORE_SRC = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run(argv):
+    """Run the CLI in-process; returns (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    old = sys.stderr
+    sys.stderr = err
+    try:
+        code = main(argv, out)
+    finally:
+        sys.stderr = old
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_solve_prints_json_equal_to_library_result():
+    m = default_machine()
+    rot = matrix_from_euler_zyx(0.001, -0.004, 0.006)
+    from shield_ik_core import quaternion_from_matrix
+    q = quaternion_from_matrix(rot)
+    pose = [3.4, 0.01, -0.02, *map(float, q)]
+    twist = [0.04, 0.001, 0.0, 0.0, 0.0005, -0.0007]
+    accel = [0.001, 0.0, 0.0002, 0.0, 1e-5, 0.0]
+    code, out, err = run(['solve', '--pose', *map(repr, pose), '--twist', *map(repr, twist),
+                          '--accel', *map(repr, accel), '--paper-accel'])
+    assert code == 0, err
+    result = json.loads(out)
+    expected = solve(m, pose[:3], rot, twist[:3], twist[3:], accel[:3], accel[3:])
+    np.testing.assert_allclose(result['strokes'], expected.strokes, atol=1e-12)
+    np.testing.assert_allclose(result['velocities'], expected.velocities, atol=1e-12)
+    np.testing.assert_allclose(result['accelerations'], expected.accelerations, atol=1e-12)
+    assert result['feasible'] is True and result['violations'] == []
+    assert len(result['paper_accelerations']) == 27
+    assert set(result['groups']) == {'A', 'B', 'C', 'D'}
+
+
+def test_solve_reports_violations_by_cylinder_and_limit():
+    code, out, _ = run(['solve', '--pose', '5.0', '0', '0', '0', '0', '0', '1'])
+    assert code == 0
+    result = json.loads(out)
+    assert result['feasible'] is False
+    limits = {(v['cylinder'], v['limit']) for v in result['violations']}
+    assert limits == {(i, 'stroke_max') for i in range(1, 28)}
+    assert result['violations'][0]['excess'] == pytest.approx(5.0 - 2.6 - 2.15)
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['solve', '--pose', '1', '2'], 'argument --pose: expected 7 arguments'),
+    (['solve', '--pose', '3', '0', '0', '0', '0', 'nan', '1'], "'nan' is not finite"),
+    (['solve', '--pose', '3', '0', '0', '0', '0', 'x', '1'], "'x' is not a number"),
+    (['solve', '--pose', '3', '0', '0', '0', '0', '0', '2'], 'quaternion norm 2 is not 1'),
+    (['solve', '--pose', '3', '0', '0', '0', '0', '0', '0'], 'quaternion is zero'),
+    (['solve', '--config', '/nonexistent.yaml', '--pose', '3', '0', '0', '0', '0', '0', '1'],
+     "config file = '/nonexistent.yaml': expected a readable file"),
+    (['frobnicate'], "invalid choice: 'frobnicate'"),
+    (['batch', '/nonexistent.csv'], 'cannot read /nonexistent.csv'),
+    (['paper', '--step', '0'], '--step 0 must be in (0, --duration 50]'),
+])
+def test_bad_arguments_give_one_line_error_and_exit_2(argv, message):
+    code, out, err = run(argv)
+    assert code == 2
+    assert out == ''
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith('shield-ik: error: ')
+    assert message in lines[0]
+
+
+def test_bad_config_value_names_the_parameter(tmp_path):
+    cfg = tmp_path / 'bad.yaml'
+    cfg.write_text('shield_ik_node:\n  ros__parameters:\n    geometry:\n'
+                   '      ring_radius_m: -1.0\n')
+    code, _, err = run(['solve', '--config', str(cfg), '--pose', '3', '0', '0', '0', '0', '0',
+                        '1'])
+    assert code == 2
+    assert 'geometry.ring_radius_m = -1.0: expected a positive radius' in err
+
+
+def _write_rows(path, header, rows):
+    with open(path, 'w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+@pytest.mark.parametrize('header, rows, message', [
+    (['t', 'x'], [[0, 1]], "header 't,x' is not one of"),
+    (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], [[0, 3, 0, 0, 0, 0, 0, 1], [0, 3, 0, 0, 0, 0,
+                                                                              0, 1]],
+     ':3: t = 0 does not increase'),
+    (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], [[0, 3, 0, 'abc', 0, 0, 0, 1]],
+     ":2: column z = 'abc' is not a number"),
+    (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], [[0, 3, 0, 0, 0, 0, 0, 1], [1, 3, 0]],
+     ':3: 3 values, expected 8'),
+    (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], [[0, 3, 0, 0, 0, 0, 0, 1],
+                                                    [1, 3, 0, 0, 0, 0, 0, 3]],
+     ':3: quaternion norm 3 is not 1'),
+])
+def test_bad_trajectory_files_name_line_and_column(tmp_path, header, rows, message):
+    path = tmp_path / 'traj.csv'
+    _write_rows(path, header, rows)
+    code, _, err = run(['batch', str(path)])
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1
+    assert message in err
+
+
+def _read_setpoints(path):
+    data = np.loadtxt(path, delimiter=',', skiprows=1)
+    return data[:, 0], data[:, 1], data[:, 2:29], data[:, 29:56], data[:, 56:83]
+
+
+def test_batch_with_twist_and_accel_equals_library(tmp_path):
+    m = default_machine()
+    times = np.linspace(0.0, 50.0, 101)
+    traj = paper_trajectory(times, m.retracted_position())
+    src = tmp_path / 'traj.csv'
+    write_trajectory_csv(src, times, traj.positions, traj.rotations, traj.velocities,
+                         traj.angular_velocities, traj.accelerations, traj.angular_accelerations)
+    dst = tmp_path / 'setpoints.csv'
+    code, _, err = run(['batch', str(src), '-o', str(dst)])
+    assert code == 0 and err == ''
+    t, feasible, l, ldot, lddot = _read_setpoints(dst)
+    expected = traj.solve(m)
+    np.testing.assert_allclose(t, times)
+    assert np.all(feasible == 1.0)
+    np.testing.assert_allclose(l, expected.strokes, atol=1e-12)
+    np.testing.assert_allclose(ldot, expected.velocities, atol=1e-12)
+    np.testing.assert_allclose(lddot, expected.accelerations, atol=1e-12)
+
+
+def test_batch_without_twist_derives_it_from_poses_and_says_so(tmp_path):
+    m = default_machine()
+    times = np.linspace(0.0, 50.0, 501)
+    traj = paper_trajectory(times, m.retracted_position())
+    src = tmp_path / 'poses.csv'
+    write_trajectory_csv(src, times, traj.positions, traj.rotations)
+    dst = tmp_path / 'setpoints.csv'
+    code, _, err = run(['batch', str(src), '-o', str(dst)])
+    assert code == 0
+    assert 'has no twist and accel columns: derived by central finite differences' in err
+    _, _, l, ldot, lddot = _read_setpoints(dst)
+    expected = traj.solve(m)
+    np.testing.assert_allclose(l, expected.strokes, atol=1e-12)
+    # Second-order differences at 0.1 s on a 50 s sine: errors far below the signal.
+    assert np.max(np.abs(ldot - expected.velocities)) < 1e-6
+    assert np.max(np.abs(lddot - expected.accelerations)) < 2e-5
+
+
+def test_batch_strict_exits_1_on_unreachable_pose(tmp_path):
+    src = tmp_path / 'far.csv'
+    header = ['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw', 'vx', 'vy', 'vz', 'wx', 'wy', 'wz',
+              'ax', 'ay', 'az', 'bx', 'by', 'bz']
+    rest = [0] * 12
+    _write_rows(src, header, [[0, 3.0, 0, 0, 0, 0, 0, 1] + rest, [1, 6.0, 0, 0, 0, 0, 0, 1] + rest,
+                              [2, 3.0, 0, 0, 0, 0, 0, 1] + rest])
+    code, _, err = run(['batch', '--strict', str(src), '-o', str(tmp_path / 'o.csv')])
+    assert code == 1
+    assert '1 of 3 poses infeasible; first: t = 1 s, cylinder 1: stroke_max' in err
+    code, _, _ = run(['batch', str(src), '-o', str(tmp_path / 'o.csv')])
+    assert code == 0
+
+
+def test_paper_command_writes_plot_and_csv_files(tmp_path):
+    code, out, err = run(['paper', '--step', '1', '--plot', str(tmp_path / 'p.png'),
+                          '--trajectory-csv', str(tmp_path / 't.csv'),
+                          '--setpoints-csv', str(tmp_path / 's.csv')])
+    assert code == 0, err
+    assert 'final mean stroke per group: A' in out
+    assert 'feasible: 51 of 51 samples' in out
+    assert (tmp_path / 'p.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    _, feasible, l, _, _ = _read_setpoints(tmp_path / 's.csv')
+    assert l.shape == (51, 27) and np.all(feasible == 1)
+
+
+def test_module_runs_as_a_process_without_traceback():
+    env = dict(os.environ, PYTHONPATH=CORE_SRC + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    proc = subprocess.run([sys.executable, '-m', 'shield_ik_core', 'solve', '--pose', '3', '0',
+                           '0', '0', '0', '0', '5'], capture_output=True, text=True, env=env,
+                          timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ('shield-ik: error: quaternion norm 5 is not 1 '
+                                   '(|norm - 1| = 4 > tolerance 0.001)')
+    assert 'Traceback' not in proc.stderr
