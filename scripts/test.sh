@@ -7,4 +7,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 . "$root/scripts/env.sh"
 cd "$root"
 echo "shield_ik test: ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
-python -m pytest -p no:cacheprovider src/shield_ik_core/test src/shield_ik_ros/test test "$@"
+# The test folders of pytest.ini that exist (a package may have none yet).
+dirs=()
+for d in src/shield_ik_core/test src/shield_ik_ros/test test; do [ -d "$d" ] && dirs+=("$d"); done
+python -m pytest "${dirs[@]}" "$@"
