@@ -275,7 +275,12 @@ class Machine:
                   for g, members in self.groups.items()}
 
         def pick(arr):
-            return None if arr is None else arr[order]
+            # Limits are stored as (1,) or (n,) with +inf for "no limit"; give them back as the
+            # constructor takes them (0 disables).
+            if arr is None:
+                return None
+            arr = np.broadcast_to(arr, (len(self.ring_points),))[order]
+            return np.where(np.isinf(arr), 0.0, arr)
         return Machine(self.ring_points[order], self.shield_points[order],
                        self.closed_lengths[order], self.stroke_min[order], self.stroke_max[order],
                        max_speed=pick(self.max_speed), max_accel=pick(self.max_accel),
