@@ -1,0 +1,118 @@
+"""The MuJoCo virtual prototype agrees with shield_ik_core, and a wrong model does not.
+
+Short runs (two simulated seconds each); the full 50 s / 60 s runs live in
+``validation/reproduce_paper.py``.
+"""
+
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip('mujoco', reason='the virtual prototype needs mujoco '
+                             '(requirements/dev.txt); not importable here')
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from shield_ik_core import (default_config_path, default_machine, load_parameters,  # noqa: E402
+                            Machine, machine_from_parameters)
+from validation.virtual_prototype import (ModelSettings, run_comparison,  # noqa: E402
+                                          VirtualPrototype)
+
+#: Agreement bounds asserted here (measured: strokes ~1e-10, velocities ~1e-9, accelerations
+#: ~5e-6 of their peaks), far below the paper's 0.1 % and far above run-to-run noise.
+STROKE_REL_BOUND = 1e-6
+VELOCITY_REL_BOUND = 1e-5
+ACCEL_REL_BOUND = 1e-3
+CLOSURE_BOUND_M = 1e-8
+DT_S = 2e-3
+
+
+def _machine_with(**overrides):
+    parameters = load_parameters(default_config_path())
+    parameters.update(overrides)
+    return machine_from_parameters(parameters)
+
+
+@pytest.fixture(scope='module')
+def steering_comparison():
+    # Mid-manoeuvre, where pitch and yaw rates are large.
+    return run_comparison(default_machine(), 'steering', DT_S, 2.0, start_s=6.0)
+
+
+def test_prototype_strokes_velocities_accelerations_match_core_on_steering(steering_comparison):
+    diff = steering_comparison.differences
+    assert steering_comparison.closure_error_m < CLOSURE_BOUND_M
+    assert diff['strokes'].max_rel < STROKE_REL_BOUND
+    assert diff['velocities'].max_rel < VELOCITY_REL_BOUND
+    assert diff['accelerations'].max_rel < ACCEL_REL_BOUND
+    assert diff['fd_accelerations'].max_rel < ACCEL_REL_BOUND
+    # The run really moves every cylinder (the bounds are not met by a frozen model).
+    core = steering_comparison.core
+    assert np.ptp(core['strokes'], axis=0).min() > 1e-3
+    assert np.abs(core['velocities']).max() > 1e-2
+
+
+def test_prototype_matches_core_on_paper_trajectory():
+    comparison = run_comparison(default_machine(), 'paper', DT_S, 2.0, start_s=20.0)
+    diff = comparison.differences
+    assert comparison.closure_error_m < CLOSURE_BOUND_M
+    assert diff['strokes'].max_rel < STROKE_REL_BOUND
+    assert diff['velocities'].max_rel < VELOCITY_REL_BOUND
+    assert diff['accelerations'].max_rel < ACCEL_REL_BOUND
+
+
+def test_prototype_of_mirrored_numbering_disagrees_with_core(steering_comparison):
+    # Simulating a clockwise-numbered machine and comparing with the counterclockwise core:
+    # the yaw moves the strokes the wrong way on every off-axis cylinder.
+    mirrored = _machine_with(**{'geometry.numbering': 'clockwise'})
+    comparison = run_comparison(default_machine(), 'steering', DT_S, 0.5, start_s=6.0,
+                                sim_machine=mirrored)
+    assert comparison.differences['strokes'].max_rel > 1e3 * STROKE_REL_BOUND
+
+
+def test_prototype_with_one_centimetre_larger_shield_radius_disagrees():
+    # A 1 cm error in the shield-point circle: small, but far outside the asserted bounds.
+    wider = _machine_with(**{'geometry.shield_radius_m': 3.0})
+    comparison = run_comparison(default_machine(), 'steering', DT_S, 0.5, start_s=6.0,
+                                sim_machine=wider)
+    diff = comparison.differences
+    assert diff['strokes'].max_rel > 10 * STROKE_REL_BOUND
+    assert diff['velocities'].max_rel > 10 * VELOCITY_REL_BOUND
+
+
+def _irregular_machine():
+    rng = np.random.default_rng(7)
+    n = 9
+    # Unevenly spaced (every 90-degree sector keeps a cylinder), off-plane, unequal lengths.
+    angles = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.15, 0.15, n)
+    ring = np.stack([rng.uniform(-0.05, 0.05, n), 2.5 * np.sin(angles),
+                     2.5 * np.cos(angles)], axis=1)
+    shield = np.stack([rng.uniform(-0.05, 0.05, n), 2.4 * np.sin(angles + 0.05),
+                       2.4 * np.cos(angles + 0.05)], axis=1)
+    return Machine(ring, shield, rng.uniform(2.0, 2.4, n), 0.0, 2.0)
+
+
+def test_prototype_is_built_from_the_machine_geometry():
+    machine = _irregular_machine()
+    prototype = VirtualPrototype(machine, ModelSettings(timestep_s=DT_S))
+    model = prototype.model
+    for i, name in enumerate(machine.cylinder_names):
+        k = name[len('cylinder_'):]
+        np.testing.assert_allclose(model.body(f'sleeve_{k}').pos, machine.ring_points[i],
+                                   atol=1e-12)
+        np.testing.assert_allclose(model.site(f'shield_point_{k}').pos,
+                                   machine.shield_points[i], atol=1e-12)
+        # Rod tip at the closed length from the ball joint: the slide position is the stroke.
+        np.testing.assert_allclose(model.site(f'rod_tip_{k}').pos,
+                                   [0, 0, machine.closed_lengths[i]], atol=1e-12)
+
+
+def test_prototype_of_irregular_explicit_layout_matches_core():
+    machine = _irregular_machine()
+    comparison = run_comparison(machine, 'steering', DT_S, 1.0, start_s=6.0)
+    diff = comparison.differences
+    assert diff['strokes'].max_rel < STROKE_REL_BOUND
+    assert diff['velocities'].max_rel < VELOCITY_REL_BOUND
+    assert diff['accelerations'].max_rel < ACCEL_REL_BOUND
