@@ -1,0 +1,1 @@
+../../shield_ik_core/shield_ik_core/config/paper_machine.yaml

@@ -1,0 +1,179 @@
+"""``fake_guidance``: publishes mutually consistent target_pose, target_twist and target_accel.
+
+The source is the paper's Eq. 37 run (:func:`shield_ik_core.paper_trajectory`, with the core's
+stated attitude assumption) from the machine's retracted pose, or a trajectory CSV in the core
+CLI's format (``t,x,y,z,qx,qy,qz,qw[,vx,vy,vz,wx,wy,wz[,ax,ay,az,bx,by,bz]]``; missing twist and
+accel come from :func:`shield_ik_core.derivatives_from_samples`). Between file samples the last
+sample is extrapolated with :func:`shield_ik_core.extrapolate`.
+
+``time_scale`` k plays the trajectory k times faster: trajectory time = k * elapsed time,
+velocities times k, accelerations times k^2. Poses are stamped with the node clock in the ring
+frame. At the end it loops, or keeps publishing the final pose at rest, or exits (exit_at_end).
+"""
+
+import sys
+
+from geometry_msgs.msg import Accel, PoseStamped, Twist
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+import rclpy.logging
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from shield_ik_core import (derivatives_from_samples, extrapolate, load_machine,
+                            paper_trajectory, quaternion_from_matrix, Target)
+from shield_ik_core.cli import CliError, read_trajectory_csv
+from shield_ik_core.trajectories import PAPER_DURATION_S
+
+__all__ = ['FakeGuidance', 'main']
+
+PARAMETERS = {
+    'rate_hz': (10.0, 'publishing rate (wall clock), Hz'),
+    'time_scale': (1.0, 'k: trajectory time runs k times faster than the clock (v * k, a * k^2)'),
+    'trajectory_file': ('', "trajectory CSV in the core CLI's format; '' = the paper's Eq. 37 run"),
+    'machine_file': ('', "parameters YAML whose retracted pose starts the Eq. 37 run; '' = the "
+                     "paper's machine"),
+    'duration_s': (0.0, 'trajectory time to play, s; 0 = the whole trajectory (50 s for Eq. 37)'),
+    'loop': (False, 'start again at the end'),
+    'exit_at_end': (False, 'exit (status 0) after publishing the last sample'),
+    'publish_twist': (True, 'publish target_twist'),
+    'publish_accel': (True, 'publish target_accel'),
+    'ring_frame_id': ('ring', 'header.frame_id of target_pose'),
+}
+
+
+class FakeGuidance(Node):
+    """Plays a target trajectory on target_pose/target_twist/target_accel."""
+
+    def __init__(self):
+        super().__init__('fake_guidance')
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=description,
+                                                                      read_only=True))
+        get = self.get_parameter
+        self._scale = get('time_scale').value
+        if not self._scale > 0:
+            raise ValueError(f'time_scale = {self._scale}: expected a positive factor')
+        rate_hz = get('rate_hz').value
+        if not rate_hz > 0:
+            raise ValueError(f'rate_hz = {rate_hz}: expected a positive rate')
+        self._loop = get('loop').value
+        self._exit_at_end = get('exit_at_end').value
+        self._publish_twist = get('publish_twist').value
+        self._publish_accel = get('publish_accel').value
+        self._frame_id = get('ring_frame_id').value
+        path = get('trajectory_file').value
+        if path:
+            self._load_file(path)
+        else:
+            machine = load_machine(get('machine_file').value or None)
+            self._start = machine.retracted_position()
+            self._times = None
+            self._duration = PAPER_DURATION_S
+        if get('duration_s').value > 0:
+            self._duration = min(self._duration, get('duration_s').value)
+        self.done = False
+        self._finished = False
+        self._pub_pose = self.create_publisher(PoseStamped, 'target_pose', 10)
+        self._pub_twist = self.create_publisher(Twist, 'target_twist', 10)
+        self._pub_accel = self.create_publisher(Accel, 'target_accel', 10)
+        self._t0_ns = None
+        self._timer = self.create_timer(1.0 / rate_hz, self.on_timer)
+        self.get_logger().info(
+            f'playing {path or "Eq. 37"} ({self._duration:g} s) at {rate_hz:g} Hz, '
+            f'time_scale {self._scale:g}')
+
+    def _load_file(self, path):
+        times, positions, rotations, twist, accel = read_trajectory_csv(path)
+        if twist is None:
+            v, w, a, alpha = derivatives_from_samples(times, positions, rotations)
+        else:
+            v, w = twist[:, :3], twist[:, 3:]
+            if accel is None:
+                # Differentiate the file's own twist (central differences, as the core does).
+                a, alpha = np.gradient(v, times, axis=0), np.gradient(w, times, axis=0)
+            else:
+                a, alpha = accel[:, :3], accel[:, 3:]
+        self._times = times - times[0]
+        self._samples = (positions, rotations, v, w, a, alpha)
+        self._duration = float(self._times[-1])
+
+    def sample(self, tau):
+        """Target at trajectory time ``tau`` (s), in trajectory time units (unscaled)."""
+        if self._times is None:
+            traj = paper_trajectory([tau], self._start)
+            return Target(traj.positions[0], traj.rotations[0], traj.velocities[0],
+                          traj.angular_velocities[0], traj.accelerations[0],
+                          traj.angular_accelerations[0])
+        k = max(0, int(np.searchsorted(self._times, tau, side='right')) - 1)
+        p, r, v, w, a, alpha = (x[k] for x in self._samples)
+        return extrapolate(Target(p, r, v, w, a, alpha), tau - self._times[k])
+
+    def on_timer(self):
+        """Publish twist, accel, then the pose, all for the same instant."""
+        now = self.get_clock().now()
+        if self._t0_ns is None:
+            self._t0_ns = now.nanoseconds
+        tau = (now.nanoseconds - self._t0_ns) * 1e-9 * self._scale
+        at_rest = False
+        if tau >= self._duration:
+            if self._loop:
+                tau %= self._duration
+            else:
+                tau = self._duration
+                at_rest = True
+        target = self.sample(tau)
+        k = 0.0 if at_rest else self._scale
+        self._send(now.to_msg(), target, k)
+        if at_rest:
+            if self._exit_at_end:
+                self.done = True
+            elif not self._finished:
+                self.get_logger().info('end of trajectory: holding the final pose at rest')
+        self._finished = at_rest
+
+    def _send(self, stamp, target, k):
+        if self._publish_twist:
+            msg = Twist()
+            (msg.linear.x, msg.linear.y, msg.linear.z) = (float(x) for x in target.velocity * k)
+            (msg.angular.x, msg.angular.y, msg.angular.z) = (
+                float(x) for x in target.angular_velocity * k)
+            self._pub_twist.publish(msg)
+        if self._publish_accel:
+            msg = Accel()
+            (msg.linear.x, msg.linear.y, msg.linear.z) = (
+                float(x) for x in target.acceleration * (k * k))
+            (msg.angular.x, msg.angular.y, msg.angular.z) = (
+                float(x) for x in target.angular_acceleration * (k * k))
+            self._pub_accel.publish(msg)
+        msg = PoseStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self._frame_id
+        p = msg.pose.position
+        p.x, p.y, p.z = (float(x) for x in target.position)
+        q = msg.pose.orientation
+        q.x, q.y, q.z, q.w = (float(x) for x in quaternion_from_matrix(target.rotation))
+        self._pub_pose.publish(msg)
+
+
+def main(args=None):
+    """Run until the end (exit_at_end), SIGINT or SIGTERM."""
+    rclpy.init(args=args)
+    try:
+        node = FakeGuidance()
+    except (ValueError, CliError) as exc:
+        rclpy.logging.get_logger('fake_guidance').fatal(str(exc))
+        rclpy.try_shutdown()
+        sys.exit(2)
+    try:
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

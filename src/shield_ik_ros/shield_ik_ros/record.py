@@ -1,0 +1,138 @@
+"""``record_setpoints``: records cylinder_setpoints (and the node's diagnostics) to a .npz file.
+
+Used by scripts/demo.sh and to record the output examples in msg_examples/. It writes on
+shutdown (SIGINT/SIGTERM) or after ``stop_after_s``. The file holds ``stamp_ns`` (N,),
+``receive_ns`` (N,), ``positions``/``velocities``/``accelerations`` (N, n), ``joint_names``, and
+``diagnostics`` (JSON of the last DiagnosticArray from shield_ik_node).
+"""
+
+import json
+import os
+import signal
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from .msg_yaml import message_to_dict
+from .node import SETPOINT_QOS
+
+__all__ = ['SetpointRecorder', 'main']
+
+PARAMETERS = {
+    'output': ('setpoints.npz', 'file to write (.npz)'),
+    'examples_dir': ('', 'if set, also write one JointTrajectory, JointState and '
+                     'DiagnosticArray as YAML here (msg_examples/)'),
+    'stop_after_s': (0.0, 'stop after this long (0 = at SIGINT/SIGTERM)'),
+}
+
+
+class SetpointRecorder(Node):
+    """Subscribes to the node's outputs and keeps everything in memory until written."""
+
+    def __init__(self):
+        super().__init__('record_setpoints')
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        self._output = self.get_parameter('output').value
+        self._examples_dir = self.get_parameter('examples_dir').value
+        stop_after_s = self.get_parameter('stop_after_s').value
+        self.done = False
+        self._stamps, self._receive, self._rows = [], [], []
+        self._joint_names = []
+        self._diagnostics = None
+        self._examples = {}
+        self.create_subscription(JointTrajectory, 'cylinder_setpoints', self.on_setpoints,
+                                 SETPOINT_QOS)
+        # Best effort on purpose: shows that such a subscriber matches the node's publisher too.
+        self.create_subscription(JointState, 'cylinder_joint_states', self.on_joint_states,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
+        if stop_after_s > 0:
+            self.create_timer(stop_after_s, self._stop)
+
+    def _stop(self):
+        self.done = True
+
+    def on_setpoints(self, msg):
+        """Keep one row per message."""
+        point = msg.points[0]
+        self._stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        self._receive.append(self.get_clock().now().nanoseconds)
+        self._rows.append((np.array(point.positions), np.array(point.velocities),
+                           np.array(point.accelerations)))
+        self._joint_names = list(msg.joint_names)
+        # The output example: a moment with motion (non-zero velocities).
+        if 'joint_trajectory' not in self._examples and np.any(np.array(point.velocities)):
+            self._examples['joint_trajectory'] = msg
+
+    def on_joint_states(self, msg):
+        """Keep the joint state example with the same stamp as the setpoint example."""
+        example = self._examples.get('joint_trajectory')
+        if example is not None and 'joint_state' not in self._examples \
+                and msg.header.stamp == example.header.stamp:
+            self._examples['joint_state'] = msg
+
+    def on_diagnostics(self, msg):
+        """Keep the latest report of shield_ik_node (all three statuses)."""
+        ours = [s for s in msg.status if s.name.startswith('shield_ik_node:')]
+        if ours:
+            self._diagnostics = [message_to_dict(s) for s in ours]
+            if 'joint_trajectory' in self._examples:
+                self._examples['diagnostic_array'] = msg
+
+    def write(self):
+        """Write the .npz (and the examples)."""
+        n = len(self._joint_names)
+        rows = self._rows
+        arrays = [np.array([r[k] for r in rows]).reshape(len(rows), n) for k in range(3)]
+        directory = os.path.dirname(self._output)
+        if directory:
+            os.makedirs(directory, exist_ok=True)
+        np.savez(self._output, stamp_ns=np.array(self._stamps, np.int64),
+                 receive_ns=np.array(self._receive, np.int64), positions=arrays[0],
+                 velocities=arrays[1], accelerations=arrays[2],
+                 joint_names=np.array(self._joint_names),
+                 diagnostics=json.dumps(self._diagnostics))
+        self.get_logger().info(f'wrote {len(rows)} setpoints to {self._output}')
+        if self._examples_dir:
+            self._write_examples()
+
+    def _write_examples(self):
+        import yaml
+        os.makedirs(self._examples_dir, exist_ok=True)
+        for name, msg in self._examples.items():
+            path = os.path.join(self._examples_dir, f'recorded_{name}.yaml')
+            with open(path, 'w', encoding='utf-8') as f:
+                f.write(f'# Recorded from shield_ik_node by shield_ik_ros.record '
+                        f'({type(msg).__module__.split(".")[0]}/msg/{type(msg).__name__}).\n')
+                yaml.safe_dump(message_to_dict(msg), f, sort_keys=False, width=99)
+            self.get_logger().info(f'wrote {path}')
+
+
+def main(args=None):
+    """Record until SIGINT/SIGTERM or stop_after_s, then write."""
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, lambda signum, frame: rclpy.try_shutdown())
+    node = SetpointRecorder()
+    try:
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.write()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,43 @@
+"""Fixtures of the node integration tests (see node_harness.py)."""
+
+import itertools
+import os
+
+import pytest
+import rclpy
+
+from node_harness import NODE_EXE, Probe, Process
+
+_names = itertools.count()
+
+
+@pytest.fixture(scope='session')
+def ros():
+    """rclpy for the test process, on the run's domain (scripts/env.sh exports it)."""
+    if not NODE_EXE.exists():
+        pytest.fail(f'{NODE_EXE} is missing: build first (. scripts/env.sh)')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.fixture
+def launch(ros, tmp_path):
+    """launch(params=..., ...) -> (Process, Probe) for a node in its own namespace."""
+    started = []
+
+    def start(params=None, namespace=None, wait=True, reliable_inputs=True, **kwargs):
+        namespace = namespace or f't{os.getpid()}_{next(_names)}'
+        proc = Process(NODE_EXE, tmp_path / f'{namespace}.log', namespace=namespace,
+                       params=params, **kwargs)
+        probe = Probe(namespace, reliable_inputs=reliable_inputs)
+        started.append((proc, probe))
+        if wait:
+            probe.wait_for_node()
+        return proc, probe
+
+    yield start
+    for proc, probe in started:
+        probe.close()
+        proc.close()

@@ -1,0 +1,228 @@
+"""Helpers for the integration tests: run the installed executables, talk to them with rclpy.
+
+Every wait is on a condition with a generous bound (the CI machine has 2 shared cores); nothing
+sleeps and hopes.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+ROOT = Path(__file__).resolve().parents[1]
+INSTALL = ROOT / 'install'
+NODE_EXE = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'shield_ik_node'
+FAKE_GUIDANCE_EXE = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_guidance'
+DEFAULT_PARAMS = INSTALL / 'shield_ik_ros' / 'share' / 'shield_ik_ros' / 'config' / \
+    'paper_machine.yaml'
+#: Bound for conditions that normally take well under a second.
+TIMEOUT_S = 20.0
+
+
+def ros_env():
+    """The environment for child processes: loopback discovery, this run's domain id."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def _param_arg(name, value):
+    if isinstance(value, bool):
+        text = 'true' if value else 'false'
+    elif isinstance(value, str):
+        text = value
+    else:
+        text = repr(value)
+    return ['-p', f'{name}:={text}']
+
+
+class Process:
+    """A child process (an installed executable) with its output in a log file."""
+
+    def __init__(self, exe, log_path, namespace=None, params=None, params_file=DEFAULT_PARAMS,
+                 extra_args=()):
+        self.log_path = Path(log_path)
+        cmd = [str(exe), '--ros-args']
+        if namespace:
+            cmd += ['-r', f'__ns:=/{namespace}']
+        if params_file:
+            cmd += ['--params-file', str(params_file)]
+        for name, value in (params or {}).items():
+            cmd += _param_arg(name, value)
+        cmd += list(extra_args)
+        self.cmd = cmd
+        self._log = open(self.log_path, 'w', encoding='utf-8')
+        self.proc = subprocess.Popen(cmd, env=ros_env(), stdout=self._log,
+                                     stderr=subprocess.STDOUT)
+
+    def output(self):
+        """Everything the process printed so far."""
+        self._log.flush()
+        return self.log_path.read_text(encoding='utf-8', errors='replace')
+
+    def wait(self, timeout=TIMEOUT_S):
+        """Exit status (raises subprocess.TimeoutExpired)."""
+        return self.proc.wait(timeout)
+
+    def stop(self, sig=signal.SIGINT, timeout=TIMEOUT_S):
+        """Send ``sig``; returns (exit status, seconds until it exited)."""
+        if self.proc.poll() is not None:
+            return self.proc.returncode, 0.0
+        start = time.monotonic()
+        self.proc.send_signal(sig)
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        return rc, time.monotonic() - start
+
+    def close(self):
+        """Stop (if still running) and close the log."""
+        self.stop()
+        self._log.close()
+
+
+class Probe:
+    """The test side: publishers of the inputs and recorders of the outputs of one node."""
+
+    def __init__(self, namespace, reliable_inputs=True):
+        self.namespace = namespace
+        self.node = rclpy.create_node(f'probe_{namespace}', namespace=f'/{namespace}')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import Accel, PoseStamped, Twist
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE if reliable_inputs
+                         else ReliabilityPolicy.BEST_EFFORT)
+        self.pose_pub = self.node.create_publisher(PoseStamped, 'target_pose', qos)
+        self.twist_pub = self.node.create_publisher(Twist, 'target_twist', qos)
+        self.accel_pub = self.node.create_publisher(Accel, 'target_accel', qos)
+        self.setpoints = []        # JointTrajectory, reliable subscription
+        self.setpoints_best_effort = []
+        self.joint_states = []
+        self.diagnostics = []      # lists of DiagnosticStatus of this node's reports
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.node.create_subscription(JointTrajectory, 'cylinder_setpoints',
+                                      self.setpoints.append, reliable)
+        self.node.create_subscription(JointTrajectory, 'cylinder_setpoints',
+                                      self.setpoints_best_effort.append, best_effort)
+        self.node.create_subscription(JointState, 'cylinder_joint_states',
+                                      self.joint_states.append, reliable)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.fqn = f'/{namespace}/shield_ik_node'
+
+    def _on_diagnostics(self, msg):
+        ours = [s for s in msg.status
+                if any(kv.key == 'node' and kv.value == self.fqn for kv in s.values)]
+        if ours:
+            self.diagnostics.append(ours)
+
+    def now_ns(self):
+        """Node clock of the test (the same system clock as the node's)."""
+        return self.node.get_clock().now().nanoseconds
+
+    def spin_until(self, condition, timeout=TIMEOUT_S, every=None, period_s=0.05):
+        """Spin until ``condition()``; call ``every()`` each ``period_s``. Returns the result."""
+        deadline = time.monotonic() + timeout
+        next_call = 0.0
+        while True:
+            result = condition()
+            if result:
+                return result
+            now = time.monotonic()
+            if now > deadline:
+                return result
+            if every is not None and now >= next_call:
+                every()
+                next_call = now + period_s
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for_messages(self, store, count, timeout=TIMEOUT_S):
+        """Wait until ``count`` more messages are in ``store``; returns them."""
+        start = len(store)
+        assert self.spin_until(lambda: len(store) >= start + count, timeout), \
+            f'only {len(store) - start} of {count} messages within {timeout} s'
+        return store[start:start + count]
+
+    def wait_for_node(self, timeout=TIMEOUT_S):
+        """Until the node's subscriptions and outputs match ours (discovery done)."""
+        ok = self.spin_until(lambda: self.pose_pub.get_subscription_count() >= 1
+                             and self.twist_pub.get_subscription_count() >= 1
+                             and self.accel_pub.get_subscription_count() >= 1
+                             and self.node.count_publishers(f'/{self.namespace}/'
+                                                            'cylinder_setpoints') >= 1, timeout)
+        assert ok, 'node did not appear'
+
+    def latest_status(self, part):
+        """The latest DiagnosticStatus '<node>: part' (or None)."""
+        for report in reversed(self.diagnostics):
+            for status in report:
+                if status.name.endswith(f': {part}'):
+                    return status
+        return None
+
+    def wait_for_status(self, part, predicate, timeout=TIMEOUT_S):
+        """Wait for a report of ``part`` newer than now that satisfies ``predicate``."""
+        start = len(self.diagnostics)
+
+        def found():
+            for report in self.diagnostics[start:]:
+                for status in report:
+                    if status.name.endswith(f': {part}') and predicate(status):
+                        return status
+            return None
+        return self.spin_until(found, timeout)
+
+    def close(self):
+        """Destroy the probe node."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+def values(status):
+    """KeyValues of a DiagnosticStatus as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+def stamp_ns(msg):
+    """Header stamp in ns."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def pose_msg(position, quaternion, stamp_ns_, frame_id='ring'):
+    """A PoseStamped."""
+    from geometry_msgs.msg import PoseStamped
+    msg = PoseStamped()
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns_), 1_000_000_000)
+    p, q = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (float(x) for x in position)
+    q.x, q.y, q.z, q.w = (float(x) for x in quaternion)
+    return msg
+
+
+def vector_msg(cls, linear, angular):
+    """A Twist or Accel."""
+    msg = cls()
+    msg.linear.x, msg.linear.y, msg.linear.z = (float(x) for x in linear)
+    msg.angular.x, msg.angular.y, msg.angular.z = (float(x) for x in angular)
+    return msg
+
+
+def arrays(msg):
+    """(positions, velocities, accelerations) of a JointTrajectory, as arrays."""
+    point = msg.points[0]
+    return (np.array(point.positions), np.array(point.velocities),
+            np.array(point.accelerations))

@@ -1,0 +1,166 @@
+"""The node's setpoints are the core's solution for the extrapolated target (1e-9 m)."""
+
+import math
+
+from geometry_msgs.msg import Accel, Twist
+import numpy as np
+from shield_ik_core import (default_machine, extrapolate, matrix_from_euler_zyx,
+                            matrix_from_quaternion, quaternion_from_matrix, ring_from_shield,
+                            solve, Target, twist_from_poses)
+
+from node_harness import arrays, pose_msg, stamp_ns, values, vector_msg
+
+MACHINE = default_machine()
+P0 = MACHINE.retracted_position()
+#: A mid-advance pose with pitch and yaw, and a twist/accel inside the default limits.
+POSITION = P0 + np.array([0.8, 0.012, -0.01])
+ROTATION = matrix_from_euler_zyx(0.0, math.radians(-0.4), math.radians(0.5))
+QUATERNION = quaternion_from_matrix(ROTATION)
+VELOCITY = np.array([0.03, 0.002, -0.001])
+ANGULAR_VELOCITY = np.array([0.0, -0.0004, 0.0005])
+ACCELERATION = np.array([0.004, 0.0, 0.0005])
+ANGULAR_ACCELERATION = np.array([0.0, 0.00002, -0.00001])
+TOLERANCE_M = 1e-9
+PARAMS = {'diagnostics_period_s': 0.1, 'input_timeout_s': 5.0, 'max_extrapolation_s': 0.25,
+          'max_future_stamp_s': 1.0}
+
+
+def expected(target, tick_ns, target_stamp_ns, max_extrapolation_s, machine=MACHINE):
+    """The core's solution at the tick: dt = t - stamp clipped to [0, horizon]."""
+    dt = min(max((tick_ns - target_stamp_ns) * 1e-9, 0.0), max_extrapolation_s)
+    x = extrapolate(target, dt)
+    return solve(machine, x.position, x.rotation, x.velocity, x.angular_velocity,
+                 x.acceleration, x.angular_acceleration)
+
+
+def assert_matches(msg, sol):
+    """All three setpoint arrays equal the solution to TOLERANCE_M."""
+    strokes, velocities, accelerations = arrays(msg)
+    np.testing.assert_allclose(strokes, sol.strokes, rtol=0, atol=TOLERANCE_M)
+    np.testing.assert_allclose(velocities, sol.velocities, rtol=0, atol=TOLERANCE_M)
+    np.testing.assert_allclose(accelerations, sol.accelerations, rtol=0, atol=TOLERANCE_M)
+
+
+def send_twist_and_accel(probe, twist, accel):
+    """Publish until the node's diagnostics count both (so the pose that follows uses them)."""
+    def sent():
+        probe.twist_pub.publish(vector_msg(Twist, *twist))
+        probe.accel_pub.publish(vector_msg(Accel, *accel))
+
+    status = probe.spin_until(lambda: (s := probe.latest_status('inputs')) is not None
+                              and int(values(s)['received target_twist']) >= 1
+                              and int(values(s)['received target_accel']) >= 1, every=sent)
+    assert status, 'node never received target_twist/target_accel'
+
+
+def send_pose_until_setpoints(probe, msg, count=40):
+    """Publish one pose (same stamp, repeated until seen) and collect ``count`` setpoints."""
+    probe.setpoints.clear()
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    return probe.spin_for_messages(probe.setpoints, count)
+
+
+def test_setpoints_equal_core_solution_of_extrapolated_target(launch):
+    proc, probe = launch(PARAMS)
+    send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY),
+                         (ACCELERATION, ANGULAR_ACCELERATION))
+    stamp = probe.now_ns()
+    received = send_pose_until_setpoints(probe, pose_msg(POSITION, QUATERNION, stamp))
+    target = Target(POSITION, matrix_from_quaternion(QUATERNION), VELOCITY, ANGULAR_VELOCITY,
+                    ACCELERATION, ANGULAR_ACCELERATION)
+    for msg in received:
+        assert_matches(msg, expected(target, stamp_ns(msg), stamp, PARAMS['max_extrapolation_s']))
+    # The extrapolation was exercised: strokes moved between ticks.
+    first, last = arrays(received[0])[0], arrays(received[-1])[0]
+    assert np.max(np.abs(last - first)) > 1e-4
+    msg = received[0]
+    assert msg.header.frame_id == 'ring'
+    assert list(msg.joint_names) == [f'cylinder_{i:02d}' for i in range(1, 28)]
+    assert len(msg.points) == 1
+    assert (msg.points[0].time_from_start.sec, msg.points[0].time_from_start.nanosec) == (0, 0)
+
+
+def test_extrapolation_horizon_is_bounded(launch):
+    proc, probe = launch({**PARAMS, 'max_extrapolation_s': 0.05})
+    send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY), (np.zeros(3), np.zeros(3)))
+    stamp = probe.now_ns()
+    received = send_pose_until_setpoints(probe, pose_msg(POSITION, QUATERNION, stamp), count=60)
+    target = Target(POSITION, matrix_from_quaternion(QUATERNION), VELOCITY, ANGULAR_VELOCITY,
+                    np.zeros(3), np.zeros(3))
+    late = [m for m in received if stamp_ns(m) - stamp > 0.1e9]
+    assert late, 'no tick beyond the horizon'
+    horizon = expected(target, stamp + int(0.05e9), stamp, 0.05)
+    for msg in late:
+        assert_matches(msg, horizon)
+
+
+def test_joint_states_carry_the_setpoint_strokes_and_velocities(launch):
+    proc, probe = launch(PARAMS)
+    send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY), (np.zeros(3), np.zeros(3)))
+    received = send_pose_until_setpoints(probe, pose_msg(POSITION, QUATERNION, probe.now_ns()))
+    assert probe.spin_until(lambda: any(stamp_ns(j) == stamp_ns(received[-1])
+                                        for j in probe.joint_states))
+    by_stamp = {stamp_ns(m): m for m in received}
+    matched = 0
+    for js in probe.joint_states:
+        msg = by_stamp.get(stamp_ns(js))
+        if msg is not None:
+            matched += 1
+            strokes, velocities, _ = arrays(msg)
+            assert list(js.name) == list(msg.joint_names)
+            np.testing.assert_array_equal(np.array(js.position), strokes)
+            np.testing.assert_array_equal(np.array(js.velocity), velocities)
+    assert matched >= 10
+    # A best-effort subscriber receives the reliable setpoints too.
+    assert probe.setpoints_best_effort
+
+
+def test_shield_frame_twist_is_rotated_into_the_ring_frame(launch):
+    proc, probe = launch({**PARAMS, 'twist_frame': 'shield'})
+    rotation = matrix_from_euler_zyx(0.0, math.radians(-2.0), math.radians(3.0))
+    body_v, body_w = np.array([0.05, 0.0, 0.0]), np.array([0.0, 0.0, 0.001])
+    send_twist_and_accel(probe, (body_v, body_w), (np.zeros(3), np.zeros(3)))
+    stamp = probe.now_ns()
+    received = send_pose_until_setpoints(
+        probe, pose_msg(POSITION, quaternion_from_matrix(rotation), stamp))
+    r = matrix_from_quaternion(quaternion_from_matrix(rotation))
+    target = Target(POSITION, r, ring_from_shield(r, body_v), ring_from_shield(r, body_w),
+                    np.zeros(3), np.zeros(3))
+    for msg in received:
+        assert_matches(msg, expected(target, stamp_ns(msg), stamp, PARAMS['max_extrapolation_s']))
+    # And it differs from reading the same numbers as ring-frame vectors.
+    ring_reading = Target(POSITION, r, body_v, body_w, np.zeros(3), np.zeros(3))
+    other = expected(ring_reading, stamp_ns(received[0]), stamp, PARAMS['max_extrapolation_s'])
+    assert np.max(np.abs(arrays(received[0])[1] - other.velocities)) > 1e-4
+
+
+def test_twist_derived_from_successive_poses(launch):
+    proc, probe = launch({**PARAMS, 'derive_twist_from_poses': True})
+    r0 = matrix_from_euler_zyx(0.0, 0.0, 0.0)
+    r1 = matrix_from_euler_zyx(0.0, math.radians(-0.01), math.radians(0.02))
+    p1 = POSITION + np.array([0.004, 0.0001, 0.0])
+    stamp0 = probe.now_ns()
+    stamp1 = stamp0 + int(0.1e9)
+    first = send_pose_until_setpoints(probe, pose_msg(POSITION, quaternion_from_matrix(r0),
+                                                      stamp0), count=5)
+    # Only one pose so far: zero twist.
+    assert np.all(arrays(first[-1])[1] == 0.0)
+    q1 = quaternion_from_matrix(r1)
+    r0q = matrix_from_quaternion(quaternion_from_matrix(r0))
+    r1q = matrix_from_quaternion(q1)
+    v, w = twist_from_poses(POSITION, r0q, p1, r1q, 0.1)
+    target1 = Target(p1, r1q, v, w, np.zeros(3), np.zeros(3))
+    probe.setpoints.clear()
+    msg1 = pose_msg(p1, q1, stamp1)
+    horizon = PARAMS['max_extrapolation_s']
+
+    def derived_seen():
+        return sum(np.allclose(arrays(m)[1], expected(target1, stamp_ns(m), stamp1,
+                                                      horizon).velocities, rtol=0, atol=1e-12)
+                   for m in probe.setpoints) >= 20
+    assert probe.spin_until(derived_seen, every=lambda: probe.pose_pub.publish(msg1))
+    # From the first setpoint that uses the second pose on, every one equals the core's value.
+    use = [m for m in probe.setpoints if np.any(arrays(m)[1] != 0.0)]
+    for msg in use:
+        assert_matches(msg, expected(target1, stamp_ns(msg), stamp1, horizon))
+    assert np.linalg.norm(v) > 0.03
