@@ -1,4 +1,4 @@
-"""Workspace of the thrust mechanism: which attitudes are reachable, how far a pose is from the edge.
+"""Workspace of the thrust mechanism: reachable attitudes, and how far a pose is from the edge.
 
 The paper leaves "the determination of solvable target pose space" open (Sec. 6). This module
 answers it for the attitude that steering cares about, pitch and yaw, at a given advance:
@@ -288,7 +288,7 @@ class Envelope:
 
     @property
     def extremes(self):
-        """{'pitch_down', 'pitch_up', 'yaw_left', 'yaw_right'}: (angle >= 0 rad, limit, cylinder)."""
+        """{'pitch_down', 'pitch_up', 'yaw_left', 'yaw_right'}: (angle rad, limit, cylinder)."""
         return {'pitch_down': self._extreme(self.pitch_rad),
                 'pitch_up': self._extreme(-self.pitch_rad),
                 'yaw_left': self._extreme(self.yaw_rad),
