@@ -7,8 +7,18 @@ Every input and output lives in the ring frame {A} (the paper's convention, Eq. 
 * accel: ``a = d2P/dt2`` and ``alpha = d(omega)/dt``, expressed in {A}.
 
 One function serves one pose and a whole trajectory: arrays carry an optional leading sample
-dimension N (``P`` shape (3,) or (N, 3)). Internally, vectors are laid out as (..., 3, n) so that
-every step is one numpy operation over all cylinders (and all samples).
+dimension N (``P`` shape (3,) or (N, 3)).
+
+How it is computed (both paths give the same numbers to rounding):
+
+* one pose: everything that is linear in the hinge points is one small matrix product. The
+  rows ``d = P + R B - A``, ``r = R B``, ``b = v + omega x r`` and
+  ``e = a + alpha x r + omega x (omega x r)`` are ``K @ [B; 1; A]`` with K (44, 7) gathered from
+  about 40 numbers of the pose; one elementwise product and one summing matrix then give every
+  dot and cross product of them, and one division by q gives all per-cylinder results in a
+  (10, n) block. About twenty numpy calls in all, so numpy's per-call overhead stays small.
+* N poses: the same rows, written out per component over (chunk, n) arrays, in chunks of poses
+  small enough to stay in cache.
 """
 
 from dataclasses import dataclass
@@ -18,15 +28,22 @@ import math
 import numpy as np
 
 from .machine import STROKE_TOLERANCE_M
-from .rotations import matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
+from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
 
-__all__ = ['STROKE_TOLERANCE_M', 'IKSolution', 'Violation', 'solve', 'paper_stroke_accelerations', 'strokes',
-           'as_rotation', 'ring_from_shield', 'LIMITS']
+__all__ = ['STROKE_TOLERANCE_M', 'IKSolution', 'Violation', 'solve', 'paper_stroke_accelerations',
+           'strokes', 'as_rotation', 'ring_from_shield', 'LIMITS']
 
 
 #: Limit names used in :class:`Violation`.
 LIMITS = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shield_sway',
           'condition')
+
+# Rows of the per-cylinder result block, shape (..., _ROWS, n): u (3), R B x u (3), cos of the
+# shield sway, q, stroke velocity, stroke acceleration. u_x is the cos of the ring sway.
+_ROWS = 10
+_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION = 0, 6, 7, 8, 9
+#: Poses per chunk in the batch path (temporaries of (chunk, n) floats stay in cache).
+_CHUNK = 256
 
 
 @dataclass(frozen=True)
@@ -85,15 +102,6 @@ def _dot3(x, y):
     return x[..., 0, :] * y[..., 0, :] + x[..., 1, :] * y[..., 1, :] + x[..., 2, :] * y[..., 2, :]
 
 
-def _skew(w):
-    """[w]x for w shape (..., 3) -> (..., 3, 3), Eq. 26."""
-    out = np.zeros(w.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -w[..., 2], w[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = w[..., 2], -w[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -w[..., 1], w[..., 0]
-    return out
-
-
 def strokes(machine, position, orientation):
     """Strokes only (Eq. 8), shape (n,) or (N, n) (m)."""
     rotation = as_rotation(orientation)
@@ -102,6 +110,95 @@ def strokes(machine, position, orientation):
     return np.sqrt(_dot3(d, d)) - machine.closed_lengths
 
 
+# --------------------------------------------------------------------------- precomputed tables
+# Single-pose parameter vector p (Python floats, in this order): R row-major (0-8),
+# [omega]x R (9-17), ([alpha]x + [omega]x^2) R (18-26), P (27-29), v (30-32), a (33-35),
+# P . R x_B (36), -R x_B (37-39), then the constants 0, 1, -1 (40-42).
+_P_ZERO, _P_ONE, _P_NEG = 40, 41, 42
+# Rows of the base matrix Kb (14, 7) acting on the features [B; 1; A] (7, n).
+_D, _R, _B, _E, _ONE, _DX = 0, 3, 6, 9, 12, 13
+
+
+def _base_matrix_index():
+    """Kb as indices into p: d, r = R B, b, e (3 rows each), the constant 1, d . R x_B."""
+    z = _P_ZERO
+    rows = []
+    for i in range(3):      # d = R B + P - A
+        rows.append([3 * i, 3 * i + 1, 3 * i + 2, 27 + i] + [_P_NEG if j == i else z
+                                                            for j in range(3)])
+    for i in range(3):      # r = R B
+        rows.append([3 * i, 3 * i + 1, 3 * i + 2, z, z, z, z])
+    for i in range(3):      # b = [omega]x R B + v: velocity of B_i
+        rows.append([9 + 3 * i, 10 + 3 * i, 11 + 3 * i, 30 + i, z, z, z])
+    for i in range(3):      # e = ([alpha]x + [omega]x^2) R B + a: acceleration of B_i
+        rows.append([18 + 3 * i, 19 + 3 * i, 20 + 3 * i, 33 + i, z, z, z])
+    rows.append([z, z, z, _P_ONE, z, z, z])
+    # d . R x_B = B_x + P . R x_B - A . R x_B, since (R B) . (R x_B) = B . x_B.
+    rows.append([_P_ONE, z, z, 36, 37, 38, 39])
+    return np.array(rows)
+
+
+# Pairs of Kb rows whose elementwise products the summing matrix combines.
+_LEFT = [_R + 1, _R + 2, _R + 0, _R + 2, _R + 0, _R + 1,                 # r x d, two halves
+         _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _B, _B + 1, _B + 2,     # d.d, d.b, b.b
+         _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _DX]                   # d.e, d, d . R x_B
+_RIGHT = [_D + 2, _D + 0, _D + 1, _D + 1, _D + 2, _D + 0,
+          _D, _D + 1, _D + 2, _B, _B + 1, _B + 2, _B, _B + 1, _B + 2,
+          _E, _E + 1, _E + 2, _ONE, _ONE, _ONE, _ONE]
+
+
+def _summing_matrix():
+    """(10, 22): products -> [d, r x d, d . R x_B, q^2, d . b, |b|^2 + d . e]."""
+    s = np.zeros((_ROWS, len(_LEFT)))
+    s[0, 18], s[1, 19], s[2, 20] = 1, 1, 1
+    for i in range(3):
+        s[3 + i, i], s[3 + i, 3 + i] = 1, -1
+    s[6, 21] = 1
+    s[7, 6:9] = 1
+    s[8, 9:12] = 1
+    s[9, 12:18] = 1
+    return s
+
+
+def _tables(machine):
+    """Per-machine arrays for the hot path, built once and kept with the machine."""
+    der = machine._derived
+    tables = der.get('kinematics')
+    if tables is None:
+        tables = der['kinematics'] = _build_tables(machine)
+    return tables
+
+
+def _build_tables(machine):
+    der = machine._derived
+    n = machine.cylinder_count
+    closed = machine.closed_lengths
+    # Bounds of the result block, written "lo <= value <= hi" so that NaN is a violation.
+    lo = np.full((_ROWS, n), -np.inf)
+    hi = np.full((_ROWS, n), np.inf)
+    lo[_COS_RING] = lo[_COS_SHIELD] = der['cos_sway']
+    lo[_LENGTH], hi[_LENGTH] = closed + der['stroke_lo'], closed + der['stroke_hi']
+    lo[_VELOCITY], hi[_VELOCITY] = -der['vmax'], der['vmax']
+    lo[_ACCELERATION], hi[_ACCELERATION] = -der['amax'], der['amax']
+    kb = _base_matrix_index()
+    group_t = der['group_matrix_T']
+    return {
+        'features': np.ascontiguousarray(np.vstack([der['shield_T'], np.ones((1, n)),
+                                                    der['ring_T']])),
+        'take': kb[_LEFT + _RIGHT].ravel(),
+        'half': len(_LEFT),
+        'sum': _summing_matrix(),
+        'lo': lo, 'hi': hi,
+        'closed': closed,
+        'group_T': group_t,
+        'group_closed': closed @ group_t,
+        'inv_length': 1.0 / der['steering_length'],
+        'max_condition': machine.max_condition_number,
+        'shield_T': der['shield_T'], 'ring_T': der['ring_T'],
+    }
+
+
+# --------------------------------------------------------------------------- result object
 @dataclass(eq=False)
 class IKSolution:
     """Inverse kinematics at one pose (arrays (n, ...)) or N poses (arrays (N, n, ...)).
@@ -118,10 +215,11 @@ class IKSolution:
     lengths : ndarray, shape (..., n)
         Hinge-to-hinge distance q_i = L_i + l_i (m).
     ring_sway_deg, shield_sway_deg : ndarray, shape (..., n)
-        Angle of u_i to the ring axis at A_i, and to the shield axis at B_i (deg).
+        Angle of u_i to the ring axis at A_i, and to the shield axis at B_i (deg); computed on
+        first access.
     group_mean_strokes, group_mean_velocities : ndarray, shape (..., G)
         Means over each pressure zone, in ``group_names`` order.
-    steering_condition : ndarray, shape (...)
+    steering_condition : float or ndarray, shape (N,)
         Condition number of the steering Jacobian (advance, pitch and yaw columns, the pitch and
         yaw ones divided by the mean shield-point radius so the number is dimensionless).
     feasible : bool or ndarray of bool, shape (N,)
@@ -135,19 +233,37 @@ class IKSolution:
     jacobian: np.ndarray
     unit_vectors: np.ndarray
     lengths: np.ndarray
-    ring_sway_deg: np.ndarray
-    shield_sway_deg: np.ndarray
     group_mean_strokes: np.ndarray
     group_mean_velocities: np.ndarray
-    steering_condition: np.ndarray
+    steering_condition: object
     feasible: object
-    _cos_ring: np.ndarray = None
-    _cos_shield: np.ndarray = None
+    _rows: np.ndarray = None        # the result block (..., 10, n)
+    _ok: np.ndarray = None          # lo <= rows <= hi, the per-cylinder feasibility mask
+    _shield_axis: object = None     # R x_B, shape (..., 3)
 
     @property
     def group_names(self):
         """Names of the columns of the group means."""
         return self.machine.group_names
+
+    # Sway angles as atan2(|u x axis|, u . axis): arccos of a cosine near 1 would lose half the
+    # digits. The limit itself is checked on the cosine (in `feasible`).
+    @functools.cached_property
+    def ring_sway_deg(self):
+        """Angle between u_i and the ring axis x_A at A_i (deg), shape (..., n)."""
+        u = self._rows
+        return np.degrees(np.arctan2(np.hypot(u[..., 1, :], u[..., 2, :]), u[..., 0, :]))
+
+    @functools.cached_property
+    def shield_sway_deg(self):
+        """Angle between u_i and the shield axis R x_B at B_i (deg), shape (..., n)."""
+        u = self._rows
+        c = np.asarray(self._shield_axis, float)[..., :, None]
+        s0 = u[..., 1, :] * c[..., 2, :] - u[..., 2, :] * c[..., 1, :]
+        s1 = u[..., 2, :] * c[..., 0, :] - u[..., 0, :] * c[..., 2, :]
+        s2 = u[..., 0, :] * c[..., 1, :] - u[..., 1, :] * c[..., 0, :]
+        sin = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        return np.degrees(np.arctan2(sin, u[..., _COS_SHIELD, :]))
 
     @functools.cached_property
     def violations(self):
@@ -176,28 +292,217 @@ class IKSolution:
         }
 
 
-def _kinematics(machine, position, rotation, v, w, a, alpha):
-    """The shared core: returns a dict of (..., 3, n) and (..., n) arrays."""
-    der = machine._derived
-    r = rotation @ der['shield_T']                                 # R B_i, (..., 3, n)
-    d = r + (position[..., :, None] - der['ring_T'])               # Eq. 5-7: P + R B_i - A_i
-    q = np.sqrt(_dot3(d, d))                                       # |d_i| = L + l_i (Eq. 8, 10)
-    u = d / q[..., None, :]                                        # unit vectors (Eq. 7)
-    # r x u, one row per component (Eq. 19).
-    rxu = np.stack([r[..., 1, :] * u[..., 2, :] - r[..., 2, :] * u[..., 1, :],
-                    r[..., 2, :] * u[..., 0, :] - r[..., 0, :] * u[..., 2, :],
-                    r[..., 0, :] * u[..., 1, :] - r[..., 1, :] * u[..., 0, :]], axis=-2)
-    jt = np.concatenate([u, rxu], axis=-2)                         # J^T, (..., 6, n) (Eq. 22)
-    xdot = np.concatenate([v, w], axis=-1)
-    ldot = (xdot[..., None, :] @ jt)[..., 0, :]                    # Eq. 20
-    # Exact acceleration (DESIGN.md): with b_i = v + omega x r_i the velocity of B_i,
-    # q lddot = |b|^2 - ldot^2 + d . (a + alpha x r + omega x (omega x r)).
-    sw = _skew(w)
-    b = sw @ r + v[..., :, None]
-    acc_matrix = _skew(alpha) + sw @ sw
-    acc = acc_matrix @ r + a[..., :, None]
-    lddot = (_dot3(b, b) - ldot * ldot + _dot3(d, acc)) / q
-    return r, d, q, u, rxu, jt, ldot, lddot
+def _result(machine, tables, rows, ok, condition, feasible, shield_axis):
+    """Wrap a result block (..., 10, n) in an :class:`IKSolution` (views, no copies)."""
+    gm = rows[..., _LENGTH:_VELOCITY + 1, :] @ tables['group_T']
+    jt = rows[..., 0:6, :]
+    return IKSolution(
+        machine, rows[..., _LENGTH, :] - tables['closed'], rows[..., _VELOCITY, :],
+        rows[..., _ACCELERATION, :], np.swapaxes(jt, -1, -2), np.swapaxes(jt[..., 0:3, :], -1, -2),
+        rows[..., _LENGTH, :], gm[..., 0, :] - tables['group_closed'], gm[..., 1, :],
+        condition, feasible, rows, ok, shield_axis)
+
+
+# --------------------------------------------------------------------------- condition number
+_THIRD_TURN = 2.0 * math.pi / 3.0
+
+
+def _condition_scalar(a, b, c, d, e, f):
+    """sqrt(lambda_max / lambda_min) of the symmetric [[a, d, e], [d, b, f], [e, f, c]].
+
+    Closed-form eigenvalues (trigonometric solution of the characteristic cubic); inf when the
+    matrix is singular, NaN when an entry is NaN.
+    """
+    q = (a + b + c) / 3.0
+    aq, bq, cq = a - q, b - q, c - q
+    p2 = (aq * aq + bq * bq + cq * cq + 2.0 * (d * d + e * e + f * f)) / 6.0
+    if not p2 > 0.0:
+        if p2 != p2:
+            return math.nan
+        return 1.0 if q > 0.0 else math.inf
+    p = math.sqrt(p2)
+    det = aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)
+    r = det / (2.0 * p2 * p)
+    phi = math.acos(max(-1.0, min(1.0, r))) / 3.0
+    high = q + 2.0 * p * math.cos(phi)
+    low = q + 2.0 * p * math.cos(phi + _THIRD_TURN)
+    return math.sqrt(high / low) if low > 0.0 else math.inf
+
+
+def _condition_batch(g):
+    """Vectorised :func:`_condition_scalar` for Gram matrices g, shape (N, 3, 3)."""
+    a, b, c = g[:, 0, 0], g[:, 1, 1], g[:, 2, 2]
+    d, e, f = g[:, 0, 1], g[:, 0, 2], g[:, 1, 2]
+    q = (a + b + c) / 3.0
+    aq, bq, cq = a - q, b - q, c - q
+    p2 = (aq * aq + bq * bq + cq * cq + 2.0 * (d * d + e * e + f * f)) / 6.0
+    p = np.sqrt(p2)
+    safe = np.where(p2 > 0.0, p2 * p, 1.0)
+    det = aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)
+    phi = np.arccos(np.clip(det / (2.0 * safe), -1.0, 1.0)) / 3.0
+    high = q + 2.0 * p * np.cos(phi)
+    low = q + 2.0 * p * np.cos(phi + _THIRD_TURN)
+    cond = np.sqrt(high / np.where(low > 0.0, low, 1.0))
+    cond = np.where(low > 0.0, cond, np.inf)
+    cond = np.where(p2 > 0.0, cond, np.where(q > 0.0, 1.0, np.inf))
+    return np.where(np.isnan(p2), np.nan, cond)
+
+
+def _condition_ok(condition, max_condition):
+    # Without a limit only a singular (inf) or undefined (NaN) steering Jacobian is refused.
+    return condition <= max_condition if max_condition else np.isfinite(condition)
+
+
+# --------------------------------------------------------------------------- solve
+def _single(machine, tables, p, rot, v, w, a, alpha):
+    """One pose, all inputs finite Python floats; see the module docstring."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    wx, wy, wz = w
+    ax, ay, az = alpha
+    ww = wx * wx + wy * wy + wz * wz
+    # M = [alpha]x + [omega]x^2 = [alpha]x + omega omega^T - |omega|^2 I.
+    m00, m11, m22 = wx * wx - ww, wy * wy - ww, wz * wz - ww
+    wxy, wxz, wyz = wx * wy, wx * wz, wy * wz
+    m01, m10 = wxy - az, wxy + az
+    m02, m20 = wxz + ay, wxz - ay
+    m12, m21 = wyz - ax, wyz + ax
+    px, py, pz = p
+    params = [
+        r00, r01, r02, r10, r11, r12, r20, r21, r22,
+        wy * r20 - wz * r10, wy * r21 - wz * r11, wy * r22 - wz * r12,     # [omega]x R
+        wz * r00 - wx * r20, wz * r01 - wx * r21, wz * r02 - wx * r22,
+        wx * r10 - wy * r00, wx * r11 - wy * r01, wx * r12 - wy * r02,
+        m00 * r00 + m01 * r10 + m02 * r20, m00 * r01 + m01 * r11 + m02 * r21,   # M R
+        m00 * r02 + m01 * r12 + m02 * r22,
+        m10 * r00 + m11 * r10 + m12 * r20, m10 * r01 + m11 * r11 + m12 * r21,
+        m10 * r02 + m11 * r12 + m12 * r22,
+        m20 * r00 + m21 * r10 + m22 * r20, m20 * r01 + m21 * r11 + m22 * r21,
+        m20 * r02 + m21 * r12 + m22 * r22,
+        px, py, pz, *v, *a,
+        px * r00 + py * r10 + pz * r20, -r00, -r10, -r20,
+        0.0, 1.0, -1.0]
+    k = np.array(params).take(tables['take']).reshape(-1, 7)
+    y = k @ tables['features']                     # Eq. 5-7 and the hinge velocities, (44, n)
+    half = tables['half']
+    o = tables['sum'] @ (y[:half] * y[half:])      # dot and cross products, (10, n)
+    inv = 1.0 / np.sqrt(o[_LENGTH])                # 1 / q_i (Eq. 8, 10)
+    rows = o * inv                                 # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
+    # Exact acceleration (DESIGN.md): l'' = (|b|^2 + d . e - l'^2) / q.
+    ldot = rows[_VELOCITY]
+    rows[_ACCELERATION] -= ldot * ldot * inv
+    ok = (rows >= tables['lo']) & (rows <= tables['hi'])
+    s = rows.take((0, 4, 5), axis=0)
+    g00, g01, g02, _, g11, g12, _, _, g22 = (s @ s.T).ravel().tolist()
+    il = tables['inv_length']
+    condition = _condition_scalar(g00, g11 * il * il, g22 * il * il, g01 * il, g02 * il,
+                                  g12 * il * il)
+    max_condition = tables['max_condition']
+    feasible = bool(ok.all()) and (condition <= max_condition if max_condition
+                                   else condition < math.inf)
+    return _result(machine, tables, rows, ok, condition, feasible, (r00, r10, r20))
+
+
+def _batch(machine, tables, position, rotation, v, w, a, alpha):
+    """N poses (inputs broadcast to a common batch shape); component arithmetic in chunks."""
+    shape = np.broadcast_shapes(position.shape[:-1], rotation.shape[:-2], v.shape[:-1],
+                                w.shape[:-1], a.shape[:-1], alpha.shape[:-1])
+    count = math.prod(shape)
+    n = machine.cylinder_count
+
+    def flat(x, tail):
+        return np.broadcast_to(x, shape + tail).reshape((count,) + tail)
+
+    position, v, w, a, alpha = (flat(x, (3,)) for x in (position, v, w, a, alpha))
+    rotation = flat(rotation, (3, 3))
+    bx, by, bz = tables['shield_T']
+    ring = tables['ring_T']
+    lo, hi = tables['lo'], tables['hi']
+    rows = np.empty((count, _ROWS, n))
+    ok = np.empty((count, _ROWS, n), dtype=bool)
+    gram = np.empty((count, 3, 3))
+    with np.errstate(all='ignore'):     # NaN inputs give NaN results, reported as infeasible
+        for k0 in range(0, count, _CHUNK):
+            sl = slice(k0, k0 + _CHUNK)
+            rot = rotation[sl]
+            rc = [[rot[:, i, j, None] for j in range(3)] for i in range(3)]
+            r0 = rc[0][0] * bx + rc[0][1] * by + rc[0][2] * bz        # r = R B
+            r1 = rc[1][0] * bx + rc[1][1] * by + rc[1][2] * bz
+            r2 = rc[2][0] * bx + rc[2][1] * by + rc[2][2] * bz
+            p = position[sl]
+            d0 = r0 + (p[:, 0, None] - ring[0])                         # Eq. 5-7
+            d1 = r1 + (p[:, 1, None] - ring[1])
+            d2 = r2 + (p[:, 2, None] - ring[2])
+            w0, w1, w2 = (w[sl, i, None] for i in range(3))
+            c0 = w1 * r2 - w2 * r1                                      # omega x r
+            c1 = w2 * r0 - w0 * r2
+            c2 = w0 * r1 - w1 * r0
+            b0, b1, b2 = (c + v[sl, i, None] for i, c in enumerate((c0, c1, c2)))
+            al0, al1, al2 = (alpha[sl, i, None] for i in range(3))
+            # e = a + alpha x r + omega x (omega x r): acceleration of B_i.
+            e0 = al1 * r2 - al2 * r1 + (w1 * c2 - w2 * c1) + a[sl, 0, None]
+            e1 = al2 * r0 - al0 * r2 + (w2 * c0 - w0 * c2) + a[sl, 1, None]
+            e2 = al0 * r1 - al1 * r0 + (w0 * c1 - w1 * c0) + a[sl, 2, None]
+            q2 = d0 * d0 + d1 * d1 + d2 * d2
+            q = np.sqrt(q2)
+            inv = 1.0 / q
+            out = rows[sl]
+            np.multiply(d0, inv, out=out[:, 0])
+            np.multiply(d1, inv, out=out[:, 1])
+            np.multiply(d2, inv, out=out[:, 2])
+            np.multiply(r1 * d2 - r2 * d1, inv, out=out[:, 3])           # (r x d) / q
+            np.multiply(r2 * d0 - r0 * d2, inv, out=out[:, 4])
+            np.multiply(r0 * d1 - r1 * d0, inv, out=out[:, 5])
+            np.multiply(d0 * rc[0][0] + d1 * rc[1][0] + d2 * rc[2][0], inv, out=out[:, 6])
+            out[:, 7] = q
+            ldot = np.multiply(d0 * b0 + d1 * b1 + d2 * b2, inv, out=out[:, 8])
+            np.multiply(b0 * b0 + b1 * b1 + b2 * b2 + (d0 * e0 + d1 * e1 + d2 * e2)
+                        - ldot * ldot, inv, out=out[:, 9])
+            ok[sl] = (out >= lo) & (out <= hi)
+            s = out[:, (0, 4, 5)]
+            np.matmul(s, np.swapaxes(s, -1, -2), out=gram[sl])
+        il = tables['inv_length']
+        gram *= np.array([[1.0, il, il], [il, il * il, il * il], [il, il * il, il * il]])
+        condition = _condition_batch(gram)
+        feasible = ok.all(axis=(1, 2)) & _condition_ok(condition, tables['max_condition'])
+    rows = rows.reshape(shape + (_ROWS, n))
+    ok = ok.reshape(shape + (_ROWS, n))
+    condition, feasible = condition.reshape(shape), feasible.reshape(shape)
+    if feasible.ndim == 0:
+        condition, feasible = float(condition), bool(feasible)
+    return _result(machine, tables, rows, ok, condition, feasible,
+                   rotation[:, :, 0].reshape(shape + (3,)))
+
+
+def _as_float3(value, name):
+    """A (3,) input as a list of floats, or None if it is a batch (or missing)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (3,):
+        return arr.tolist()
+    if arr.shape[-1:] != (3,):
+        raise ValueError(f'{name} must have shape (..., 3), got {arr.shape}')
+    return None
+
+
+def _single_rotation(o, tolerance):
+    """Row-major rotation entries of a single quaternion or matrix, or None for a batch."""
+    if o.shape == (4,):
+        x, y, z, w = o.tolist()
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        if not abs(norm - 1.0) <= tolerance:     # also NaN: let the checker say what is wrong
+            x, y, z, w = check_quaternion(o, tolerance).tolist()
+        else:
+            x, y, z, w = x / norm, y / norm, z / norm, w / norm
+        xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+        wx, wy, wz = w * x, w * y, w * z
+        return [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+                2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+                2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]
+    if o.shape == (3, 3):
+        entries = o.ravel().tolist()
+        if not all(map(math.isfinite, entries)):
+            raise ValueError('rotation matrix has non-finite entries')
+        return entries
+    return None
 
 
 def solve(machine, position, orientation, velocity=None, angular_velocity=None,
@@ -240,47 +545,28 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
     >>> round(float(s.strokes[0]), 6), round(float(s.velocities[0]), 6), bool(s.feasible)
     (0.5, 0.05, True)
     """
+    tables = _tables(machine)
     position = np.asarray(position, dtype=float)
     if position.shape[-1:] != (3,):
         raise ValueError(f'position must have shape (..., 3), got {position.shape}')
-    rotation = as_rotation(orientation, quaternion_tolerance)
+    o = np.asarray(orientation, dtype=float)
+    twist = (velocity, angular_velocity, acceleration, angular_acceleration)
+    names = ('velocity', 'angular_velocity', 'acceleration', 'angular_acceleration')
+    if position.shape == (3,):
+        rot = _single_rotation(o, quaternion_tolerance)
+        if rot is not None:
+            single = [[0.0, 0.0, 0.0] if x is None else _as_float3(x, name)
+                      for x, name in zip(twist, names)]
+            if None not in single:
+                p = position.tolist()
+                v, w, a, alpha = single
+                # Non-finite inputs take the batch path, which reports them as infeasible.
+                if math.isfinite(sum(p) + sum(v) + sum(w) + sum(a) + sum(alpha)):
+                    return _single(machine, tables, p, rot, v, w, a, alpha)
+    rotation = as_rotation(o, quaternion_tolerance)
     batch = position.shape[:-1]
-    v = _vec(velocity, batch, 'velocity')
-    w = _vec(angular_velocity, batch, 'angular_velocity')
-    a = _vec(acceleration, batch, 'acceleration')
-    alpha = _vec(angular_acceleration, batch, 'angular_acceleration')
-    r, d, q, u, rxu, jt, ldot, lddot = _kinematics(machine, position, rotation, v, w, a, alpha)
-
-    der = machine._derived
-    l = q - machine.closed_lengths
-    cos_ring = u[..., 0, :]                                        # u . x_A
-    cos_shield = _dot3(rotation[..., :, 0:1], u)                   # u . (R x_B)
-    # Steering Jacobian: the advance, pitch and yaw columns (lateral shift and roll are
-    # constrained by the soil, not by the cylinders, and are near-singular by design).
-    length = der['steering_length']
-    js = np.stack([u[..., 0, :], rxu[..., 1, :] / length, rxu[..., 2, :] / length], axis=-2)
-    eig = np.linalg.eigvalsh(js @ np.swapaxes(js, -1, -2))
-    with np.errstate(divide='ignore', invalid='ignore'):
-        condition = np.sqrt(eig[..., 2] / eig[..., 0])
-    condition = np.where(eig[..., 0] > 0, condition, np.inf)
-    # Written as "all within" so that NaN anywhere counts as a violation.
-    cos_sway = der['cos_sway']
-    ok = ((l >= der['stroke_lo']) & (l <= der['stroke_hi'])
-          & (np.abs(ldot) <= der['vmax']) & (np.abs(lddot) <= der['amax'])
-          & (cos_ring >= cos_sway) & (cos_shield >= cos_sway))
-    max_cond = machine.max_condition_number
-    feasible = np.all(ok, axis=-1) & ((condition <= max_cond) if max_cond else np.isfinite(condition))
-    if feasible.ndim == 0:
-        feasible = bool(feasible)
-    gmt = der['group_matrix_T']
-    return IKSolution(
-        machine=machine, strokes=l, velocities=ldot, accelerations=lddot,
-        jacobian=np.swapaxes(jt, -1, -2), unit_vectors=np.swapaxes(u, -1, -2), lengths=q,
-        ring_sway_deg=np.degrees(np.arccos(np.clip(cos_ring, -1.0, 1.0))),
-        shield_sway_deg=np.degrees(np.arccos(np.clip(cos_shield, -1.0, 1.0))),
-        group_mean_strokes=l @ gmt, group_mean_velocities=ldot @ gmt,
-        steering_condition=condition, feasible=feasible,
-        _cos_ring=cos_ring, _cos_shield=cos_shield)
+    args = [_vec(x, batch, name) for x, name in zip(twist, names)]
+    return _batch(machine, tables, position, rotation, *args)
 
 
 def paper_stroke_accelerations(machine, position, orientation, velocity=None,
@@ -295,53 +581,53 @@ def paper_stroke_accelerations(machine, position, orientation, velocity=None,
     position = np.asarray(position, dtype=float)
     rotation = as_rotation(orientation)
     batch = position.shape[:-1]
-    v = _vec(velocity, batch, 'velocity')
-    w = _vec(angular_velocity, batch, 'angular_velocity')
-    a = _vec(acceleration, batch, 'acceleration')
-    alpha = _vec(angular_acceleration, batch, 'angular_acceleration')
-    _, _, _, u, rxu, jt, _, _ = _kinematics(machine, position, rotation, v, w, a, alpha)
-    sw = _skew(w)
-    jdot_t = np.concatenate([sw @ u, sw @ rxu], axis=-2)           # Eq. 34, transposed
-    xdot = np.concatenate([v, w], axis=-1)
-    xddot = np.concatenate([a, alpha], axis=-1)
-    return (xdot[..., None, :] @ jdot_t)[..., 0, :] + (xddot[..., None, :] @ jt)[..., 0, :]
+    v, w, a, alpha = (_vec(x, batch, name) for x, name in (
+        (velocity, 'velocity'), (angular_velocity, 'angular_velocity'),
+        (acceleration, 'acceleration'), (angular_acceleration, 'angular_acceleration')))
+    sol = _batch(machine, _tables(machine), position, rotation, v, w, a, alpha)
+    u, rxu = sol.jacobian[..., 0:3], sol.jacobian[..., 3:6]      # (..., n, 3)
+    v, w, a, alpha = (x[..., None, :] for x in (v, w, a, alpha))
+    # Eq. 34: dJ/dt rows [(omega x u)^T, (omega x (r x u))^T]; Eq. 32: J' xdot + J xddot.
+    jdot_xdot = (np.sum(np.cross(w, u) * v, axis=-1)
+                 + np.sum(np.cross(w, rxu) * w, axis=-1))
+    return jdot_xdot + np.sum(u * a, axis=-1) + np.sum(rxu * alpha, axis=-1)
 
 
 def _violations(sol):
-    """Build the list of violations (slow path, only called when someone asks)."""
+    """Build the list of violations from the result block (slow path, only when asked)."""
     m = sol.machine
-    der = m._derived
-    l = np.atleast_2d(sol.strokes)
+    tables = _tables(m)
     single = np.ndim(sol.strokes) == 1
-    rows = {
-        'stroke_min': (l, m.stroke_min, lambda x, b: x >= der['stroke_lo']),
-        'stroke_max': (l, m.stroke_max, lambda x, b: x <= der['stroke_hi']),
-        'speed': (np.atleast_2d(sol.velocities), der['vmax'], lambda x, b: np.abs(x) <= b),
-        'acceleration': (np.atleast_2d(sol.accelerations), der['amax'],
-                         lambda x, b: np.abs(x) <= b),
-    }
+    rows = sol._rows.reshape((-1, _ROWS, m.cylinder_count))
+    lo_ok = rows >= tables['lo']          # the comparisons behind `feasible`
+    hi_ok = rows <= tables['hi']
+    strokes = np.atleast_2d(sol.strokes).reshape(rows.shape[0], -1)
+    checks = [('stroke_min', _LENGTH, lo_ok, strokes, m.stroke_min),
+              ('stroke_max', _LENGTH, hi_ok, strokes, m.stroke_max)]
+    for limit, row, bound in (('speed', _VELOCITY, m.max_speed),
+                              ('acceleration', _ACCELERATION, m.max_accel)):
+        if bound is not None:
+            checks.append((limit, row, lo_ok & hi_ok, rows[:, row], bound))
+    if m.max_sway_angle_deg is not None:
+        for limit, row, values in (('ring_sway', _COS_RING, sol.ring_sway_deg),
+                                   ('shield_sway', _COS_SHIELD, sol.shield_sway_deg)):
+            checks.append((limit, row, lo_ok, np.reshape(values, strokes.shape),
+                           m.max_sway_angle_deg))
+    conditions = np.atleast_1d(sol.steering_condition).ravel()
+    limit_c = m.max_condition_number
     out = []
-    sway = m.max_sway_angle_deg
-    if sway is not None:
-        rows['ring_sway'] = (np.atleast_2d(sol.ring_sway_deg), sway,
-                             lambda x, b: np.atleast_2d(sol._cos_ring) >= der['cos_sway'])
-        rows['shield_sway'] = (np.atleast_2d(sol.shield_sway_deg), sway,
-                               lambda x, b: np.atleast_2d(sol._cos_shield) >= der['cos_sway'])
-    masks = {}
-    for limit, (values, bound, within) in rows.items():
-        masks[limit] = (values, np.broadcast_to(bound, values.shape), ~within(values, bound))
-    for k in range(l.shape[0]):
-        for i in range(l.shape[1]):
-            for limit, (values, bound, bad) in masks.items():
-                if bad[k, i]:
+    n = m.cylinder_count
+    for k in range(rows.shape[0]):
+        sample = None if single else k
+        for i in range(n):
+            for limit, row, within, values, bound in checks:
+                if not within[k, row, i]:
                     value = float(values[k, i])
-                    b = float(bound[k, i])
+                    b = float(np.broadcast_to(bound, (n,))[i])
                     if limit in ('speed', 'acceleration') and value < 0:
                         b = -b
-                    out.append(Violation(limit, i + 1, value, b, None if single else k))
-        cond = float(np.atleast_1d(sol.steering_condition)[k])
-        limit_c = m.max_condition_number
+                    out.append(Violation(limit, i + 1, value, b, sample))
+        cond = float(conditions[k])
         if not math.isfinite(cond) or (limit_c and cond > limit_c):
-            out.append(Violation('condition', None, cond, limit_c or math.inf,
-                                 None if single else k))
+            out.append(Violation('condition', None, cond, limit_c or math.inf, sample))
     return out
