@@ -1,0 +1,257 @@
+#!/usr/bin/env python3
+"""Benchmark of shield_ik_core's inverse kinematics (issue 2, section 4). A script, not a test.
+
+Measures, in one run on the paper's 27-cylinder machine:
+
+(a) one full ``solve`` (strokes, Jacobian, velocities, exact accelerations, feasibility with
+    the steering condition number) at a mid-advance pose of the Eq. 37 run with twist and accel;
+(b) baseline 1: a literal per-cylinder transcription of Eq. 5-8 and 19 with 4x4 homogeneous
+    matrices (Python loop over cylinders, numpy 4x4 products), plus velocities, exact
+    accelerations and the same feasibility checks;
+(c) baseline 2: a straightforward vectorised numpy version using ``np.cross``;
+(d) batch throughput: cylinder-states per second for a 10,000-pose trajectory through ``solve``.
+
+Single-pose timings are per call with ``time.perf_counter_ns``; the candidates run in
+interleaved rounds so that noise on the shared machine hits all of them alike. Reported: median
+and 90th percentile, and the ratio of each baseline's median to (a)'s. Every baseline's result is
+checked against ``solve`` before timing.
+
+Usage: ``python bench/bench_core.py [--out bench/results_core.md] [--quick]``
+"""
+
+import argparse
+import datetime
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, '..', 'src', 'shield_ik_core'))
+
+from shield_ik_core import (default_machine, paper_trajectory, quaternion_from_matrix,  # noqa
+                            solve)
+
+TARGET_SINGLE_US = 20.0
+TARGET_BATCH_STATES_S = 5e6
+
+
+# --------------------------------------------------------------------------- baselines
+def baseline_homogeneous(machine, position, rotation, v, w, a, alpha):
+    """Baseline 1: Eq. 5-8 and 19 per cylinder with 4x4 homogeneous transforms."""
+    transform = np.eye(4)                     # A_T_B (Eq. 5)
+    transform[:3, :3] = rotation
+    transform[:3, 3] = position
+    xdot = np.concatenate([v, w])
+    n = machine.cylinder_count
+    strokes, velocities, accelerations = np.empty(n), np.empty(n), np.empty(n)
+    jacobian = np.empty((n, 6))
+    wx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    ax = np.array([[0, -alpha[2], alpha[1]], [alpha[2], 0, -alpha[0]],
+                   [-alpha[1], alpha[0], 0]])
+    feasible = True
+    cos_sway = math.cos(math.radians(machine.max_sway_angle_deg))
+    x_shield = rotation[:, 0]
+    for i in range(n):
+        b_h = np.append(machine.shield_points[i], 1.0)
+        a_h = np.append(machine.ring_points[i], 1.0)
+        d = (transform @ b_h - a_h)[:3]                           # Eq. 6-7
+        q = math.sqrt(d @ d)
+        stroke = q - machine.closed_lengths[i]                    # Eq. 8
+        u = d / q
+        r = (transform @ np.append(machine.shield_points[i], 0.0))[:3]   # R B_i
+        rx = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+        jacobian[i, :3] = u
+        jacobian[i, 3:] = rx @ u                                   # Eq. 19
+        ldot = jacobian[i] @ xdot                                  # Eq. 20
+        b = v + wx @ r
+        e = a + ax @ r + wx @ (wx @ r)
+        lddot = (b @ b - ldot * ldot + d @ e) / q                  # exact form (DESIGN.md)
+        strokes[i], velocities[i], accelerations[i] = stroke, ldot, lddot
+        feasible &= bool(machine.stroke_min[i] - 1e-9 <= stroke <= machine.stroke_max[i] + 1e-9
+                         and abs(ldot) <= machine.max_speed[0]
+                         and abs(lddot) <= machine.max_accel[0]
+                         and u[0] >= cos_sway and u @ x_shield >= cos_sway)
+    length = machine._derived['steering_length']
+    steering = np.stack([jacobian[:, 0], jacobian[:, 4] / length, jacobian[:, 5] / length], 1)
+    condition = np.linalg.cond(steering)
+    feasible &= bool(condition <= machine.max_condition_number)
+    return strokes, velocities, accelerations, jacobian, condition, feasible
+
+
+def baseline_numpy_cross(machine, position, rotation, v, w, a, alpha):
+    """Baseline 2: the straightforward vectorised numpy version with np.cross."""
+    r = machine.shield_points @ rotation.T                        # R B_i, (n, 3)
+    d = position + r - machine.ring_points
+    q = np.linalg.norm(d, axis=1)
+    strokes = q - machine.closed_lengths
+    u = d / q[:, None]
+    jacobian = np.hstack([u, np.cross(r, u)])
+    velocities = jacobian @ np.concatenate([v, w])
+    wr = np.cross(w, r)
+    b = v + wr
+    e = a + np.cross(alpha, r) + np.cross(w, wr)
+    accelerations = (np.sum(b * b, axis=1) - velocities ** 2 + np.sum(d * e, axis=1)) / q
+    ring_sway = np.degrees(np.arccos(np.clip(u[:, 0], -1, 1)))
+    shield_sway = np.degrees(np.arccos(np.clip(u @ rotation[:, 0], -1, 1)))
+    length = machine._derived['steering_length']
+    steering = np.stack([u[:, 0], jacobian[:, 4] / length, jacobian[:, 5] / length], 1)
+    condition = np.linalg.cond(steering)
+    sway = machine.max_sway_angle_deg
+    feasible = bool(np.all((strokes >= machine.stroke_min - 1e-9)
+                           & (strokes <= machine.stroke_max + 1e-9)
+                           & (np.abs(velocities) <= machine.max_speed)
+                           & (np.abs(accelerations) <= machine.max_accel)
+                           & (ring_sway <= sway) & (shield_sway <= sway))
+                    and condition <= machine.max_condition_number)
+    return strokes, velocities, accelerations, jacobian, condition, feasible
+
+
+# --------------------------------------------------------------------------- timing
+def interleaved(candidates, rounds, calls):
+    """Per-call times (ns) of each candidate, run in alternating rounds."""
+    times = {name: [] for name in candidates}
+    clock = time.perf_counter_ns
+    for name, fn in candidates.items():          # warm-up
+        for _ in range(200):
+            fn()
+    for _ in range(rounds):
+        for name, fn in candidates.items():
+            out = times[name]
+            for _ in range(calls):
+                t0 = clock()
+                fn()
+                out.append(clock() - t0)
+    return times
+
+
+def quantile(values, q):
+    values = sorted(values)
+    return values[min(len(values) - 1, int(q * len(values)))]
+
+
+def machine_info():
+    model = 'unknown'
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as f:
+            for line in f:
+                if line.startswith('model name'):
+                    model = line.split(':', 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {
+        'CPU': model,
+        'cores (os.cpu_count)': str(os.cpu_count()),
+        'Python': platform.python_version(),
+        'numpy': np.__version__,
+        'platform': platform.platform(),
+        'OPENBLAS_CORETYPE': os.environ.get('OPENBLAS_CORETYPE', '(not set)'),
+        'load average at start': ' '.join(f'{x:.2f}' for x in os.getloadavg()),
+        'date (UTC)': datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M'),
+    }
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--out', help='write the markdown results here')
+    parser.add_argument('--quick', action='store_true', help='fewer repetitions (smoke run)')
+    args = parser.parse_args(argv)
+    info = machine_info()
+
+    m = default_machine()
+    traj = paper_trajectory(np.array([25.0]), m.retracted_position())   # mid-advance, x = 1.06 m
+    pose = (traj.positions[0], traj.rotations[0], traj.velocities[0],
+            traj.angular_velocities[0], traj.accelerations[0], traj.angular_accelerations[0])
+    quat = quaternion_from_matrix(traj.rotations[0])
+    ref = solve(m, *pose)
+    for fn in (baseline_homogeneous, baseline_numpy_cross):
+        got = fn(m, *pose)
+        for x, y in zip(got[:4], (ref.strokes, ref.velocities, ref.accelerations,
+                                  ref.jacobian)):
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
+        assert math.isclose(got[4], ref.steering_condition, rel_tol=1e-9)
+        assert got[5] == ref.feasible
+    assert ref.feasible
+
+    def full_access():
+        s = solve(m, *pose)
+        return s.ring_sway_deg, s.shield_sway_deg, s.group_mean_strokes, s.group_mean_velocities
+
+    candidates = {
+        '(a) solve, rotation matrix': lambda: solve(m, *pose),
+        '(a) solve, quaternion': lambda: solve(m, pose[0], quat, *pose[2:]),
+        '(a) solve + lazy fields (sway angles, group means)': full_access,
+        '(b) baseline 1: per-cylinder 4x4 homogeneous': lambda: baseline_homogeneous(m, *pose),
+        '(c) baseline 2: numpy with np.cross': lambda: baseline_numpy_cross(m, *pose),
+    }
+    rounds, calls = (5, 200) if args.quick else (30, 1000)
+    slow = '(b) baseline 1: per-cylinder 4x4 homogeneous'
+    times = interleaved({k: f for k, f in candidates.items() if k != slow}, rounds, calls)
+    times.update(interleaved({slow: candidates[slow]}, rounds, max(20, calls // 20)))
+    med = {k: statistics.median(v) / 1e3 for k, v in times.items()}
+    p90 = {k: quantile(v, 0.9) / 1e3 for k, v in times.items()}
+    main_key = '(a) solve, rotation matrix'
+
+    # Batch: the whole Eq. 37 run at 10,000 poses through the same entry point.
+    count = 10_000
+    run = paper_trajectory(np.linspace(0.0, 50.0, count), m.retracted_position())
+    batch_args = (run.positions, run.rotations, run.velocities, run.angular_velocities,
+                  run.accelerations, run.angular_accelerations)
+    sol = solve(m, *batch_args)
+    assert sol.strokes.shape == (count, m.cylinder_count) and bool(np.all(sol.feasible))
+    batch_ns = []
+    for _ in range(3 if args.quick else 15):
+        t0 = time.perf_counter_ns()
+        solve(m, *batch_args)
+        batch_ns.append(time.perf_counter_ns() - t0)
+    batch_ms = statistics.median(batch_ns) / 1e6
+    states = count * m.cylinder_count / (batch_ms / 1e3)
+    batch_quat = quaternion_from_matrix(run.rotations)
+    quat_ns = []
+    for _ in range(3 if args.quick else 7):
+        t0 = time.perf_counter_ns()
+        solve(m, run.positions, batch_quat, *batch_args[2:])
+        quat_ns.append(time.perf_counter_ns() - t0)
+    quat_ms = statistics.median(quat_ns) / 1e6
+
+    lines = ['| measurement | median | p90 | vs (a) | target |', '|---|---|---|---|---|']
+    for key in candidates:
+        ratio = med[key] / med[main_key]
+        target = (f'<= {TARGET_SINGLE_US:g} us: '
+                  f'{"met" if med[key] <= TARGET_SINGLE_US else "MISSED"}'
+                  if key.startswith('(a) solve,') else '')
+        lines.append(f'| {key} | {med[key]:.1f} us | {p90[key]:.1f} us | '
+                     f'{ratio:.2f}x | {target} |')
+    lines.append(f'| (d) batch, 10,000 poses x 27 cylinders, rotation matrices | '
+                 f'{batch_ms:.1f} ms | | {states / 1e6:.2f} M cylinder-states/s | '
+                 f'>= 5 M/s: {"met" if states >= TARGET_BATCH_STATES_S else "MISSED"} |')
+    lines.append(f'| (d) batch, same with quaternions | {quat_ms:.1f} ms | | '
+                 f'{count * m.cylinder_count / (quat_ms / 1e3) / 1e6:.2f} M cylinder-states/s'
+                 f' | |')
+    speedups = (f'Speed-up of (a) over baseline 1: '
+                f'{med[slow] / med[main_key]:.1f}x; over baseline 2: '
+                f'{med["(c) baseline 2: numpy with np.cross"] / med[main_key]:.1f}x '
+                f'(medians, same run).')
+    table = '\n'.join(lines)
+    print(table)
+    print(speedups)
+    info_lines = '\n'.join(f'- {k}: {v}' for k, v in info.items())
+    reps = f'{rounds} interleaved rounds x {calls} calls per candidate (baseline 1: ' \
+           f'{max(20, calls // 20)} calls per round)'
+    if args.out:
+        with open(args.out, 'w', encoding='utf-8') as f:
+            f.write(f'# shield_ik_core benchmark\n\nProduced by `python bench/bench_core.py '
+                    f'--out bench/results_core.md`. Paper machine (27 cylinders), pose of the '
+                    f'Eq. 37 run at t = 25 s with twist and accel. {reps}.\n\n{table}\n\n'
+                    f'{speedups}\n\n## Machine\n\n{info_lines}\n- note: a shared, noisy '
+                    f'2-core VM; other jobs may have been running.\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
