@@ -6,7 +6,7 @@ import os
 import pytest
 import rclpy
 
-from node_harness import NODE_EXE, Probe, Process
+from node_harness import NODE_EXE, params_for_any_namespace, Probe, Process
 
 _names = itertools.count()
 
@@ -29,6 +29,7 @@ def launch(ros, tmp_path):
 
     def start(params=None, namespace=None, wait=True, reliable_inputs=True, **kwargs):
         namespace = namespace or f't{os.getpid()}_{next(_names)}'
+        kwargs.setdefault('params_file', params_for_any_namespace(tmp_path / 'params.yaml'))
         proc = Process(NODE_EXE, tmp_path / f'{namespace}.log', namespace=namespace,
                        params=params, **kwargs)
         probe = Probe(namespace, reliable_inputs=reliable_inputs)

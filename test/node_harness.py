@@ -44,6 +44,15 @@ def _param_arg(name, value):
     return ['-p', f'{name}:={text}']
 
 
+def params_for_any_namespace(path, source=DEFAULT_PARAMS):
+    """Copy of a parameters file keyed ``/**`` (a plain ``shield_ik_node:`` key only matches
+    the node in the root namespace; the tests give each node its own)."""
+    text = Path(source).read_text(encoding='utf-8')
+    assert '\nshield_ik_node:\n' in text
+    Path(path).write_text(text.replace('\nshield_ik_node:\n', '\n/**:\n'), encoding='utf-8')
+    return Path(path)
+
+
 class Process:
     """A child process (an installed executable) with its output in a log file."""
 

@@ -120,6 +120,7 @@ class ShieldIkNode(Node):
         self._counts = {'target_pose': 0, 'target_twist': 0, 'target_accel': 0}
         self._rejected = dict.fromkeys(REJECT_REASONS, 0)
         self._last_reject = ''
+        self._rejected_reported = 0
 
         # Output state.
         self._state = WAITING
@@ -671,11 +672,13 @@ class ShieldIkNode(Node):
             level, message = DiagnosticStatus.ERROR, (
                 f'guidance stale: target_pose {pose_age} s old > input_timeout_s '
                 f'{self._timeout_ns * 1e-9:g}')
-        elif rejected:
-            level, message = DiagnosticStatus.WARN, f'{rejected} inputs rejected; last: ' \
-                f'{self._last_reject}'
+        elif rejected > self._rejected_reported:
+            level, message = DiagnosticStatus.WARN, (
+                f'{rejected - self._rejected_reported} inputs rejected since the last report; '
+                f'last: {self._last_reject}')
         else:
             level, message = DiagnosticStatus.OK, 'inputs fresh'
+        self._rejected_reported = rejected
         return self._status('inputs', level, message, values)
 
     def _feasibility_status(self):
@@ -767,11 +770,16 @@ def _make_executor(kind):
     return SingleThreadedExecutor()
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
 def main(args=None):
     """Run the node until SIGINT/SIGTERM (rclpy's signal handlers shut the context down)."""
+    # SIGTERM like SIGINT: a supervisor's stop ends the spin promptly and cleanly. Installed
+    # before rclpy.init so that rclpy's own handler (which wakes the executor) chains to it.
+    signal.signal(signal.SIGTERM, _interrupt)
     rclpy.init(args=args)
-    # SIGTERM like SIGINT: a supervisor's stop must end the spin promptly and cleanly.
-    signal.signal(signal.SIGTERM, lambda signum, frame: rclpy.try_shutdown())
     try:
         node = ShieldIkNode()
     except (ConfigError, StartupError) as exc:

@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from .msg_yaml import message_to_dict
-from .node import SETPOINT_QOS
+from .node import _interrupt, SETPOINT_QOS
 
 __all__ = ['SetpointRecorder', 'main']
 
@@ -119,8 +119,8 @@ class SetpointRecorder(Node):
 
 def main(args=None):
     """Record until SIGINT/SIGTERM or stop_after_s, then write."""
+    signal.signal(signal.SIGTERM, _interrupt)
     rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, lambda signum, frame: rclpy.try_shutdown())
     node = SetpointRecorder()
     try:
         while rclpy.ok() and not node.done:

@@ -1,0 +1,70 @@
+"""Start-up with a bad configuration exits non-zero naming the parameter; signals stop it fast."""
+
+import signal
+
+import pytest
+
+from node_harness import DEFAULT_PARAMS, NODE_EXE, params_for_any_namespace, pose_msg, Process
+
+EXIT_CONFIG_ERROR = 2
+
+
+def write_params(path, **overrides):
+    """The default file with ``section.name: value`` lines replaced or added."""
+    text = DEFAULT_PARAMS.read_text(encoding='utf-8')
+    lines = text.splitlines()
+    for dotted, value in overrides.items():
+        section, name = dotted.split('.', 1) if '.' in dotted else (None, dotted)
+        if section is None:
+            lines.insert(lines.index('  ros__parameters:') + 1, f'    {name}: {value}')
+            continue
+        head = lines.index(f'    {section}:')
+        for k in range(head + 1, len(lines)):
+            if lines[k].strip().startswith(f'{name}:'):
+                lines[k] = f'      {name}: {value}'
+                break
+        else:
+            lines.insert(head + 1, f'      {name}: {value}')
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return params_for_any_namespace(path, path)
+
+
+@pytest.mark.parametrize('overrides, needle', [
+    ({'limits.stroke_max_m': -1.0}, 'limits.stroke_max_m'),
+    ({'geometry.cylinder_count': 2}, 'geometry.cylinder_count'),
+    ({'geometry.numbering': 'sideways'}, 'geometry.numbering'),
+    ({'geometry.ring_radius_m': 'big'}, 'geometry.ring_radius_m'),
+    ({'limits.max_sped_m_s': 0.2}, 'limits.max_sped_m_s'),
+    ({'groups.names': '[A, B, C]'}, 'groups.names'),
+    ({'rate_hz': 0.0}, 'rate_hz'),
+    ({'twist_frame': 'body'}, 'twist_frame'),
+])
+def test_bad_startup_configuration_exits_nonzero_naming_the_parameter(ros, tmp_path, overrides,
+                                                                      needle):
+    params = write_params(tmp_path / 'bad.yaml', **overrides)
+    proc = Process(NODE_EXE, tmp_path / 'node.log', namespace='bad_config', params_file=params)
+    rc = proc.wait()
+    output = proc.output()
+    proc.close()
+    assert rc == EXIT_CONFIG_ERROR, output
+    assert 'FATAL' in output and needle in output, output
+
+
+def test_integer_values_for_float_parameters_are_accepted(launch):
+    proc, probe = launch({'rate_hz': 50, 'limits.max_speed_m_s': 0})
+    assert probe.spin_for_messages(probe.diagnostics, 1)
+    assert proc.proc.poll() is None, proc.output()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_the_node_within_two_seconds(launch, sig):
+    from shield_ik_core import default_machine
+    proc, probe = launch({'rate_hz': 1000.0})
+    position = default_machine().retracted_position() + [0.5, 0.0, 0.0]
+    def publish():
+        probe.pose_pub.publish(pose_msg(position, (0.0, 0.0, 0.0, 1.0), probe.now_ns()))
+    assert probe.spin_until(lambda: len(probe.setpoints) > 100, every=publish)
+    rc, seconds = proc.stop(sig)
+    assert seconds <= 2.0, (seconds, proc.output())
+    assert rc == 0, proc.output()
+    assert 'Traceback' not in proc.output()

@@ -1,0 +1,122 @@
+"""Run-time parameter changes are applied, or refused with a reason and the old value kept."""
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import Twist
+import numpy as np
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.parameter import Parameter
+
+from node_harness import arrays, pose_msg, stamp_ns, TIMEOUT_S, values, vector_msg
+
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+
+def _call(probe, srv_type, name, request):
+    client = probe.node.create_client(srv_type, f'{probe.fqn}/{name}')
+    try:
+        assert probe.spin_until(lambda: client.service_is_ready()), f'no {name} service'
+        future = client.call_async(request)
+        assert probe.spin_until(future.done), f'{name} did not answer'
+        return future.result()
+    finally:
+        probe.node.destroy_client(client)
+
+
+def set_parameters(probe, parameters):
+    """Call the node's set_parameters service; returns the list of SetParametersResult."""
+    request = SetParameters.Request(parameters=[p.to_parameter_msg() for p in parameters])
+    return _call(probe, SetParameters, 'set_parameters', request).results
+
+
+def get_parameter(probe, name):
+    """The node's current value of ``name``."""
+    response = _call(probe, GetParameters, 'get_parameters', GetParameters.Request(names=[name]))
+    return Parameter.from_parameter_msg(ParameterMsg(name=name, value=response.values[0])).value
+
+
+def measured_rate_hz(probe, seconds):
+    """Rate from the setpoint stamps over a window of ``seconds`` of receptions."""
+    msgs = probe.spin_for_messages(probe.setpoints, 1)
+    start = len(probe.setpoints)
+    t0 = stamp_ns(msgs[0])
+    assert probe.spin_until(lambda: stamp_ns(probe.setpoints[-1]) - t0 >= seconds * 1e9,
+                            timeout=seconds * 4 + TIMEOUT_S)
+    window = probe.setpoints[start - 1:]
+    stamps = np.array([stamp_ns(m) for m in window])
+    assert np.all(np.diff(stamps) > 0), 'stamps must increase'
+    return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+
+
+def start_tracking(probe, position):
+    msg = pose_msg(position, IDENTITY, probe.now_ns())
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+
+
+def test_achieved_rate_is_within_one_percent_and_rate_changes_at_run_time(launch):
+    from shield_ik_core import default_machine
+    proc, probe = launch({'input_timeout_s': 60.0, 'diagnostics_period_s': 0.5})
+    start_tracking(probe, default_machine().retracted_position() + [0.5, 0.0, 0.0])
+    rate = measured_rate_hz(probe, 3.0)
+    assert abs(rate - 100.0) <= 1.0, rate
+    result = set_parameters(probe, [Parameter('rate_hz', value=250.0)])
+    assert result[0].successful, result[0].reason
+    assert get_parameter(probe, 'rate_hz') == 250.0
+    # Let the new timer settle, then measure.
+    probe.spin_for_messages(probe.setpoints, 50)
+    rate = measured_rate_hz(probe, 3.0)
+    assert abs(rate - 250.0) <= 2.5, rate
+    # The node's own report agrees.
+    status = probe.wait_for_status('timing', lambda s: values(s).get('rate_hz') == '250')
+    assert abs(float(values(status)['achieved rate Hz']) - 250.0) <= 2.5
+
+
+def test_invalid_changes_are_refused_with_reason_and_old_value_kept(launch):
+    proc, probe = launch({'diagnostics_period_s': 0.2})
+    cases = [
+        (Parameter('rate_hz', value=5000.0), '5000'),
+        (Parameter('rate_hz', value=0.0), 'rate_hz'),
+        (Parameter('twist_frame', value='body'), "'body'"),
+        (Parameter('unreachable_policy', value='ignore'), "'ignore'"),
+        (Parameter('input_timeout_s', value=-1.0), 'input_timeout_s'),
+        (Parameter('ring_frame_id', value=''), 'ring_frame_id'),
+        (Parameter('limits.max_speed_m_s', value=-0.5), 'limits.max_speed_m_s'),
+        (Parameter('limits.max_sway_angle_deg', value=95.0), 'limits.max_sway_angle_deg'),
+        (Parameter('limits.max_condition_number', value=0.5), 'limits.max_condition_number'),
+        (Parameter('geometry.cylinder_count', value=30), 'read-only'),
+        (Parameter('limits.stroke_max_m', value=3.0), 'read-only'),
+        (Parameter('rate_hz', value='fast'), 'type'),
+    ]
+    before = {p.name: get_parameter(probe, p.name) for p, _ in cases}
+    for parameter, needle in cases:
+        result = set_parameters(probe, [parameter])[0]
+        assert not result.successful, parameter.name
+        assert needle in result.reason, (parameter.name, result.reason)
+    for name, value in before.items():
+        assert get_parameter(probe, name) == value, name
+
+
+def test_limit_change_rebuilds_the_machine(launch):
+    from shield_ik_core import default_machine
+    proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 60.0,
+                          'max_extrapolation_s': 0.0})
+    position = default_machine().retracted_position() + [0.5, 0.0, 0.0]
+    msg = pose_msg(position, IDENTITY, probe.now_ns())
+
+    def publish():
+        probe.twist_pub.publish(vector_msg(Twist, (0.05, 0.0, 0.0), (0.0, 0.0, 0.0)))
+        probe.pose_pub.publish(msg)
+    assert probe.spin_until(lambda: probe.setpoints and np.any(arrays(probe.setpoints[-1])[1]),
+                            every=publish)
+    # 0.05 m/s is within the default 0.1 m/s; a 0.01 m/s limit makes it infeasible.
+    result = set_parameters(probe, [Parameter('limits.max_speed_m_s', value=0.01)])
+    assert result[0].successful, result[0].reason
+    status = probe.wait_for_status('feasibility', lambda s: s.level == DiagnosticStatus.ERROR)
+    assert status and 'speed' in values(status)['limits at fault']
+    assert all(np.all(arrays(m)[1] == 0.0) for m in probe.spin_for_messages(probe.setpoints, 5))
+    # 0 disables the limit (core convention): tracking again, velocities back.
+    result = set_parameters(probe, [Parameter('limits.max_speed_m_s', value=0.0)])
+    assert result[0].successful, result[0].reason
+    assert probe.wait_for_status('feasibility', lambda s: s.level == DiagnosticStatus.OK)
+    last = probe.spin_for_messages(probe.setpoints, 5)[-1]
+    np.testing.assert_allclose(arrays(last)[1], 0.05, atol=1e-9)
