@@ -43,7 +43,7 @@ LIMITS = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shi
 _ROWS = 10
 _COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION = 0, 6, 7, 8, 9
 #: Poses per chunk in the batch path (temporaries of (chunk, n) floats stay in cache).
-_CHUNK = 256
+_CHUNK = 512
 
 
 @dataclass(frozen=True)
@@ -233,12 +233,9 @@ class IKSolution:
     jacobian: np.ndarray
     unit_vectors: np.ndarray
     lengths: np.ndarray
-    group_mean_strokes: np.ndarray
-    group_mean_velocities: np.ndarray
     steering_condition: object
     feasible: object
     _rows: np.ndarray = None        # the result block (..., 10, n)
-    _ok: np.ndarray = None          # lo <= rows <= hi, the per-cylinder feasibility mask
     _shield_axis: object = None     # R x_B, shape (..., 3)
 
     @property
@@ -264,6 +261,21 @@ class IKSolution:
         s2 = u[..., 0, :] * c[..., 1, :] - u[..., 1, :] * c[..., 0, :]
         sin = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         return np.degrees(np.arctan2(sin, u[..., _COS_SHIELD, :]))
+
+    @functools.cached_property
+    def _group_means(self):
+        rows = self._rows[..., _LENGTH:_VELOCITY + 1, :]
+        return rows @ _tables(self.machine)['group_T']
+
+    @functools.cached_property
+    def group_mean_strokes(self):
+        """Mean stroke of each pressure zone (m), shape (..., G); computed on first access."""
+        return self._group_means[..., 0, :] - _tables(self.machine)['group_closed']
+
+    @functools.cached_property
+    def group_mean_velocities(self):
+        """Mean stroke velocity of each pressure zone (m/s), shape (..., G)."""
+        return self._group_means[..., 1, :]
 
     @functools.cached_property
     def violations(self):
@@ -292,15 +304,13 @@ class IKSolution:
         }
 
 
-def _result(machine, tables, rows, ok, condition, feasible, shield_axis):
+def _result(machine, tables, rows, condition, feasible, shield_axis):
     """Wrap a result block (..., 10, n) in an :class:`IKSolution` (views, no copies)."""
-    gm = rows[..., _LENGTH:_VELOCITY + 1, :] @ tables['group_T']
     jt = rows[..., 0:6, :]
     return IKSolution(
         machine, rows[..., _LENGTH, :] - tables['closed'], rows[..., _VELOCITY, :],
         rows[..., _ACCELERATION, :], np.swapaxes(jt, -1, -2), np.swapaxes(jt[..., 0:3, :], -1, -2),
-        rows[..., _LENGTH, :], gm[..., 0, :] - tables['group_closed'], gm[..., 1, :],
-        condition, feasible, rows, ok, shield_axis)
+        rows[..., _LENGTH, :], condition, feasible, rows, shield_axis)
 
 
 # --------------------------------------------------------------------------- condition number
@@ -329,10 +339,8 @@ def _condition_scalar(a, b, c, d, e, f):
     return math.sqrt(high / low) if low > 0.0 else math.inf
 
 
-def _condition_batch(g):
-    """Vectorised :func:`_condition_scalar` for Gram matrices g, shape (N, 3, 3)."""
-    a, b, c = g[:, 0, 0], g[:, 1, 1], g[:, 2, 2]
-    d, e, f = g[:, 0, 1], g[:, 0, 2], g[:, 1, 2]
+def _condition_batch(a, b, c, d, e, f):
+    """Vectorised :func:`_condition_scalar`, entries shape (N,)."""
     q = (a + b + c) / 3.0
     aq, bq, cq = a - q, b - q, c - q
     p2 = (aq * aq + bq * bq + cq * cq + 2.0 * (d * d + e * e + f * f)) / 6.0
@@ -399,78 +407,91 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
     max_condition = tables['max_condition']
     feasible = bool(ok.all()) and (condition <= max_condition if max_condition
                                    else condition < math.inf)
-    return _result(machine, tables, rows, ok, condition, feasible, (r00, r10, r20))
+    jt = rows[0:6]
+    return IKSolution(machine, rows[_LENGTH] - tables['closed'], ldot, rows[_ACCELERATION],
+                      jt.T, jt[0:3].T, rows[_LENGTH], condition, feasible, rows,
+                      (r00, r10, r20))
 
 
 def _batch(machine, tables, position, rotation, v, w, a, alpha):
-    """N poses (inputs broadcast to a common batch shape); component arithmetic in chunks."""
+    """N poses (inputs broadcast to a common batch shape); component arithmetic in chunks.
+
+    Inside a chunk, arrays are laid out (n, chunk) so that numpy's inner loops run along the
+    poses (long and contiguous) rather than along the 27 cylinders.
+    """
     shape = np.broadcast_shapes(position.shape[:-1], rotation.shape[:-2], v.shape[:-1],
                                 w.shape[:-1], a.shape[:-1], alpha.shape[:-1])
     count = math.prod(shape)
     n = machine.cylinder_count
-
-    def flat(x, tail):
-        return np.broadcast_to(x, shape + tail).reshape((count,) + tail)
-
-    position, v, w, a, alpha = (flat(x, (3,)) for x in (position, v, w, a, alpha))
-    rotation = flat(rotation, (3, 3))
-    bx, by, bz = tables['shield_T']
-    ring = tables['ring_T']
-    lo, hi = tables['lo'], tables['hi']
-    rows = np.empty((count, _ROWS, n))
-    ok = np.empty((count, _ROWS, n), dtype=bool)
-    gram = np.empty((count, 3, 3))
+    # Per-pose inputs as rows (24, count): R row-major, P, v, omega, a, alpha.
+    pose = np.empty((24, count))
+    pose[0:9] = np.broadcast_to(rotation, shape + (3, 3)).reshape(count, 9).T
+    for k, x in enumerate((position, v, w, a, alpha)):
+        pose[9 + 3 * k:12 + 3 * k] = np.broadcast_to(x, shape + (3,)).reshape(count, 3).T
+    bx, by, bz = (x[:, None] for x in tables['shield_T'])
+    ax_, ay_, az_ = (x[:, None] for x in tables['ring_T'])
+    # Bounds of the checked rows: cos of the ring sway (lower only), then cos of the shield
+    # sway, q, l', l'' (rows 6-9). The other rows are finite whenever these are.
+    cos_ring_lo = tables['lo'][_COS_RING][:, None]
+    lo, hi = tables['lo'][_COS_SHIELD:, :, None], tables['hi'][_LENGTH:, :, None]
+    # Result block laid out (10, n, count); `rows` below is a (count, 10, n) view of it.
+    block_all = np.empty((_ROWS, n, count))
+    cyl_ok = np.empty(count, dtype=bool)
+    gram = np.empty((6, count))
     with np.errstate(all='ignore'):     # NaN inputs give NaN results, reported as infeasible
         for k0 in range(0, count, _CHUNK):
             sl = slice(k0, k0 + _CHUNK)
-            rot = rotation[sl]
-            rc = [[rot[:, i, j, None] for j in range(3)] for i in range(3)]
-            r0 = rc[0][0] * bx + rc[0][1] * by + rc[0][2] * bz        # r = R B
-            r1 = rc[1][0] * bx + rc[1][1] * by + rc[1][2] * bz
-            r2 = rc[2][0] * bx + rc[2][1] * by + rc[2][2] * bz
-            p = position[sl]
-            d0 = r0 + (p[:, 0, None] - ring[0])                         # Eq. 5-7
-            d1 = r1 + (p[:, 1, None] - ring[1])
-            d2 = r2 + (p[:, 2, None] - ring[2])
-            w0, w1, w2 = (w[sl, i, None] for i in range(3))
+            (r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz, v0, v1, v2, w0, w1, w2,
+             a0, a1, a2, al0, al1, al2) = pose[:, sl]
+            block = block_all[:, :, sl]
+            r0 = r00 * bx + r01 * by + r02 * bz                         # r = R B, (n, chunk)
+            r1 = r10 * bx + r11 * by + r12 * bz
+            r2 = r20 * bx + r21 * by + r22 * bz
+            d0 = r0 + (px - ax_)                                        # Eq. 5-7
+            d1 = r1 + (py - ay_)
+            d2 = r2 + (pz - az_)
             c0 = w1 * r2 - w2 * r1                                      # omega x r
             c1 = w2 * r0 - w0 * r2
             c2 = w0 * r1 - w1 * r0
-            b0, b1, b2 = (c + v[sl, i, None] for i, c in enumerate((c0, c1, c2)))
-            al0, al1, al2 = (alpha[sl, i, None] for i in range(3))
+            b0, b1, b2 = c0 + v0, c1 + v1, c2 + v2                      # velocity of B_i
             # e = a + alpha x r + omega x (omega x r): acceleration of B_i.
-            e0 = al1 * r2 - al2 * r1 + (w1 * c2 - w2 * c1) + a[sl, 0, None]
-            e1 = al2 * r0 - al0 * r2 + (w2 * c0 - w0 * c2) + a[sl, 1, None]
-            e2 = al0 * r1 - al1 * r0 + (w0 * c1 - w1 * c0) + a[sl, 2, None]
-            q2 = d0 * d0 + d1 * d1 + d2 * d2
-            q = np.sqrt(q2)
+            e0 = al1 * r2 - al2 * r1 + (w1 * c2 - w2 * c1) + a0
+            e1 = al2 * r0 - al0 * r2 + (w2 * c0 - w0 * c2) + a1
+            e2 = al0 * r1 - al1 * r0 + (w0 * c1 - w1 * c0) + a2
+            q = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2, out=block[_LENGTH])
             inv = 1.0 / q
-            out = rows[sl]
-            np.multiply(d0, inv, out=out[:, 0])
-            np.multiply(d1, inv, out=out[:, 1])
-            np.multiply(d2, inv, out=out[:, 2])
-            np.multiply(r1 * d2 - r2 * d1, inv, out=out[:, 3])           # (r x d) / q
-            np.multiply(r2 * d0 - r0 * d2, inv, out=out[:, 4])
-            np.multiply(r0 * d1 - r1 * d0, inv, out=out[:, 5])
-            np.multiply(d0 * rc[0][0] + d1 * rc[1][0] + d2 * rc[2][0], inv, out=out[:, 6])
-            out[:, 7] = q
-            ldot = np.multiply(d0 * b0 + d1 * b1 + d2 * b2, inv, out=out[:, 8])
+            np.multiply(d0, inv, out=block[0])
+            np.multiply(d1, inv, out=block[1])
+            np.multiply(d2, inv, out=block[2])
+            np.multiply(r1 * d2 - r2 * d1, inv, out=block[3])           # (r x d) / q, Eq. 19
+            np.multiply(r2 * d0 - r0 * d2, inv, out=block[4])
+            np.multiply(r0 * d1 - r1 * d0, inv, out=block[5])
+            np.multiply(d0 * r00 + d1 * r10 + d2 * r20, inv, out=block[_COS_SHIELD])
+            ldot = np.multiply(d0 * b0 + d1 * b1 + d2 * b2, inv, out=block[_VELOCITY])
             np.multiply(b0 * b0 + b1 * b1 + b2 * b2 + (d0 * e0 + d1 * e1 + d2 * e2)
-                        - ldot * ldot, inv, out=out[:, 9])
-            ok[sl] = (out >= lo) & (out <= hi)
-            s = out[:, (0, 4, 5)]
-            np.matmul(s, np.swapaxes(s, -1, -2), out=gram[sl])
+                        - ldot * ldot, inv, out=block[_ACCELERATION])
+            within = block[_COS_SHIELD:] >= lo
+            within[1:] &= block[_LENGTH:] <= hi
+            within[0] &= block[_COS_RING] >= cos_ring_lo
+            cyl_ok[sl] = within.all(axis=(0, 1))
+            ux, sy, sz = block[0], block[4], block[5]
+            for g, (x, y) in enumerate(((ux, ux), (sy, sy), (sz, sz), (ux, sy), (ux, sz),
+                                        (sy, sz))):
+                np.add.reduce(x * y, axis=0, out=gram[g, sl])
         il = tables['inv_length']
-        gram *= np.array([[1.0, il, il], [il, il * il, il * il], [il, il * il, il * il]])
-        condition = _condition_batch(gram)
-        feasible = ok.all(axis=(1, 2)) & _condition_ok(condition, tables['max_condition'])
-    rows = rows.reshape(shape + (_ROWS, n))
-    ok = ok.reshape(shape + (_ROWS, n))
+        gram *= np.array([1.0, il * il, il * il, il, il, il * il])[:, None]
+        condition = _condition_batch(*gram)
+        feasible = cyl_ok & _condition_ok(condition, tables['max_condition'])
+    rows = block_all.transpose(2, 0, 1).reshape(shape + (_ROWS, n))
     condition, feasible = condition.reshape(shape), feasible.reshape(shape)
     if feasible.ndim == 0:
         condition, feasible = float(condition), bool(feasible)
-    return _result(machine, tables, rows, ok, condition, feasible,
-                   rotation[:, :, 0].reshape(shape + (3,)))
+    return _result(machine, tables, rows, condition, feasible,
+                   pose[[0, 3, 6]].T.reshape(shape + (3,)))
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
+_TWIST_NAMES = ('velocity', 'angular_velocity', 'acceleration', 'angular_acceleration')
 
 
 def _as_float3(value, name):
@@ -551,21 +572,19 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
         raise ValueError(f'position must have shape (..., 3), got {position.shape}')
     o = np.asarray(orientation, dtype=float)
     twist = (velocity, angular_velocity, acceleration, angular_acceleration)
-    names = ('velocity', 'angular_velocity', 'acceleration', 'angular_acceleration')
     if position.shape == (3,):
         rot = _single_rotation(o, quaternion_tolerance)
         if rot is not None:
-            single = [[0.0, 0.0, 0.0] if x is None else _as_float3(x, name)
-                      for x, name in zip(twist, names)]
+            single = [_ZERO3 if x is None else _as_float3(x, name)
+                      for x, name in zip(twist, _TWIST_NAMES)]
             if None not in single:
                 p = position.tolist()
-                v, w, a, alpha = single
                 # Non-finite inputs take the batch path, which reports them as infeasible.
-                if math.isfinite(sum(p) + sum(v) + sum(w) + sum(a) + sum(alpha)):
-                    return _single(machine, tables, p, rot, v, w, a, alpha)
+                if math.isfinite(sum(p) + sum(map(sum, single))):
+                    return _single(machine, tables, p, rot, *single)
     rotation = as_rotation(o, quaternion_tolerance)
     batch = position.shape[:-1]
-    args = [_vec(x, batch, name) for x, name in zip(twist, names)]
+    args = [_vec(x, batch, name) for x, name in zip(twist, _TWIST_NAMES)]
     return _batch(machine, tables, position, rotation, *args)
 
 
