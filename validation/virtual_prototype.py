@@ -10,14 +10,23 @@ The model is generated from a core :class:`~shield_ik_core.Machine` (no hand-cop
   leaves the rotation at B_i free;
 * the shield is a free body driven along the target trajectory ("general point motion",
   Sec. 4.2 (d)): before every step its position, attitude and twist are set to the target's, and
-  a feed-forward force and torque give it the target's acceleration. Its mass is large compared
-  with the cylinders' so that their reaction does not disturb it.
+  a feed-forward force and torque, evaluated at the time of every RK4 stage (a control
+  callback), give it the target's acceleration within the step. Its mass is large compared with
+  the cylinders' so that their reaction does not disturb it. Gravity and contacts are off.
 
-The cylinders move by MuJoCo's own forward dynamics and integration (semi-implicit Euler), held on
-the closure by the equality constraints. Nothing of the core's kinematics is used: what is
-measured is the simulator's own joint state, read from ``qpos``, ``qvel`` and ``qacc`` of each
-slide joint. The rod's tip sits at the closed length L_i from A_i when the slide is at 0, so the
+The cylinders move by MuJoCo's own constrained forward dynamics and integration (RK4 by
+default), held on the closure by the equality constraints (stiff solref, solimp 0.9999, Newton
+solver). Nothing of the core's kinematics is used: what is measured is the simulator's own joint
+state, read from ``qpos``, ``qvel`` and ``qacc`` of each slide joint, with ``qacc`` from a
+``mj_forward`` at the recorded state (after an RK4 ``mj_step`` it would hold the stages' weighted
+mean instead). The rod's tip sits at the closed length L_i from A_i when the slide is at 0, so the
 slide position *is* the stroke l_i = |B_i - A_i| - L_i, with no offset.
+
+Why the choices: semi-implicit Euler lags the velocities by half a step against the positions
+(an error of a dt / 2 in ``qvel``); a feed-forward held constant over an RK4 step leaves the
+cylinders' velocities O(jerk dt^2) off the closure, which the constraint damping 2 / timeconst
+multiplies into ``qacc``. What remains is the constraint softness: MuJoCo realises the fraction
+solimp (at most 0.9999) of the reference constraint acceleration.
 
 Only the initial state is assembled explicitly (as ADAMS' initial-conditions analysis does): the
 ball joints are turned so that every rod points from A_i to B_i at the start pose, the slides set
