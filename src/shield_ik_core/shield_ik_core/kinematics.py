@@ -185,8 +185,9 @@ def _build_tables(machine):
     return {
         'features': np.ascontiguousarray(np.vstack([der['shield_T'], np.ones((1, n)),
                                                     der['ring_T']])),
-        'take': kb[_LEFT + _RIGHT].ravel(),
+        'take': kb[_LEFT + _RIGHT],                 # (44, 7) indices into p
         'half': len(_LEFT),
+        'steering_rows': np.array([_COS_RING, 4, 5]),     # u_x, (r x u)_y, (r x u)_z
         'sum': _summing_matrix(),
         'lo': lo, 'hi': hi,
         'closed': closed,
@@ -389,24 +390,29 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
         px, py, pz, *v, *a,
         px * r00 + py * r10 + pz * r20, -r00, -r10, -r20,
         0.0, 1.0, -1.0]
-    k = np.array(params).take(tables['take']).reshape(-1, 7)
-    y = k @ tables['features']                     # Eq. 5-7 and the hinge velocities, (44, n)
+    if not math.isfinite(sum(params)):             # NaN or inf: the batch path reports it
+        return None
+    k = np.fromiter(params, float, len(params)).take(tables['take'])
+    # ndarray.dot: the same BLAS call as @ with less per-call overhead.
+    y = k.dot(tables['features'])                  # Eq. 5-7 and the hinge velocities, (44, n)
     half = tables['half']
-    o = tables['sum'] @ (y[:half] * y[half:])      # dot and cross products, (10, n)
-    inv = 1.0 / np.sqrt(o[_LENGTH])                # 1 / q_i (Eq. 8, 10)
-    rows = o * inv                                 # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
+    o = tables['sum'].dot(y[:half] * y[half:])     # dot and cross products, (10, n)
+    q = np.sqrt(o[_LENGTH])                        # q_i = L + l_i (Eq. 8, 10)
+    rows = o / q                                   # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
     # Exact acceleration (DESIGN.md): l'' = (|b|^2 + d . e - l'^2) / q.
     ldot = rows[_VELOCITY]
-    rows[_ACCELERATION] -= ldot * ldot * inv
-    ok = (rows >= tables['lo']) & (rows <= tables['hi'])
-    s = rows.take((0, 4, 5), axis=0)
-    g00, g01, g02, _, g11, g12, _, _, g22 = (s @ s.T).ravel().tolist()
+    rows[_ACCELERATION] -= ldot * ldot / q
+    # "lo <= rows <= hi" so that NaN is a violation; count_nonzero is the cheapest all().
+    within = (rows >= tables['lo']) & (rows <= tables['hi'])
+    within = bool(np.count_nonzero(within) == within.size)
+    s = rows.take(tables['steering_rows'], axis=0)
+    (g00, g01, g02), (_, g11, g12), (_, _, g22) = s.dot(s.T).tolist()
     il = tables['inv_length']
     condition = _condition_scalar(g00, g11 * il * il, g22 * il * il, g01 * il, g02 * il,
                                   g12 * il * il)
     max_condition = tables['max_condition']
-    feasible = bool(ok.all()) and (condition <= max_condition if max_condition
-                                   else condition < math.inf)
+    feasible = within and (condition <= max_condition if max_condition
+                           else condition < math.inf)
     jt = rows[0:6]
     return IKSolution(machine, rows[_LENGTH] - tables['closed'], ldot, rows[_ACCELERATION],
                       jt.T, jt[0:3].T, rows[_LENGTH], condition, feasible, rows,
@@ -519,10 +525,7 @@ def _single_rotation(o, tolerance):
                 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
                 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]
     if o.shape == (3, 3):
-        entries = o.ravel().tolist()
-        if not all(map(math.isfinite, entries)):
-            raise ValueError('rotation matrix has non-finite entries')
-        return entries
+        return o.ravel().tolist()       # non-finite entries: as_rotation refuses them
     return None
 
 
@@ -578,10 +581,9 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
             single = [_ZERO3 if x is None else _as_float3(x, name)
                       for x, name in zip(twist, _TWIST_NAMES)]
             if None not in single:
-                p = position.tolist()
-                # Non-finite inputs take the batch path, which reports them as infeasible.
-                if math.isfinite(sum(p) + sum(map(sum, single))):
-                    return _single(machine, tables, p, rot, *single)
+                sol = _single(machine, tables, position.tolist(), rot, *single)
+                if sol is not None:
+                    return sol
     rotation = as_rotation(o, quaternion_tolerance)
     batch = position.shape[:-1]
     args = [_vec(x, batch, name) for x, name in zip(twist, _TWIST_NAMES)]

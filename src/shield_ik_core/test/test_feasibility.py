@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from core_reference import rot_z
+from core_reference import rot_x, rot_y, rot_z
 from shield_ik_core import default_machine, Machine, QuaternionError, solve
 from shield_ik_core.kinematics import LIMITS
 
@@ -122,6 +122,25 @@ def test_steering_condition_of_uniform_layout_at_zero_attitude_is_sqrt2():
     assert default_machine().cylinder_count == 27
     sol27 = solve(default_machine(), [3.0, 0, 0], np.eye(3))
     assert sol27.steering_condition == pytest.approx(math.sqrt(2), rel=1e-12)
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_steering_condition_matches_svd_of_steering_jacobian(seed):
+    # Independent reference: singular values (LAPACK SVD) of the advance, pitch and yaw columns
+    # of the Jacobian, the angular ones divided by the mean shield-point radius.
+    rng = np.random.default_rng(seed)
+    m = default_machine() if seed % 2 else machine()
+    yaw, pitch, roll = rng.uniform(-0.1, 0.1, 3)
+    rot = rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+    p = m.retracted_position() + [rng.uniform(0.1, 1.0), *rng.uniform(-0.1, 0.1, 2)]
+    sol = solve(m, p, rot)
+    radius = np.mean(np.linalg.norm(m.shield_points[:, 1:], axis=1))
+    js = np.stack([sol.jacobian[:, 0], sol.jacobian[:, 4] / radius,
+                   sol.jacobian[:, 5] / radius], 1)
+    sv = np.linalg.svd(js, compute_uv=False)
+    assert sol.steering_condition == pytest.approx(sv[0] / sv[-1], rel=1e-7)
+    batch = solve(m, np.stack([p, p]), np.stack([rot, rot]))
+    np.testing.assert_allclose(batch.steering_condition, sv[0] / sv[-1], rtol=1e-7)
 
 
 def test_condition_limit_reported_for_the_mechanism():

@@ -135,9 +135,9 @@ def test_batch_results_equal_single_pose_results(make, as_quaternion):
         single = solve(PAPER, *(x[k] for x in args))
         for name in FIELDS:
             # The closed-form 3x3 eigenvalues behind the condition number lose ~sqrt(eps) near
-            # the uniform layout's double (pitch = yaw) eigenvalue; 1e-9 is still far below
+            # the uniform layout's double (pitch = yaw) eigenvalue; 1e-7 is still far below
             # anything a condition limit can see.
-            rtol = 1e-9 if name == 'steering_condition' else 1e-12
+            rtol = 1e-7 if name == 'steering_condition' else 1e-12
             np.testing.assert_allclose(getattr(batch, name)[k], getattr(single, name),
                                        rtol=rtol, atol=1e-15, err_msg=name)
         assert bool(batch.feasible[k]) == single.feasible
