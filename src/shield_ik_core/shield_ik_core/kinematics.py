@@ -231,9 +231,6 @@ class IKSolution:
     strokes: np.ndarray
     velocities: np.ndarray
     accelerations: np.ndarray
-    jacobian: np.ndarray
-    unit_vectors: np.ndarray
-    lengths: np.ndarray
     steering_condition: object
     feasible: object
     _rows: np.ndarray = None        # the result block (..., 10, n)
@@ -262,6 +259,22 @@ class IKSolution:
         s2 = u[..., 0, :] * c[..., 1, :] - u[..., 1, :] * c[..., 0, :]
         sin = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         return np.degrees(np.arctan2(sin, u[..., _COS_SHIELD, :]))
+
+    # Views into the result block, which holds J^T, q and the rest (see _ROWS).
+    @functools.cached_property
+    def jacobian(self):
+        """Rows ``[u_i^T, (R B_i x u_i)^T]`` (Eq. 19, 22), shape (..., n, 6)."""
+        return np.swapaxes(self._rows[..., 0:6, :], -1, -2)
+
+    @functools.cached_property
+    def unit_vectors(self):
+        """u_i in {A}, shape (..., n, 3)."""
+        return np.swapaxes(self._rows[..., 0:3, :], -1, -2)
+
+    @functools.cached_property
+    def lengths(self):
+        """Hinge-to-hinge distance q_i (m), shape (..., n)."""
+        return self._rows[..., _LENGTH, :]
 
     @functools.cached_property
     def _group_means(self):
@@ -307,11 +320,9 @@ class IKSolution:
 
 def _result(machine, tables, rows, condition, feasible, shield_axis):
     """Wrap a result block (..., 10, n) in an :class:`IKSolution` (views, no copies)."""
-    jt = rows[..., 0:6, :]
     return IKSolution(
         machine, rows[..., _LENGTH, :] - tables['closed'], rows[..., _VELOCITY, :],
-        rows[..., _ACCELERATION, :], np.swapaxes(jt, -1, -2), np.swapaxes(jt[..., 0:3, :], -1, -2),
-        rows[..., _LENGTH, :], condition, feasible, rows, shield_axis)
+        rows[..., _ACCELERATION, :], condition, feasible, rows, shield_axis)
 
 
 # --------------------------------------------------------------------------- condition number
@@ -413,10 +424,8 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
     max_condition = tables['max_condition']
     feasible = within and (condition <= max_condition if max_condition
                            else condition < math.inf)
-    jt = rows[0:6]
     return IKSolution(machine, rows[_LENGTH] - tables['closed'], ldot, rows[_ACCELERATION],
-                      jt.T, jt[0:3].T, rows[_LENGTH], condition, feasible, rows,
-                      (r00, r10, r20))
+                      condition, feasible, rows, (r00, r10, r20))
 
 
 def _batch(machine, tables, position, rotation, v, w, a, alpha):
@@ -500,16 +509,6 @@ _ZERO3 = (0.0, 0.0, 0.0)
 _TWIST_NAMES = ('velocity', 'angular_velocity', 'acceleration', 'angular_acceleration')
 
 
-def _as_float3(value, name):
-    """A (3,) input as a list of floats, or None if it is a batch (or missing)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.shape == (3,):
-        return arr.tolist()
-    if arr.shape[-1:] != (3,):
-        raise ValueError(f'{name} must have shape (..., 3), got {arr.shape}')
-    return None
-
-
 def _single_rotation(o, tolerance):
     """Row-major rotation entries of a single quaternion or matrix, or None for a batch."""
     if o.shape == (4,):
@@ -569,21 +568,28 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
     >>> round(float(s.strokes[0]), 6), round(float(s.velocities[0]), 6), bool(s.feasible)
     (0.5, 0.05, True)
     """
-    tables = _tables(machine)
+    tables = machine._derived.get('kinematics') or _tables(machine)
     position = np.asarray(position, dtype=float)
-    if position.shape[-1:] != (3,):
-        raise ValueError(f'position must have shape (..., 3), got {position.shape}')
     o = np.asarray(orientation, dtype=float)
     twist = (velocity, angular_velocity, acceleration, angular_acceleration)
     if position.shape == (3,):
         rot = _single_rotation(o, quaternion_tolerance)
         if rot is not None:
-            single = [_ZERO3 if x is None else _as_float3(x, name)
-                      for x, name in zip(twist, _TWIST_NAMES)]
-            if None not in single:
+            single = []
+            for x in twist:
+                if x is None:
+                    single.append(_ZERO3)
+                    continue
+                x = np.asarray(x, dtype=float)
+                if x.shape != (3,):
+                    break               # a batch of twists: the batch path broadcasts it
+                single.append(x.tolist())
+            else:
                 sol = _single(machine, tables, position.tolist(), rot, *single)
                 if sol is not None:
                     return sol
+    elif position.shape[-1:] != (3,):
+        raise ValueError(f'position must have shape (..., 3), got {position.shape}')
     rotation = as_rotation(o, quaternion_tolerance)
     batch = position.shape[:-1]
     args = [_vec(x, batch, name) for x, name in zip(twist, _TWIST_NAMES)]
