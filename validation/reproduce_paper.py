@@ -115,7 +115,7 @@ def main(argv=None):
 
     # Residual study: what sets the remaining difference (short steering window).
     study = []
-    window = dict(duration_s=1.0 if args.quick else 10.0, start_s=5.0)
+    window = dict(duration_s=1.0 if args.quick else 10.0, start_s=0.0)
     for label, dt, settings in (
             ('RK4, dt 1 ms, solimp 0.9999 (report setting)', 1e-3, ModelSettings()),
             ('RK4, dt 2 ms', 2e-3, ModelSettings()),
@@ -212,7 +212,7 @@ def main(argv=None):
          'constraint softness: MuJoCo realises only the fraction d = solimp (at most 0.9999) '
          'of the reference constraint acceleration, so the closure sags by about '
          '(1 - d) a tc^2 and the stabilisation (time constant tc = solref) pulls it back. '
-         'Short runs (steering manoeuvre, 5-15 s):')
+         'Short runs (steering manoeuvre, 0-10 s):')
     head('')
     head('| setting | stroke rel | velocity rel | acceleration rel (qacc) | closure error (m) |')
     head('|---|---|---|---|---|')
@@ -221,14 +221,21 @@ def main(argv=None):
         head(f'| {label} | {d["strokes"].max_rel:.1e} | {d["velocities"].max_rel:.1e} | '
              f'{d["accelerations"].max_rel:.1e} | {c.closure_error_m:.1e} |')
     head('')
-    head('Ten times softer (solimp 0.999, 0.99) gives ten times larger differences; the time '
-         'step barely matters with RK4. Semi-implicit Euler shows a velocity error of about '
-         'a dt / 2 (its velocities lag the positions by half a step); a stiffer solref '
-         '(2 ms) multiplies tiny velocity residuals into `qacc` through its damping '
-         '2 / tc. The paper\'s Sec. 6 finds its ADAMS results "slightly larger" than the '
-         'theory in velocity and acceleration and blames the spherical joints\' size; the '
+    head('Ten times softer (solimp 0.999, 0.99) gives ten times larger differences. With RK4 the'
+         ' time step acts only through the default time constant tc = 10 dt: the closure sag '
+         'grows as tc^2 (stroke column), the accelerations do not change. Semi-implicit Euler '
+         'shows a velocity error of about a dt / 2 (its velocities lag the positions by half a '
+         'step); a stiffer solref (2 ms) multiplies tiny velocity residuals into `qacc` through '
+         'its damping 2 / tc. The paper\'s Sec. 6 finds its ADAMS results "slightly larger" than '
+         "the theory in velocity and acceleration and blames the spherical joints' size; the "
          'prototype here uses point joints, like the theory, and shows no bias (mean signed '
          'difference column).')
+    head('')
+    head('The assembly gives a consistent initial position and velocity but not the small '
+         'closure sag that the softness needs under load, so a run started where the target '
+         'accelerates shows a start-up transient in `qacc` that decays with the solref time '
+         'constant (up to about 1e-4 of the peak for 10 s windows started mid-manoeuvre, as '
+         'in the test). Both reference runs start with zero target acceleration.')
     head('')
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), constrained_layout=True)
     for ax, (name, c) in zip(axes, comparisons.items()):
@@ -554,6 +561,7 @@ def main(argv=None):
     head('| run | max abs error of Eq. 32/34 | relative to peak | prototype vs exact | '
          'prototype vs Eq. 32/34 |')
     head('|---|---|---|---|---|')
+    form_rel = {}
     for name, c in comparisons.items():
         tr = runs[name][0](c.times)
         paper_acc = paper_stroke_accelerations(machine, tr.positions, tr.rotations,
@@ -562,16 +570,22 @@ def main(argv=None):
         exact = c.core['accelerations']
         err = np.abs(paper_acc - exact)
         peak = np.abs(exact).max()
+        form_rel[name] = err.max() / peak
         vp_paper = np.abs(c.sim['accelerations'] - paper_acc).max()
-        head(f'| {name} | {err.max():.2e} m/s^2 | {err.max() / peak:.1e} | '
+        head(f'| {name} | {err.max():.2e} m/s^2 | {form_rel[name]:.1e} | '
              f'{c.differences["accelerations"].max_abs:.1e} m/s^2 | {vp_paper:.1e} m/s^2 |')
     head('')
+    above = [name for name, r in form_rel.items() if r > PAPER_TOLERANCE]
     head('On both runs the error of the paper\'s form is orders of magnitude above the '
          'prototype\'s disagreement with the exact form: the simulator tells the two apart, '
-         'and sides with the exact form. Relative to the peak acceleration the paper\'s form is '
-         'off by more than the 0.1 % agreement the paper reports, even on its own (assumed) '
-         'Eq. 37 attitude; in absolute terms the error is small (the accelerations of a '
-         'shield are tiny), so for the paper\'s slow run it hardly matters in practice.')
+         'and sides with the exact form. '
+         + (f'Relative to the peak acceleration the paper\'s form is off by more than the '
+            f'0.1 % agreement the paper reports on: {", ".join(above)}. ' if above else '')
+         + (f'On the Eq. 37 run (with the assumed attitude) it stays below 0.1 % of the peak '
+            f'({form_rel["paper"]:.1e}): the cylinders barely swing there, which may be why the '
+            'paper\'s ADAMS comparison did not reveal it. ' if form_rel['paper'] <= 1e-3
+            else '')
+         + 'The absolute errors are small because shield accelerations are tiny.')
     head('')
 
     # ------------------------------------------------------------- workspace
