@@ -445,10 +445,15 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
         pose[9 + 3 * k:12 + 3 * k] = np.broadcast_to(x, shape + (3,)).reshape(count, 3).T
     bx, by, bz = (x[:, None] for x in tables['shield_T'])
     ax_, ay_, az_ = (x[:, None] for x in tables['ring_T'])
-    # Bounds of the checked rows: cos of the ring sway (lower only), then cos of the shield
-    # sway, q, l', l'' (rows 6-9). The other rows are finite whenever these are.
-    cos_ring_lo = tables['lo'][_COS_RING][:, None]
-    lo, hi = tables['lo'][_COS_SHIELD:, :, None], tables['hi'][_LENGTH:, :, None]
+    # Checked rows: the two sway cosines (lower bound), q, l', l'' (both bounds). The other
+    # rows are finite whenever these are. With bounds equal for all cylinders (the usual case)
+    # the check is on the min and max over the cylinders, which propagate NaN.
+    lo_all, hi_all = tables['lo'], tables['hi']
+    checked = (_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION)
+    uniform = all(np.all(lo_all[j] == lo_all[j, 0]) and np.all(hi_all[j] == hi_all[j, 0])
+                  for j in checked)
+    lo, hi = lo_all[_COS_SHIELD:, :, None], hi_all[_LENGTH:, :, None]
+    cos_ring_lo = lo_all[_COS_RING][:, None]
     # Result block laid out (10, n, count); `rows` below is a (count, 10, n) view of it.
     block_all = np.empty((_ROWS, n, count))
     cyl_ok = np.empty(count, dtype=bool)
@@ -485,10 +490,18 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
             ldot = np.multiply(d0 * b0 + d1 * b1 + d2 * b2, inv, out=block[_VELOCITY])
             np.multiply(b0 * b0 + b1 * b1 + b2 * b2 + (d0 * e0 + d1 * e1 + d2 * e2)
                         - ldot * ldot, inv, out=block[_ACCELERATION])
-            within = block[_COS_SHIELD:] >= lo
-            within[1:] &= block[_LENGTH:] <= hi
-            within[0] &= block[_COS_RING] >= cos_ring_lo
-            cyl_ok[sl] = within.all(axis=(0, 1))
+            if uniform:
+                low = np.minimum.reduce(block[_COS_SHIELD:], axis=1)       # (4, chunk)
+                high = np.maximum.reduce(block[_LENGTH:], axis=1)          # (3, chunk)
+                ok = np.minimum.reduce(block[_COS_RING], axis=0) >= lo_all[_COS_RING, 0]
+                ok &= (low >= lo[:, 0]).all(axis=0)
+                ok &= (high <= hi[:, 0]).all(axis=0)
+                cyl_ok[sl] = ok
+            else:
+                within = block[_COS_SHIELD:] >= lo
+                within[1:] &= block[_LENGTH:] <= hi
+                within[0] &= block[_COS_RING] >= cos_ring_lo
+                cyl_ok[sl] = within.all(axis=(0, 1))
             ux, sy, sz = block[0], block[4], block[5]
             for g, (x, y) in enumerate(((ux, ux), (sy, sy), (sz, sz), (ux, sy), (ux, sz),
                                         (sy, sz))):

@@ -211,3 +211,23 @@ def test_every_violation_names_a_known_limit_and_to_dict_is_json():
     assert back['feasible'] is False
     assert len(back['violations']) == len(sol.violations)
     assert back['strokes'] == pytest.approx(sol.strokes.tolist())
+
+
+@pytest.mark.parametrize('overrides', [{}, {'stroke_max': {4: 0.45}, 'max_speed': {2: 0.04}}])
+def test_batch_feasibility_equals_single_pose_feasibility(overrides):
+    # Uniform limits take the min/max shortcut in the batch path, per-cylinder limits do not.
+    m = machine(**overrides)
+    x = np.linspace(2.0, 2.6, 13)
+    p = np.stack([x, np.zeros_like(x), np.zeros_like(x)], 1)
+    v = np.outer(np.linspace(-0.13, 0.11, 13), [1.0, 0.0, 0.0])   # no value on a bound
+    a = np.outer(np.linspace(0.031, -0.029, 13), [1.0, 0.0, 0.0])
+    rot = np.stack([rot_z(t) for t in np.linspace(-0.03, 0.03, 13)])
+    p[5, 1] = np.nan
+    batch = solve(m, p, rot, v, None, a)
+    singles = [solve(m, p[k], rot[k], v[k], None, a[k]) for k in range(13)]
+    assert batch.feasible.tolist() == [s.feasible for s in singles]
+    assert 0 < sum(batch.feasible) < 13
+    got = sorted((v_.sample, v_.limit, v_.cylinder) for v_ in batch.violations)
+    want = sorted((k, v_.limit, v_.cylinder) for k, s in enumerate(singles)
+                  for v_ in s.violations)
+    assert got == want
