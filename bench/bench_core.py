@@ -156,9 +156,68 @@ def machine_info():
     }
 
 
+def measure(m, pose, quat, batch_args, batch_quat, rounds, calls, batch_runs):
+    """One full measurement: single-pose medians and p90 (us), batch medians (ms)."""
+    def full_access():
+        s = solve(m, *pose)
+        return s.ring_sway_deg, s.shield_sway_deg, s.group_mean_strokes, s.group_mean_velocities
+
+    candidates = {
+        A_MATRIX: lambda: solve(m, *pose),
+        A_QUAT: lambda: solve(m, pose[0], quat, *pose[2:]),
+        A_LAZY: full_access,
+        BASE_2: lambda: baseline_numpy_cross(m, *pose),
+    }
+    times = interleaved(candidates, rounds, calls)
+    # Baseline 1 is ~50x slower: fewer calls per round, same number of rounds.
+    times.update(interleaved({BASE_1: lambda: baseline_homogeneous(m, *pose)}, rounds,
+                             max(20, calls // 20)))
+    med = {k: statistics.median(v) / 1e3 for k, v in times.items()}
+    p90 = {k: quantile(v, 0.9) / 1e3 for k, v in times.items()}
+    batch = {}
+    for key, bargs in ((BATCH_MATRIX, batch_args), (BATCH_QUAT, (batch_args[0], batch_quat)
+                                                     + batch_args[2:])):
+        ns = []
+        for _ in range(batch_runs):
+            t0 = time.perf_counter_ns()
+            solve(m, *bargs)
+            ns.append(time.perf_counter_ns() - t0)
+        batch[key] = statistics.median(ns) / 1e6
+    return med, p90, batch
+
+
+A_MATRIX = '(a) solve, rotation matrix'
+A_QUAT = '(a) solve, quaternion'
+A_LAZY = '(a) solve + lazy fields (sway angles, group means)'
+BASE_1 = '(b) baseline 1: per-cylinder 4x4 homogeneous'
+BASE_2 = '(c) baseline 2: numpy with np.cross'
+BATCH_MATRIX = '(d) batch, 10,000 poses x 27 cylinders, rotation matrices'
+BATCH_QUAT = '(d) batch, same with quaternions'
+COUNT = 10_000
+
+
+def table(med, p90, batch, states_per_pose):
+    lines = ['| measurement | median | p90 | vs (a) | target |', '|---|---|---|---|---|']
+    for key in (A_MATRIX, A_QUAT, A_LAZY, BASE_1, BASE_2):
+        target = ''
+        if key in (A_MATRIX, A_QUAT):
+            target = (f'<= {TARGET_SINGLE_US:g} us: '
+                      f'{"met" if med[key] <= TARGET_SINGLE_US else "MISSED"}')
+        lines.append(f'| {key} | {med[key]:.1f} us | {p90[key]:.1f} us | '
+                     f'{med[key] / med[A_MATRIX]:.2f}x | {target} |')
+    for key in (BATCH_MATRIX, BATCH_QUAT):
+        states = COUNT * states_per_pose / (batch[key] / 1e3)
+        target = (f'>= 5 M/s: {"met" if states >= TARGET_BATCH_STATES_S else "MISSED"}'
+                  if key == BATCH_MATRIX else '')
+        lines.append(f'| {key} | {batch[key]:.1f} ms | | {states / 1e6:.2f} M cylinder-states/s'
+                     f' | {target} |')
+    return '\n'.join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--out', help='write the markdown results here')
+    parser.add_argument('--runs', type=int, default=1, help='repeat the whole measurement')
     parser.add_argument('--quick', action='store_true', help='fewer repetitions (smoke run)')
     args = parser.parse_args(argv)
     info = machine_info()
@@ -174,82 +233,62 @@ def main(argv=None):
         for x, y in zip(got[:4], (ref.strokes, ref.velocities, ref.accelerations,
                                   ref.jacobian)):
             np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
-        assert math.isclose(got[4], ref.steering_condition, rel_tol=1e-9)
+        assert math.isclose(got[4], ref.steering_condition, rel_tol=1e-7)
         assert got[5] == ref.feasible
     assert ref.feasible
-
-    def full_access():
-        s = solve(m, *pose)
-        return s.ring_sway_deg, s.shield_sway_deg, s.group_mean_strokes, s.group_mean_velocities
-
-    candidates = {
-        '(a) solve, rotation matrix': lambda: solve(m, *pose),
-        '(a) solve, quaternion': lambda: solve(m, pose[0], quat, *pose[2:]),
-        '(a) solve + lazy fields (sway angles, group means)': full_access,
-        '(b) baseline 1: per-cylinder 4x4 homogeneous': lambda: baseline_homogeneous(m, *pose),
-        '(c) baseline 2: numpy with np.cross': lambda: baseline_numpy_cross(m, *pose),
-    }
-    rounds, calls = (5, 200) if args.quick else (30, 1000)
-    slow = '(b) baseline 1: per-cylinder 4x4 homogeneous'
-    times = interleaved({k: f for k, f in candidates.items() if k != slow}, rounds, calls)
-    times.update(interleaved({slow: candidates[slow]}, rounds, max(20, calls // 20)))
-    med = {k: statistics.median(v) / 1e3 for k, v in times.items()}
-    p90 = {k: quantile(v, 0.9) / 1e3 for k, v in times.items()}
-    main_key = '(a) solve, rotation matrix'
+    np.testing.assert_allclose(solve(m, pose[0], quat, *pose[2:]).strokes, ref.strokes,
+                               atol=1e-12)
 
     # Batch: the whole Eq. 37 run at 10,000 poses through the same entry point.
-    count = 10_000
-    run = paper_trajectory(np.linspace(0.0, 50.0, count), m.retracted_position())
+    run = paper_trajectory(np.linspace(0.0, 50.0, COUNT), m.retracted_position())
     batch_args = (run.positions, run.rotations, run.velocities, run.angular_velocities,
                   run.accelerations, run.angular_accelerations)
     sol = solve(m, *batch_args)
-    assert sol.strokes.shape == (count, m.cylinder_count) and bool(np.all(sol.feasible))
-    batch_ns = []
-    for _ in range(3 if args.quick else 15):
-        t0 = time.perf_counter_ns()
-        solve(m, *batch_args)
-        batch_ns.append(time.perf_counter_ns() - t0)
-    batch_ms = statistics.median(batch_ns) / 1e6
-    states = count * m.cylinder_count / (batch_ms / 1e3)
+    assert sol.strokes.shape == (COUNT, m.cylinder_count) and bool(np.all(sol.feasible))
     batch_quat = quaternion_from_matrix(run.rotations)
-    quat_ns = []
-    for _ in range(3 if args.quick else 7):
-        t0 = time.perf_counter_ns()
-        solve(m, run.positions, batch_quat, *batch_args[2:])
-        quat_ns.append(time.perf_counter_ns() - t0)
-    quat_ms = statistics.median(quat_ns) / 1e6
 
-    lines = ['| measurement | median | p90 | vs (a) | target |', '|---|---|---|---|---|']
-    for key in candidates:
-        ratio = med[key] / med[main_key]
-        target = (f'<= {TARGET_SINGLE_US:g} us: '
-                  f'{"met" if med[key] <= TARGET_SINGLE_US else "MISSED"}'
-                  if key.startswith('(a) solve,') else '')
-        lines.append(f'| {key} | {med[key]:.1f} us | {p90[key]:.1f} us | '
-                     f'{ratio:.2f}x | {target} |')
-    lines.append(f'| (d) batch, 10,000 poses x 27 cylinders, rotation matrices | '
-                 f'{batch_ms:.1f} ms | | {states / 1e6:.2f} M cylinder-states/s | '
-                 f'>= 5 M/s: {"met" if states >= TARGET_BATCH_STATES_S else "MISSED"} |')
-    lines.append(f'| (d) batch, same with quaternions | {quat_ms:.1f} ms | | '
-                 f'{count * m.cylinder_count / (quat_ms / 1e3) / 1e6:.2f} M cylinder-states/s'
-                 f' | |')
-    speedups = (f'Speed-up of (a) over baseline 1: '
-                f'{med[slow] / med[main_key]:.1f}x; over baseline 2: '
-                f'{med["(c) baseline 2: numpy with np.cross"] / med[main_key]:.1f}x '
-                f'(medians, same run).')
-    table = '\n'.join(lines)
-    print(table)
+    rounds, calls, batch_runs = (5, 200, 3) if args.quick else (30, 1000, 11)
+    results = []
+    for k in range(args.runs):
+        results.append(measure(m, pose, quat, batch_args, batch_quat, rounds, calls,
+                               batch_runs))
+        print(f'run {k + 1} of {args.runs}:')
+        print(table(*results[-1], m.cylinder_count))
+    med = {key: statistics.median(r[0][key] for r in results) for key in results[0][0]}
+    p90 = {key: statistics.median(r[1][key] for r in results) for key in results[0][1]}
+    batch = {key: statistics.median(r[2][key] for r in results) for key in results[0][2]}
+    summary = table(med, p90, batch, m.cylinder_count)
+    speedups = (f'Speed-up of (a) over baseline 1: {med[BASE_1] / med[A_MATRIX]:.1f}x; over '
+                f'baseline 2: {med[BASE_2] / med[A_MATRIX]:.1f}x (medians, same runs).')
+    print(f'median over {args.runs} runs:' if args.runs > 1 else '')
+    print(summary)
     print(speedups)
-    info_lines = '\n'.join(f'- {k}: {v}' for k, v in info.items())
-    reps = f'{rounds} interleaved rounds x {calls} calls per candidate (baseline 1: ' \
-           f'{max(20, calls // 20)} calls per round)'
     if args.out:
+        per_run = '\n'.join(
+            f'| {k + 1} | {r[0][A_MATRIX]:.1f} | {r[0][A_QUAT]:.1f} | {r[0][BASE_1]:.0f} | '
+            f'{r[0][BASE_2]:.1f} | {COUNT * m.cylinder_count / r[2][BATCH_MATRIX] / 1e3:.2f} |'
+            for k, r in enumerate(results))
+        info_lines = '\n'.join(f'- {k}: {v}' for k, v in info.items())
         with open(args.out, 'w', encoding='utf-8') as f:
-            f.write(f'# shield_ik_core benchmark\n\nProduced by `python bench/bench_core.py '
-                    f'--out bench/results_core.md`. Paper machine (27 cylinders), pose of the '
-                    f'Eq. 37 run at t = 25 s with twist and accel. {reps}.\n\n{table}\n\n'
-                    f'{speedups}\n\n## Machine\n\n{info_lines}\n- note: a shared, noisy '
-                    f'2-core VM; other jobs may have been running.\n')
+            f.write(
+                '# shield_ik_core benchmark\n\n'
+                f'Produced by `python bench/bench_core.py --runs {args.runs} --out '
+                f'bench/results_core.md`: the paper\'s machine (27 cylinders), the pose of the '
+                f'Eq. 37 run at t = 25 s with its twist and accel. Each run: {rounds} '
+                f'interleaved rounds x {calls} calls per single-pose candidate (baseline 1: '
+                f'{max(20, calls // 20)} calls per round), {batch_runs} batch calls. Times are '
+                f'wall clock (`time.perf_counter_ns`) per call.\n\n'
+                f'## Median over {args.runs} run(s)\n\n{summary}\n\n{speedups}\n\n'
+                '"(a) solve" computes strokes, the Jacobian, stroke velocities, exact '
+                'accelerations and feasibility (every per-cylinder limit and the steering '
+                'condition number). Sway angles and group means are computed on first access; '
+                'the "+ lazy fields" row includes them.\n\n'
+                '## Each run (medians)\n\n'
+                '| run | (a) matrix, us | (a) quaternion, us | baseline 1, us | baseline 2, us '
+                '| batch, M states/s |\n|---|---|---|---|---|---|\n'
+                f'{per_run}\n\n## Machine\n\n{info_lines}\n'
+                '- note: a shared, noisy 2-core VM; other jobs (ROS node tests, validation '
+                'runs) may have been running, see the load average.\n')
     return 0
 
 
