@@ -17,8 +17,13 @@ How it is computed (both paths give the same numbers to rounding):
   about 40 numbers of the pose; one elementwise product and one summing matrix then give every
   dot and cross product of them, and one division by q gives all per-cylinder results in a
   (10, n) block. About twenty numpy calls in all, so numpy's per-call overhead stays small.
-* N poses: the same rows, written out per component over (chunk, n) arrays, in chunks of poses
-  small enough to stay in cache.
+* N poses: the same quantities, written out per component over (n, chunk) arrays (numpy's inner
+  loops run along the poses), in chunks of poses small enough to stay in cache.
+
+Feasibility is computed with every solution; the sway angles, group means and the list of
+violations are computed when first read. The steering condition number uses the closed-form
+eigenvalues of the 3x3 Gram matrix: relative accuracy about 1e-8 (worst near a double
+eigenvalue), far finer than any condition limit.
 """
 
 from dataclasses import dataclass
@@ -42,7 +47,7 @@ LIMITS = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shi
 # shield sway, q, stroke velocity, stroke acceleration. u_x is the cos of the ring sway.
 _ROWS = 10
 _COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION = 0, 6, 7, 8, 9
-#: Poses per chunk in the batch path (temporaries of (chunk, n) floats stay in cache).
+#: Poses per chunk in the batch path (temporaries of (n, chunk) floats stay in cache).
 _CHUNK = 512
 
 
@@ -241,8 +246,8 @@ class IKSolution:
         """Names of the columns of the group means."""
         return self.machine.group_names
 
-    # Sway angles as atan2(|u x axis|, u . axis): arccos of a cosine near 1 would lose half the
-    # digits. The limit itself is checked on the cosine (in `feasible`).
+    # Sway angles from |u - axis| = 2 sin(angle / 2) (and atan2 at the ring): arccos of a cosine
+    # near 1 would lose half the digits. The limit itself is checked on the cosine.
     @functools.cached_property
     def ring_sway_deg(self):
         """Angle between u_i and the ring axis x_A at A_i (deg), shape (..., n)."""
@@ -252,13 +257,9 @@ class IKSolution:
     @functools.cached_property
     def shield_sway_deg(self):
         """Angle between u_i and the shield axis R x_B at B_i (deg), shape (..., n)."""
-        u = self._rows
-        c = np.asarray(self._shield_axis, float)[..., :, None]
-        s0 = u[..., 1, :] * c[..., 2, :] - u[..., 2, :] * c[..., 1, :]
-        s1 = u[..., 2, :] * c[..., 0, :] - u[..., 0, :] * c[..., 2, :]
-        s2 = u[..., 0, :] * c[..., 1, :] - u[..., 1, :] * c[..., 0, :]
-        sin = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
-        return np.degrees(np.arctan2(sin, u[..., _COS_SHIELD, :]))
+        gap = self._rows[..., 0:3, :] - np.asarray(self._shield_axis, float)[..., :, None]
+        chord = np.sqrt(np.sum(gap * gap, axis=-2))
+        return np.degrees(2.0 * np.arcsin(np.minimum(0.5 * chord, 1.0)))
 
     # Views into the result block, which holds J^T, q and the rest (see _ROWS).
     @functools.cached_property
