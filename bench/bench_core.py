@@ -177,12 +177,14 @@ def measure(m, pose, quat, batch_args, batch_quat, rounds, calls, batch_runs):
     batch = {}
     for key, bargs in ((BATCH_MATRIX, batch_args), (BATCH_QUAT, (batch_args[0], batch_quat)
                                                      + batch_args[2:])):
-        ns = []
+        ns, cpu = [], []
         for _ in range(batch_runs):
-            t0 = time.perf_counter_ns()
+            t0, c0 = time.perf_counter_ns(), time.process_time_ns()
             solve(m, *bargs)
             ns.append(time.perf_counter_ns() - t0)
+            cpu.append(time.process_time_ns() - c0)
         batch[key] = statistics.median(ns) / 1e6
+        batch[key + CPU] = statistics.median(cpu) / 1e6
     return med, p90, batch
 
 
@@ -193,6 +195,7 @@ BASE_1 = '(b) baseline 1: per-cylinder 4x4 homogeneous'
 BASE_2 = '(c) baseline 2: numpy with np.cross'
 BATCH_MATRIX = '(d) batch, 10,000 poses x 27 cylinders, rotation matrices'
 BATCH_QUAT = '(d) batch, same with quaternions'
+CPU = ', process CPU time'
 COUNT = 10_000
 
 
@@ -205,12 +208,14 @@ def table(med, p90, batch, states_per_pose):
                       f'{"met" if med[key] <= TARGET_SINGLE_US else "MISSED"}')
         lines.append(f'| {key} | {med[key]:.1f} us | {p90[key]:.1f} us | '
                      f'{med[key] / med[A_MATRIX]:.2f}x | {target} |')
-    for key in (BATCH_MATRIX, BATCH_QUAT):
+    for key in (BATCH_MATRIX, BATCH_QUAT, BATCH_MATRIX + CPU):
         states = COUNT * states_per_pose / (batch[key] / 1e3)
         target = (f'>= 5 M/s: {"met" if states >= TARGET_BATCH_STATES_S else "MISSED"}'
                   if key == BATCH_MATRIX else '')
         lines.append(f'| {key} | {batch[key]:.1f} ms | | {states / 1e6:.2f} M cylinder-states/s'
                      f' | {target} |')
+    lines[-1] = lines[-1].replace('| >= 5 M/s: met |', '| (load check) |').replace(
+        '| >= 5 M/s: MISSED |', '| (load check) |')
     return '\n'.join(lines)
 
 
@@ -277,7 +282,8 @@ def main(argv=None):
                 f'Eq. 37 run at t = 25 s with its twist and accel. Each run: {rounds} '
                 f'interleaved rounds x {calls} calls per single-pose candidate (baseline 1: '
                 f'{max(20, calls // 20)} calls per round), {batch_runs} batch calls. Times are '
-                f'wall clock (`time.perf_counter_ns`) per call.\n\n'
+                f'wall clock (`time.perf_counter_ns`) per call; the batch is also given in '
+                f'process CPU time, which shows how much of the wall time other jobs took.\n\n'
                 f'## Median over {args.runs} run(s)\n\n{summary}\n\n{speedups}\n\n'
                 '"(a) solve" computes strokes, the Jacobian, stroke velocities, exact '
                 'accelerations and feasibility (every per-cylinder limit and the steering '
