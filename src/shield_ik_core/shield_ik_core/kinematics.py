@@ -645,10 +645,11 @@ def _violations(sol):
     strokes = np.atleast_2d(sol.strokes).reshape(rows.shape[0], -1)
     checks = [('stroke_min', _LENGTH, lo_ok, strokes, m.stroke_min),
               ('stroke_max', _LENGTH, hi_ok, strokes, m.stroke_max)]
-    for limit, row, bound in (('speed', _VELOCITY, m.max_speed),
-                              ('acceleration', _ACCELERATION, m.max_accel)):
-        if bound is not None:
-            checks.append((limit, row, lo_ok & hi_ok, rows[:, row], bound))
+    # Without a limit the bound is inf: only a NaN value is reported.
+    der = m._derived
+    for limit, row, bound in (('speed', _VELOCITY, der['vmax']),
+                              ('acceleration', _ACCELERATION, der['amax'])):
+        checks.append((limit, row, lo_ok & hi_ok, rows[:, row], bound))
     if m.max_sway_angle_deg is not None:
         for limit, row, values in (('ring_sway', _COS_RING, sol.ring_sway_deg),
                                    ('shield_sway', _COS_SHIELD, sol.shield_sway_deg)):

@@ -118,7 +118,8 @@ def central_first(f, t, h):
 
 def central_second(f, t, h):
     """Fourth-order central second difference of f at t."""
-    return (-f(t - 2 * h) + 16 * f(t - h) - 30 * f(t) + 16 * f(t + h) - f(t + 2 * h)) / (12 * h * h)
+    return ((-f(t - 2 * h) + 16 * f(t - h) - 30 * f(t) + 16 * f(t + h) - f(t + 2 * h))
+            / (12 * h * h))
 
 
 def axis_angle_matrix(axis, angle):

@@ -182,6 +182,15 @@ def test_nan_input_is_infeasible_not_an_exception(where):
     assert batch.feasible.tolist() == [True, False, True]
 
 
+def test_nan_velocity_without_speed_limit_is_reported_as_speed_violation():
+    m = machine(max_speed=None, max_accel=None)
+    sol = solve(m, [2.5, 0, 0], np.eye(3), [np.nan, 0, 0])
+    assert sol.feasible is False
+    limits = {v.limit for v in sol.violations}
+    assert limits == {'speed', 'acceleration'}
+    assert all(math.isnan(v.value) and v.bound == math.inf for v in sol.violations)
+
+
 def test_non_finite_orientation_is_refused():
     m = default_machine()
     with pytest.raises(QuaternionError, match='non-finite'):

@@ -1,4 +1,4 @@
-"""Motion helpers (rotation exp/log, extrapolation, twists from poses) and reference trajectories."""
+"""Motion helpers (rotation exp/log, extrapolation, twists from poses) and trajectories."""
 
 import doctest
 import math

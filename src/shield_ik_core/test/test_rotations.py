@@ -1,4 +1,4 @@
-"""Quaternions, Z-Y-X Euler angles (Eq. 2) and the Euler-rate maps T0, T0^-1, dT0/dt (Eq. 28-36)."""
+"""Quaternions, Z-Y-X Euler angles (Eq. 2), Euler-rate maps T0, T0^-1, dT0/dt (Eq. 28-36)."""
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
