@@ -13,7 +13,8 @@ import pytest
 mujoco = pytest.importorskip('mujoco', reason='the virtual prototype needs mujoco '
                              '(requirements/dev.txt); not importable here')
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+# The repository root, for the validation package (appended: it must not shadow anything).
+sys.path.append(str(pathlib.Path(__file__).resolve().parents[1]))
 
 from shield_ik_core import (default_config_path, default_machine, load_parameters,  # noqa: E402
                             Machine, machine_from_parameters)

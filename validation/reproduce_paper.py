@@ -248,6 +248,23 @@ def main(argv=None):
         ax.legend(fontsize=8)
     report.figure(fig, 'vp_differences.png', 'Virtual prototype minus core, worst cylinder, '
                   'over time (m, m/s, m/s^2).')
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), constrained_layout=True, sharey=True)
+    for ax, (name, c) in zip(axes, comparisons.items()):
+        width = 0.2
+        for k, q in enumerate(QUANTITIES + ('fd_accelerations',)):
+            ax.bar(np.arange(1, n + 1) + (k - 1.5) * width,
+                   np.maximum(c.differences[q].per_cylinder_rel, 1e-16), width,
+                   label=q.replace('_', ' '))
+        ax.axhline(PAPER_TOLERANCE, color='k', ls='--', lw=0.8, label="paper's 0.1 %")
+        ax.set_yscale('log')
+        ax.set(xlabel='cylinder', title=f'{name} run')
+        ax.set_xticks(np.arange(1, n + 1))
+        ax.tick_params(axis='x', labelsize=7)
+        ax.grid(True, axis='y', alpha=0.3)
+    axes[0].set_ylabel('max |sim - core| / peak |core|')
+    axes[1].legend(fontsize=7, ncol=2)
+    report.figure(fig, 'vp_per_cylinder.png', 'Virtual prototype minus core per cylinder, '
+                  'relative to the cylinder\'s peak, against the paper\'s 0.1 %.')
     st = comparisons['steering']
     fig, axes = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     every = int(round(0.5 / args.dt))
@@ -579,8 +596,9 @@ def main(argv=None):
     head('On both runs the error of the paper\'s form is orders of magnitude above the '
          'prototype\'s disagreement with the exact form: the simulator tells the two apart, '
          'and sides with the exact form. '
-         + (f'Relative to the peak acceleration the paper\'s form is off by more than the '
-            f'0.1 % agreement the paper reports on: {", ".join(above)}. ' if above else '')
+         + ''.join(f'On the {name} run the paper\'s form is off by {form_rel[name]:.1e} of the '
+                   f'peak acceleration, {form_rel[name] / PAPER_TOLERANCE:.0f} times the 0.1 % '
+                   'agreement the paper reports. ' for name in above)
          + (f'On the Eq. 37 run (with the assumed attitude) it stays below 0.1 % of the peak '
             f'({form_rel["paper"]:.1e}): the cylinders barely swing there, which may be why the '
             'paper\'s ADAMS comparison did not reveal it. ' if form_rel['paper'] <= 1e-3
