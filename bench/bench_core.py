@@ -16,7 +16,7 @@ interleaved rounds so that noise on the shared machine hits all of them alike. R
 and 90th percentile, and the ratio of each baseline's median to (a)'s. Every baseline's result is
 checked against ``solve`` before timing.
 
-Usage: ``python bench/bench_core.py [--out bench/results_core.md] [--quick]``
+Usage: ``python bench/bench_core.py [--runs 3] [--out bench/results_core.md] [--quick]``
 """
 
 import argparse
@@ -199,6 +199,18 @@ CPU = ', process CPU time'
 COUNT = 10_000
 
 
+def numpy_call_overhead_us():
+    """Median cost of one small numpy call: an elementwise product of two (10, 27) arrays."""
+    x, y = np.ones((10, 27)), np.ones((10, 27))
+    times = []
+    clock = time.perf_counter_ns
+    for _ in range(20000):
+        t0 = clock()
+        np.multiply(x, y)
+        times.append(clock() - t0)
+    return statistics.median(times) / 1e3
+
+
 def table(med, p90, batch, states_per_pose):
     lines = ['| measurement | median | p90 | vs (a) | target |', '|---|---|---|---|---|']
     for key in (A_MATRIX, A_QUAT, A_LAZY, BASE_1, BASE_2):
@@ -263,6 +275,7 @@ def main(argv=None):
     p90 = {key: statistics.median(r[1][key] for r in results) for key in results[0][1]}
     batch = {key: statistics.median(r[2][key] for r in results) for key in results[0][2]}
     summary = table(med, p90, batch, m.cylinder_count)
+    overhead = numpy_call_overhead_us()
     speedups = (f'Speed-up of (a) over baseline 1: {med[BASE_1] / med[A_MATRIX]:.1f}x; over '
                 f'baseline 2: {med[BASE_2] / med[A_MATRIX]:.1f}x (medians, same runs).')
     print(f'median over {args.runs} runs:' if args.runs > 1 else '')
@@ -289,6 +302,17 @@ def main(argv=None):
                 'accelerations and feasibility (every per-cylinder limit and the steering '
                 'condition number). Sway angles and group means are computed on first access; '
                 'the "+ lazy fields" row includes them.\n\n'
+                '## What bounds the single-pose time\n\n'
+                f'One small numpy call (an elementwise product of two (10, 27) arrays) takes '
+                f'{overhead:.2f} us median here. The single-pose path makes about 20 numpy '
+                'calls that do arithmetic (gather of K, two small matrix products, the '
+                'elementwise product, sqrt, division, the l\'\' correction, the limit '
+                'comparisons and count, the 3x3 steering Gram matrix, strokes) plus a '
+                'dozen view and conversion calls, and about 200 Python float operations '
+                '(the 3x3 products of omega and alpha with R, the quaternion, the closed-form '
+                'condition number). Per-call overhead, not arithmetic, is what remains: the '
+                '27-cylinder arrays are small enough that the work inside each call is a few '
+                'hundred nanoseconds.\n\n'
                 '## Each run (medians)\n\n'
                 '| run | (a) matrix, us | (a) quaternion, us | baseline 1, us | baseline 2, us '
                 '| batch, M states/s |\n|---|---|---|---|---|---|\n'
