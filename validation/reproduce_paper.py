@@ -10,7 +10,6 @@ the markers, sampled every 1 s as the paper's ADAMS run was (Sec. 4.2 (f)).
 """
 
 import argparse
-import dataclasses
 import math
 import pathlib
 import sys
@@ -64,9 +63,11 @@ class Report:
         self.written = []
 
     def add(self, text=''):
+        """Append one Markdown line."""
         self.lines.append(text)
 
     def figure(self, fig, name, caption):
+        """Save ``fig`` as ``figures/name`` and reference it with ``caption``."""
         path = self.figures / name
         fig.savefig(path, dpi=110)
         _plt().close(fig)
@@ -77,17 +78,20 @@ class Report:
         self.add('')
 
     def check(self, claim, holds, detail):
+        """One row of the findings table; ``holds`` is True, False or a verdict string."""
         mark = 'holds' if holds is True else ('does not hold' if holds is False else holds)
         self.add(f'| {claim} | **{mark}** | {detail} |')
 
 
 def _fit(x, y):
+    """Least-squares line: slope, intercept and the largest deviation from it."""
     slope, intercept = np.polyfit(x, y, 1)
     residual = y - (slope * x + intercept)
     return float(slope), float(intercept), float(np.max(np.abs(residual)))
 
 
 def main(argv=None):
+    """Run the simulations, write the figures and docs/validation.md; returns 0."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--dt', type=float, default=1e-3, help='simulation time step (s)')
     parser.add_argument('--docs', default=str(ROOT / 'docs'), help='output folder')

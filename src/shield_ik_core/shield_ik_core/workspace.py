@@ -39,13 +39,12 @@ import math
 
 import numpy as np
 
-from .kinematics import solve, strokes
-from .rotations import angular_velocity_from_euler_rates, euler_zyx_from_matrix, \
-    matrix_from_euler_zyx
-from .machine import STROKE_TOLERANCE_M
+from .kinematics import as_rotation, solve, strokes
+from .rotations import (angular_velocity_from_euler_rates, euler_zyx_from_matrix,
+                        matrix_from_euler_zyx)
 
 __all__ = ['Envelope', 'SteeringMargin', 'LIMIT_NAMES', 'axial_positions', 'limit_slacks',
-           'steering_margin', 'workspace_envelope']
+           'plot_envelope', 'steering_margin', 'workspace_envelope']
 
 #: Limits in the order of the slack columns (as in :class:`shield_ik_core.Violation`).
 LIMIT_NAMES = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shield_sway',
@@ -454,7 +453,6 @@ def steering_margin(machine, position, orientation, velocity=None, angular_veloc
     -------
     SteeringMargin
     """
-    from .kinematics import as_rotation
     position = np.asarray(position, float)
     rotation = as_rotation(orientation)
     base = solve(machine, position, rotation, velocity, angular_velocity)
