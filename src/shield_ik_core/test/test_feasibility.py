@@ -203,6 +203,22 @@ def test_non_finite_orientation_is_refused():
         solve(m, [3, 0], [0, 0, 0, 1])
 
 
+def test_solve_normalises_nearly_unit_quaternion_and_refuses_bad_one():
+    m = default_machine()
+    p = m.retracted_position() + [0.5, 0.01, 0.0]
+    q = np.array([0.0, 0.01, 0.02, 1.0])
+    unit = solve(m, p, q / np.linalg.norm(q), [0.01, 0, 0])
+    nearly = solve(m, p, q / np.linalg.norm(q) * (1 + 5e-4), [0.01, 0, 0])
+    np.testing.assert_allclose(nearly.strokes, unit.strokes, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(nearly.jacobian, unit.jacobian, rtol=0, atol=1e-15)
+    with pytest.raises(QuaternionError, match='norm 1.5 is not 1'):
+        solve(m, p, [0.0, 0.0, 0.0, 1.5])
+    with pytest.raises(QuaternionError, match='zero'):
+        solve(m, p, [0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(QuaternionError, match='norm 1.5 is not 1'):
+        solve(m, np.stack([p, p]), [[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.5]])
+
+
 def test_disabled_limits_never_trip():
     m = machine(max_speed=0, max_accel=None, max_sway_angle_deg=0, max_condition_number=0)
     sol = solve(m, [2.5, 0.3, 0], rot_z(0.2), [5.0, 0, 0], None, [3.0, 0, 0])
