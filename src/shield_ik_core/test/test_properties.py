@@ -170,3 +170,40 @@ def test_single_pose_broadcasts_against_a_batch_of_orientations():
     batch = solve(PAPER, p, rot)
     assert batch.strokes.shape == (3, 27)
     np.testing.assert_allclose(batch.strokes[2], solve(PAPER, p, rot[2]).strokes, atol=1e-14)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), count=st.integers(1, 40))
+def test_batch_path_equals_single_path_on_random_machines(seed, count):
+    # Explicit layouts with uneven points and per-cylinder limits exercise the general bounds.
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(4, 12))
+    beta = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.2, 0.2, n)
+    radius = rng.uniform(1.5, 3.5)
+    ring = np.stack([rng.uniform(-0.1, 0.1, n), radius * np.sin(beta), radius * np.cos(beta)], 1)
+    shield = ring + rng.uniform(-0.05, 0.05, (n, 3))
+    m = Machine(ring, shield, rng.uniform(2.0, 2.5, n), 0.0, rng.uniform(1.0, 2.0, n),
+                max_speed=rng.uniform(0.05, 0.1, n), max_accel=0.02, max_sway_angle_deg=3.0,
+                max_condition_number=50.0)
+    p = np.column_stack([rng.uniform(2.0, 3.5, count), rng.uniform(-0.05, 0.05, (count, 2))])
+    rot = matrix_from_euler_zyx(*rng.uniform(-0.04, 0.04, (3, count)))
+    twist = rng.uniform(-0.08, 0.08, (4, count, 3))
+    batch = solve(m, p, rot, *twist)
+    for k in range(count):
+        single = solve(m, p[k], rot[k], *twist[:, k])
+        for name in FIELDS:
+            rtol = 1e-7 if name == 'steering_condition' else 1e-11
+            np.testing.assert_allclose(getattr(batch, name)[k], getattr(single, name),
+                                       rtol=rtol, atol=1e-14, err_msg=name)
+        assert bool(batch.feasible[k]) == single.feasible
+
+
+def test_batch_keeps_a_multidimensional_sample_shape():
+    p = np.broadcast_to(PAPER.retracted_position() + [0.5, 0, 0], (2, 3, 3))
+    rot = matrix_from_euler_zyx(0.0, np.linspace(-0.01, 0.01, 6).reshape(2, 3), 0.0)
+    sol = solve(PAPER, p, rot, [0.01, 0, 0])
+    assert sol.strokes.shape == (2, 3, 27) and sol.jacobian.shape == (2, 3, 27, 6)
+    assert sol.feasible.shape == (2, 3) and sol.group_mean_strokes.shape == (2, 3, 4)
+    np.testing.assert_allclose(sol.accelerations[1, 2],
+                               solve(PAPER, p[1, 2], rot[1, 2], [0.01, 0, 0]).accelerations,
+                               atol=1e-15)
