@@ -131,3 +131,20 @@ def test_lengths_and_unit_vectors_are_hinge_to_hinge_geometry():
     np.testing.assert_allclose(sol.lengths, q, rtol=1e-14)
     np.testing.assert_allclose(sol.unit_vectors, d / q[:, None], rtol=0, atol=1e-14)
     np.testing.assert_allclose(sol.strokes, q - m.closed_lengths, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize('name', sorted(MACHINES))
+def test_batch_velocities_and_accelerations_match_finite_differences(name):
+    # The N-pose path checked against the stroke equation directly, not only against the
+    # single-pose path.
+    m = MACHINES[name]
+    path = random_path(m, 21)
+    times = np.linspace(0.0, 4.0, 9)
+    samples = [path.twist_accel(t) for t in times]
+    p, rot, v, w, a, alpha = (np.array(x) for x in zip(*samples))
+    sol = solve(m, p, rot, v, w, a, alpha)
+    stroke = stroke_of(m, path)
+    fd_v = np.array([central_first(stroke, t, H_VELOCITY_S) for t in times])
+    fd_a = np.array([central_second(stroke, t, H_ACCEL_S) for t in times])
+    np.testing.assert_allclose(sol.velocities, fd_v, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(sol.accelerations, fd_a, rtol=0, atol=5e-9)
