@@ -184,7 +184,9 @@ def test_batch_path_equals_single_path_on_random_machines(seed, count):
     shield = ring + rng.uniform(-0.05, 0.05, (n, 3))
     m = Machine(ring, shield, rng.uniform(2.0, 2.5, n), 0.0, rng.uniform(1.0, 2.0, n),
                 max_speed=rng.uniform(0.05, 0.1, n), max_accel=0.02, max_sway_angle_deg=3.0,
-                max_condition_number=50.0)
+                max_condition_number=50.0,
+                groups={'one': list(range(1, n // 2 + 1)),
+                        'two': list(range(n // 2 + 1, n + 1))})
     p = np.column_stack([rng.uniform(2.0, 3.5, count), rng.uniform(-0.05, 0.05, (count, 2))])
     rot = matrix_from_euler_zyx(*rng.uniform(-0.04, 0.04, (3, count)))
     twist = rng.uniform(-0.08, 0.08, (4, count, 3))
