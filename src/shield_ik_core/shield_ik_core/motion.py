@@ -41,16 +41,30 @@ def rotation_exp(rotation_vector):
 
 
 def rotation_log(rotation):
-    """Rotation vector (rad) of a rotation matrix, shape (..., 3, 3) -> (..., 3); angle < pi."""
+    """Rotation vector (rad) of a rotation matrix, shape (..., 3, 3) -> (..., 3); angle <= pi.
+
+    At an angle of pi the sign of the vector is arbitrary (both are the same rotation).
+    """
     m = np.asarray(rotation, dtype=float)
-    cos = np.clip((np.trace(m, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
+    cos = (np.trace(m, axis1=-2, axis2=-1) - 1.0) / 2.0
     vee = np.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
                     m[..., 1, 0] - m[..., 0, 1]], axis=-1)
-    sin = np.sin(angle)
-    small = sin < 1e-8
+    sin = 0.5 * np.linalg.norm(vee, axis=-1)
+    angle = np.arctan2(sin, cos)           # accurate at every angle, unlike arccos near 0 and pi
+    small = angle < 1e-6
     scale = np.where(small, 0.5 + angle ** 2 / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
-    return vee * scale[..., None]
+    out = vee * scale[..., None]
+    near_pi = cos < -0.9
+    if np.any(near_pi):
+        # vee ~ 2 sin(angle) k loses the axis near pi; take it from the symmetric part instead:
+        # (R + R^T) / 2 - cos I = (1 - cos) k k^T.
+        sym = 0.5 * (m + np.swapaxes(m, -1, -2)) - cos[..., None, None] * np.eye(3)
+        col = np.argmax(np.diagonal(sym, axis1=-2, axis2=-1), axis=-1)
+        axis = np.take_along_axis(sym, col[..., None, None], axis=-1)[..., 0]
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        sign = np.where(np.sum(axis * vee, axis=-1) < 0, -1.0, 1.0)
+        out = np.where(near_pi[..., None], axis * (sign * angle)[..., None], out)
+    return out
 
 
 def extrapolate(target, dt):

@@ -46,6 +46,17 @@ def test_rotation_exp_and_log_keep_precision_at_small_angles(angle):
     np.testing.assert_allclose(rotation_log(rot), vec, rtol=1e-6, atol=1e-20)
 
 
+@pytest.mark.parametrize('gap', [1e-1, 1e-3, 1e-6, 1e-9, 1e-12, 0.0])
+def test_rotation_log_recovers_the_axis_near_half_a_turn(gap):
+    unit = np.array([0.48, -0.6, 0.64])
+    angle = math.pi - gap
+    back = rotation_log(axis_angle_matrix(unit, angle))
+    if gap == 0.0:
+        # At exactly pi, +k and -k are the same rotation.
+        back = back * np.sign(back @ unit)
+    np.testing.assert_allclose(back, unit * angle, atol=1e-9)
+
+
 def test_rotation_exp_log_batches():
     vecs = np.array([[0.1, 0.2, 0.3], [0.0, 0.0, 0.0], [-1.0, 0.5, 2.0]])
     rots = rotation_exp(vecs)
