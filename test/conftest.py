@@ -40,5 +40,7 @@ def launch(ros, tmp_path):
 
     yield start
     for proc, probe in started:
-        probe.close()
-        proc.close()
+        try:
+            probe.close()
+        finally:
+            proc.close()

@@ -43,9 +43,11 @@ def test_bad_startup_configuration_exits_nonzero_naming_the_parameter(ros, tmp_p
                                                                       needle):
     params = write_params(tmp_path / 'bad.yaml', **overrides)
     proc = Process(NODE_EXE, tmp_path / 'node.log', namespace='bad_config', params_file=params)
-    rc = proc.wait()
-    output = proc.output()
-    proc.close()
+    try:
+        rc = proc.wait()
+        output = proc.output()
+    finally:
+        proc.close()
     assert rc == EXIT_CONFIG_ERROR, output
     assert 'FATAL' in output and needle in output, output
 

@@ -99,7 +99,6 @@ class ShieldIkNode(Node):
         self._declare_node_parameters()
         self._machine = machine_from_parameters(self._declare_machine_parameters())
         self._stats_file = self.get_parameter('stats_file').value
-        self._executor_kind = self.get_parameter('executor').value
 
         self._clock = self.get_clock()
         self._logger = self.get_logger()
@@ -716,7 +715,7 @@ class ShieldIkNode(Node):
         first, last = self._window_first, self._stat_count
         first = max(first, last - STATS_CAPACITY)
         idx = np.arange(first, last) % STATS_CAPACITY
-        values = [('rate_hz', f'{self._rate_hz:g}'), ('executor', self._executor_kind)]
+        values = [('rate_hz', f'{self._rate_hz:g}')]
         level, message = DiagnosticStatus.OK, 'on time'
         if len(idx) >= 2:
             starts = self._stat_start_ns[idx]
@@ -763,21 +762,26 @@ class ShieldIkNode(Node):
                  missed_total=np.int64(self._missed_total))
 
 
-def _make_executor(kind):
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+class _StopRequest:
+    """SIGINT/SIGTERM only set this flag; the spin loop in :func:`main` ends on it.
+
+    A signal can arrive in the middle of a tick; shutting the context down there would make
+    the tick's publish fail. The executor returns at least once per tick, so the stop takes
+    about one period, then the node is destroyed and rclpy shut down in order.
+    """
+
+    requested = False
 
 
 def _interrupt(signum, frame):
-    raise KeyboardInterrupt(f'signal {signum}')
+    _StopRequest.requested = True
 
 
 def main(args=None):
     """Run the node until SIGINT/SIGTERM (rclpy's signal handlers shut the context down)."""
     # SIGTERM like SIGINT: a supervisor's stop ends the spin promptly and cleanly. Installed
     # before rclpy.init so that rclpy's own handler (which wakes the executor) chains to it.
+    signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     rclpy.init(args=args)
     try:
@@ -786,9 +790,13 @@ def main(args=None):
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
         rclpy.try_shutdown()
         sys.exit(EXIT_CONFIG_ERROR)
-    executor = _make_executor(node._executor_kind)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node, executor=executor)
+        # rclpy.spin() with a stop flag: returns within a tick of SIGINT/SIGTERM.
+        while not _StopRequest.requested and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        node.get_logger().info('stopping')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -71,10 +71,6 @@ NODE_PARAMETERS = {
     'quaternion_tolerance': NodeParameter(
         1e-3, 'largest accepted | |q| - 1 | of target_pose orientations (nearly-unit ones are '
         'normalised)', 1e-9, 0.5),
-    'executor': NodeParameter(
-        'single_threaded', "rclpy executor: 'single_threaded' (rclpy's standard one) or 'events' "
-        "(rclpy.experimental.EventsExecutor, lower overhead)",
-        choices=('single_threaded', 'events'), read_only=True),
     'gc_freeze': NodeParameter(
         True, 'gc.freeze() after start-up so the garbage collector never scans the '
         'start-up objects during ticks', read_only=True),

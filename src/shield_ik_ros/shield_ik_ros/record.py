@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from .msg_yaml import message_to_dict
-from .node import _interrupt, SETPOINT_QOS
+from .node import SETPOINT_QOS
 
 __all__ = ['SetpointRecorder', 'main']
 
@@ -115,6 +115,10 @@ class SetpointRecorder(Node):
                         f'({type(msg).__module__.split(".")[0]}/msg/{type(msg).__name__}).\n')
                 yaml.safe_dump(message_to_dict(msg), f, sort_keys=False, width=99)
             self.get_logger().info(f'wrote {path}')
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f'signal {signum}')
 
 
 def main(args=None):
