@@ -77,6 +77,9 @@ def fill_message(msg, data, path='', now=None):
             setattr(msg, key, [fill_message(element(), item, f'{where}[{i}]', now)
                                for i, item in enumerate(value)])
             continue
+        if type_text in ('byte', 'octet') and isinstance(value, int) \
+                and not isinstance(value, bool) and 0 <= value <= 255:
+            value = bytes([value])           # YAML writes a byte (e.g. a diagnostic level) as int
         try:
             setattr(msg, key, value)
         except (AssertionError, TypeError, ValueError) as exc:
@@ -96,6 +99,8 @@ def message_to_dict(msg):
             out[key] = [message_to_dict(v) if _is_message(v) else v for v in value]
         elif isinstance(value, (array.array, np.ndarray)):
             out[key] = [float(v) for v in value]
+        elif isinstance(value, bytes) and len(value) == 1:
+            out[key] = value[0]
         else:
             out[key] = value
     return out

@@ -27,6 +27,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from shield_ik_core import (ConfigError, extrapolate, MACHINE_PARAMETERS,
                             machine_from_parameters, matrix_from_quaternion, NODE_NAME,
@@ -779,11 +780,12 @@ def _interrupt(signum, frame):
 
 def main(args=None):
     """Run the node until SIGINT/SIGTERM (rclpy's signal handlers shut the context down)."""
-    # SIGTERM like SIGINT: a supervisor's stop ends the spin promptly and cleanly. Installed
-    # before rclpy.init so that rclpy's own handler (which wakes the executor) chains to it.
+    # SIGTERM like SIGINT: a supervisor's stop ends the spin promptly and cleanly. rclpy's own
+    # handlers are not installed: they shut the context down at once, possibly in the middle of
+    # a tick, whose publish would then fail.
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = ShieldIkNode()
     except (ConfigError, StartupError) as exc:
