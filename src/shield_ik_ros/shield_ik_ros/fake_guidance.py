@@ -39,6 +39,8 @@ PARAMETERS = {
     'publish_twist': (True, 'publish target_twist'),
     'publish_accel': (True, 'publish target_accel'),
     'ring_frame_id': ('ring', 'header.frame_id of target_pose'),
+    'wait_for_subscribers': (0, 'start the trajectory only once target_pose has this many '
+                             'subscribers (e.g. 1: the node)'),
 }
 
 
@@ -62,6 +64,7 @@ class FakeGuidance(Node):
         self._publish_twist = get('publish_twist').value
         self._publish_accel = get('publish_accel').value
         self._frame_id = get('ring_frame_id').value
+        self._wait_for_subscribers = get('wait_for_subscribers').value
         path = get('trajectory_file').value
         if path:
             self._load_file(path)
@@ -113,6 +116,8 @@ class FakeGuidance(Node):
         """Publish twist, accel, then the pose, all for the same instant."""
         now = self.get_clock().now()
         if self._t0_ns is None:
+            if self._pub_pose.get_subscription_count() < self._wait_for_subscribers:
+                return
             self._t0_ns = now.nanoseconds
         tau = (now.nanoseconds - self._t0_ns) * 1e-9 * self._scale
         at_rest = False
