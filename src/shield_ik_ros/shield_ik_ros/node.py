@@ -148,12 +148,12 @@ class ShieldIkNode(Node):
         self.add_post_set_parameters_callback(self.on_parameters_set)
         self._pending_machine = None
 
-        gc.callbacks.append(self._on_gc)
         if self.get_parameter('gc_freeze').value:
             # Start-up objects (modules, machine, messages) are never garbage; freezing them keeps
             # each collection during ticks short (it only scans what ticks allocate).
             gc.collect()
             gc.freeze()
+        gc.callbacks.append(self._on_gc)
         self._logger.info(
             f'{self._n} cylinders, {self._rate_hz:g} Hz, ring frame {self._ring_frame_id!r}; '
             f'waiting for target_pose')
@@ -586,9 +586,9 @@ class ShieldIkNode(Node):
     def _publish(self, tick_ns, strokes, velocities, accelerations, state):
         # Final output guard: finite (NaN fails every comparison), strokes in range with the
         # core's 1 nm tolerance, speeds and accelerations within their limits.
-        if not (np.all((strokes >= self._stroke_lo) & (strokes <= self._stroke_hi))
-                and np.all(np.abs(velocities) <= self._vmax)
-                and np.all(np.abs(accelerations) <= self._amax)):
+        if not ((strokes >= self._stroke_lo) & (strokes <= self._stroke_hi)
+                & (np.abs(velocities) <= self._vmax)
+                & (np.abs(accelerations) <= self._amax)).all():
             return self._hold(HOLD_GUARD, tick_ns)
         self._positions_view[:] = strokes
         self._velocities_view[:] = velocities
