@@ -779,7 +779,7 @@ def _interrupt(signum, frame):
 
 
 def main(args=None):
-    """Run the node until SIGINT/SIGTERM (rclpy's signal handlers shut the context down)."""
+    """Run the node until SIGINT/SIGTERM; exit status 2 for an invalid configuration."""
     # SIGTERM like SIGINT: a supervisor's stop ends the spin promptly and cleanly. rclpy's own
     # handlers are not installed: they shut the context down at once, possibly in the middle of
     # a tick, whose publish would then fail.
