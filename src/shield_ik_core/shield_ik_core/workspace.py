@@ -39,18 +39,36 @@ import math
 
 import numpy as np
 
-from .kinematics import as_rotation, solve, strokes
+from .kinematics import as_rotation, LIMITS, solve, strokes
 from .rotations import (angular_velocity_from_euler_rates, euler_zyx_from_matrix,
                         matrix_from_euler_zyx)
 
 __all__ = ['Envelope', 'SteeringMargin', 'LIMIT_NAMES', 'axial_positions', 'limit_slacks',
            'plot_envelope', 'steering_margin', 'workspace_envelope']
 
-#: Limits in the order of the slack columns (as in :class:`shield_ik_core.Violation`).
-LIMIT_NAMES = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shield_sway',
-               'condition')
+#: Limits in the order of the slack columns (:data:`shield_ik_core.kinematics.LIMITS`).
+LIMIT_NAMES = LIMITS
+#: Default search bound on the attitude magnitude, for the functions and the command line.
+DEFAULT_MAX_ANGLE_DEG = 30.0
+_DEFAULT_MAX_ANGLE_RAD = math.radians(DEFAULT_MAX_ANGLE_DEG)
+#: Most directions per envelope (each holds a solution of all cylinders while searching).
+MAX_DIRECTIONS = 10000
 #: Name reported when a ray reaches ``max_angle_rad`` without meeting a limit.
 SEARCH_BOUND = 'search_bound'
+
+
+def _slack(gap, scale):
+    """``gap / scale``; +inf where the limit is disabled (scale inf), -inf where gap is NaN.
+
+    A NaN value (from a NaN input) is infeasible, as in :func:`shield_ik_core.solve`; only a
+    disabled limit with a defined value has unlimited slack.
+    """
+    gap = np.asarray(gap, float)
+    scale = np.broadcast_to(scale, gap.shape)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        ratio = gap / scale
+    ratio = np.where(np.isinf(scale), np.inf, ratio)
+    return np.where(np.isnan(gap), -np.inf, ratio)
 
 
 def limit_slacks(solution):
@@ -72,21 +90,15 @@ def limit_slacks(solution):
     der = m._derived
     span = m.stroke_max - m.stroke_min
     sway = m.max_sway_angle_deg
-    with np.errstate(divide='ignore', invalid='ignore'):
-        per_cylinder = [
-            (solution.strokes - der['stroke_lo']) / span,
-            (der['stroke_hi'] - solution.strokes) / span,
-            (der['vmax'] - np.abs(solution.velocities)) / der['vmax'],
-            (der['amax'] - np.abs(solution.accelerations)) / der['amax'],
-        ]
-    # A disabled limit is stored as inf: (inf - x) / inf is NaN, which means "no limit".
-    per_cylinder = [np.where(np.isnan(s), np.inf, s) for s in per_cylinder]
-    if sway is None:
-        none = np.full(solution.strokes.shape, np.inf)
-        per_cylinder += [none, none]
-    else:
-        per_cylinder += [(sway - solution.ring_sway_deg) / sway,
-                         (sway - solution.shield_sway_deg) / sway]
+    sway_bound = math.inf if sway is None else sway
+    per_cylinder = [
+        _slack(solution.strokes - der['stroke_lo'], span),
+        _slack(der['stroke_hi'] - solution.strokes, span),
+        _slack(der['vmax'] - np.abs(solution.velocities), der['vmax']),
+        _slack(der['amax'] - np.abs(solution.accelerations), der['amax']),
+        _slack(sway_bound - solution.ring_sway_deg, sway_bound),
+        _slack(sway_bound - solution.shield_sway_deg, sway_bound),
+    ]
     stacked = np.stack(per_cylinder, axis=-2)                     # (..., 6, n)
     slacks = stacked.min(axis=-1)
     cylinders = stacked.argmin(axis=-1) + 1
@@ -337,14 +349,15 @@ def _check_advance(machine, advance_m):
 
 
 def _directions(count):
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 3:
-        raise ValueError(f'directions must be an integer >= 3, got {count!r}')
+    if (isinstance(count, bool) or not isinstance(count, (int, np.integer))
+            or not 3 <= count <= MAX_DIRECTIONS):
+        raise ValueError(f'directions must be an integer in [3, {MAX_DIRECTIONS}], got {count!r}')
     return 2.0 * math.pi * np.arange(count) / count
 
 
 def workspace_envelope(machine, advance_m, advance_rate_m_s=0.0, steering_rate_rad_s=0.0, *,
-                       directions=72, lateral_m=(0.0, 0.0), max_angle_rad=0.5, scan_steps=64,
-                       tolerance_rad=1e-10):
+                       directions=72, lateral_m=(0.0, 0.0), max_angle_rad=_DEFAULT_MAX_ANGLE_RAD,
+                       scan_steps=64, tolerance_rad=1e-10):
     """Boundary of the reachable (pitch, yaw) set at mean stroke ``advance_m``.
 
     Parameters
@@ -357,11 +370,12 @@ def workspace_envelope(machine, advance_m, advance_rate_m_s=0.0, steering_rate_r
     steering_rate_rad_s : float
         Attitude rate outward along each direction (rad/s).
     directions : int
-        Number of equally spaced directions phi (see the module docstring).
+        Number of equally spaced directions phi (see the module docstring), 3 to
+        :data:`MAX_DIRECTIONS`.
     lateral_m : (float, float)
         (y, z) of the shield origin (m); default on the ring axis.
     max_angle_rad : float
-        Search bound on the attitude magnitude.
+        Search bound on the attitude magnitude (rad); default :data:`DEFAULT_MAX_ANGLE_DEG`.
     scan_steps, tolerance_rad : int, float
         Scan resolution and bisection tolerance (rad).
 
@@ -432,7 +446,8 @@ class SteeringMargin:
 
 
 def steering_margin(machine, position, orientation, velocity=None, angular_velocity=None, *,
-                    directions=72, max_angle_rad=0.5, scan_steps=64, tolerance_rad=1e-10):
+                    directions=72, max_angle_rad=_DEFAULT_MAX_ANGLE_RAD, scan_steps=64,
+                    tolerance_rad=1e-10):
     """Signed distance of a target pose from the workspace boundary (see :class:`SteeringMargin`).
 
     The pose is moved in pitch and yaw only: roll, the lateral position (y, z), the mean stroke
@@ -489,8 +504,9 @@ def add_cli_command(subparsers, add_config, finite_float):
                    help='attitude rate outward along each direction (deg/s)')
     p.add_argument('--directions', type=int, default=72, metavar='N',
                    help='number of directions in the pitch-yaw plane (default 72)')
-    p.add_argument('--max-angle', type=finite_float, default=30.0, metavar='DEG',
-                   help='search bound on the attitude magnitude (deg, default 30)')
+    p.add_argument('--max-angle', type=finite_float, default=DEFAULT_MAX_ANGLE_DEG, metavar='DEG',
+                   help='search bound on the attitude magnitude (deg, default '
+                   f'{DEFAULT_MAX_ANGLE_DEG:g})')
     p.add_argument('--csv', metavar='FILE', help='write one row per direction')
     p.add_argument('--plot', metavar='FILE.png', help='write a plot (needs matplotlib)')
     p.set_defaults(handler=_cmd_workspace)

@@ -9,7 +9,10 @@ import pytest
 from shield_ik_core import (default_config_path, default_machine, load_parameters, Machine,
                             machine_from_parameters, matrix_from_euler_zyx, solve)
 from shield_ik_core.cli import main
-from shield_ik_core.workspace import (limit_slacks, steering_margin, workspace_envelope)
+import shield_ik_core.workspace
+from shield_ik_core.kinematics import LIMITS
+from shield_ik_core.workspace import (DEFAULT_MAX_ANGLE_DEG, LIMIT_NAMES, limit_slacks,
+                                      steering_margin, workspace_envelope)
 
 R0_M = 2.99
 CLOSED_M = 2.6
@@ -220,7 +223,8 @@ def test_workspace_command_writes_plot(tmp_path):
 
 @pytest.mark.parametrize('args, message', [
     (['--advance', '3.0'], 'outside the mean stroke range'),
-    (['--advance', '1.0', '--directions', '2'], 'directions must be an integer >= 3'),
+    (['--advance', '1.0', '--directions', '2'], 'directions must be an integer in [3, '),
+    (['--advance', '1.0', '--directions', '100000000'], 'directions must be an integer in [3, '),
     (['--advance', '1.0', '--max-angle', '95'], '--max-angle'),
     ([], 'required'),
 ])
@@ -228,3 +232,49 @@ def test_workspace_command_rejects_bad_arguments_in_one_line(args, message, caps
     assert main(['workspace'] + args) == 2
     err = capsys.readouterr().err
     assert message in err and err.count('\n') == 1 and 'Traceback' not in err
+
+
+@pytest.mark.parametrize('twist', [
+    ([math.nan, 0.0, 0.0], None),
+    (None, [0.0, math.nan, 0.0]),
+])
+def test_nan_twist_has_negative_infinite_slack_and_no_margin(twist):
+    m = default_machine()
+    p = m.retracted_position() + [1.0, 0.0, 0.0]
+    sol = solve(m, p, np.eye(3), *twist)
+    assert not sol.feasible
+    slacks, _ = limit_slacks(sol)
+    assert slacks[LIMIT_NAMES.index('speed')] == -math.inf
+    margin = steering_margin(m, p, np.eye(3), *twist, directions=8)
+    assert not margin.feasible and margin.slack == -math.inf
+
+
+def test_nan_twist_is_infeasible_even_with_the_speed_limit_disabled():
+    m = _paper_machine(**{'limits.max_speed_m_s': 0.0, 'limits.max_accel_m_s2': 0.0})
+    p = m.retracted_position() + [1.0, 0.0, 0.0]
+    slacks, _ = limit_slacks(solve(m, p, np.eye(3), [math.nan, 0.0, 0.0]))
+    assert slacks[LIMIT_NAMES.index('speed')] == -math.inf
+    # A finite twist with the limit disabled: unlimited slack.
+    slacks, _ = limit_slacks(solve(m, p, np.eye(3), [5.0, 0.0, 0.0]))
+    assert slacks[LIMIT_NAMES.index('speed')] == math.inf
+    assert slacks[LIMIT_NAMES.index('acceleration')] == math.inf
+
+
+def test_limit_names_are_the_kinematics_limits():
+    assert LIMIT_NAMES == LIMITS
+
+
+def test_function_and_command_line_share_the_default_search_bound():
+    import inspect
+    from shield_ik_core.cli import build_parser
+    for function in (workspace_envelope, steering_margin):
+        default = inspect.signature(function).parameters['max_angle_rad'].default
+        assert default == math.radians(DEFAULT_MAX_ANGLE_DEG)
+    args = build_parser().parse_args(['workspace', '--advance', '1.0'])
+    assert args.max_angle == DEFAULT_MAX_ANGLE_DEG
+
+
+def test_workspace_docstring_examples_run():
+    import doctest
+    result = doctest.testmod(shield_ik_core.workspace, optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
