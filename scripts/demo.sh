@@ -24,9 +24,9 @@ stop_all() {
 trap stop_all EXIT
 
 echo "shield_ik demo: Eq. 37 at ${scale}x (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, logs in out/demo_*.log)"
-echo "  Played ${scale}x faster, stroke speeds are ${scale}x and accelerations $((scale * scale))x the"
-echo "  real run's; config/demo_10x.yaml raises the limits by the same factors"
-echo "  (max_speed_m_s 0.1 -> 1.0, max_accel_m_s2 0.02 -> 2.0)."
+echo "  Played ${scale}x faster, stroke speeds are ${scale}x and accelerations"
+echo "  $((scale * scale))x the real run's; config/demo_10x.yaml raises the limits by the same"
+echo "  factors (max_speed_m_s 0.1 -> 1.0, max_accel_m_s2 0.02 -> 2.0)."
 "$lib/record_setpoints" --ros-args -p output:="$out/demo_setpoints.npz" \
   >"$out/demo_record.log" 2>&1 & pids+=($!)
 "$lib/shield_ik_node" --ros-args --params-file "$share/paper_machine.yaml" \

@@ -1,4 +1,4 @@
-"""fake_guidance publishes consistent targets; with the node it reproduces the core's Eq. 37 run."""
+"""fake_guidance publishes consistent targets; with the node it reproduces the core's Eq. 37."""
 
 import math
 

@@ -63,6 +63,7 @@ def test_signal_stops_the_node_within_two_seconds(launch, sig):
     from shield_ik_core import default_machine
     proc, probe = launch({'rate_hz': 1000.0})
     position = default_machine().retracted_position() + [0.5, 0.0, 0.0]
+
     def publish():
         probe.pose_pub.publish(pose_msg(position, (0.0, 0.0, 0.0, 1.0), probe.now_ns()))
     assert probe.spin_until(lambda: len(probe.setpoints) > 100, every=publish)

@@ -49,7 +49,7 @@ def summarize(path, machine, time_scale):
     lines.append(f'largest |stroke acceleration|: {abs(a):.4f} m/s^2 on {names[k]} at '
                  f'{t[i] * time_scale:.1f} s (= {abs(a) / time_scale ** 2:.6f} m/s^2 at 1x)')
     reference = paper_trajectory([50.0], machine.retracted_position()).solve(machine)
-    lines.append('final strokes vs the core\'s offline Eq. 37 solution at 50 s: max |difference| '
+    lines.append("final strokes vs the core's offline Eq. 37 solution at 50 s: max |difference| "
                  f'{np.max(np.abs(final - reference.strokes[0])):.2e} m')
     span = (stamps[-1] - stamps[0]) * 1e-9
     gaps = np.diff(stamps)

@@ -30,7 +30,8 @@ __all__ = ['FakeGuidance', 'main']
 PARAMETERS = {
     'rate_hz': (10.0, 'publishing rate (wall clock), Hz'),
     'time_scale': (1.0, 'k: trajectory time runs k times faster than the clock (v * k, a * k^2)'),
-    'trajectory_file': ('', "trajectory CSV in the core CLI's format; '' = the paper's Eq. 37 run"),
+    'trajectory_file': ('', "trajectory CSV in the core CLI's format; '' = the paper's Eq. 37 "
+                        'run'),
     'machine_file': ('', "parameters YAML whose retracted pose starts the Eq. 37 run; '' = the "
                      "paper's machine"),
     'duration_s': (0.0, 'trajectory time to play, s; 0 = the whole trajectory (50 s for Eq. 37)'),

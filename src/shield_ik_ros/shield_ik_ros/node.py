@@ -1,4 +1,4 @@
-"""``shield_ik_node``: fixed-rate stroke, velocity and acceleration setpoints from guidance targets.
+"""``shield_ik_node``: fixed-rate stroke, velocity and acceleration setpoints from guidance.
 
 Each tick (``rate_hz``) evaluates the latest valid target at the tick's time (extrapolated with its
 twist and accel, at most ``max_extrapolation_s``), solves the exact inverse kinematics with
@@ -308,11 +308,10 @@ class ShieldIkNode(Node):
         self._n = n
         self._stroke_lo = machine.stroke_min - STROKE_TOLERANCE_M
         self._stroke_hi = machine.stroke_max + STROKE_TOLERANCE_M
-        inf = np.full(n, np.inf)
-        self._vmax = inf if machine.max_speed is None else np.broadcast_to(machine.max_speed,
-                                                                            (n,)).copy()
-        self._amax = inf if machine.max_accel is None else np.broadcast_to(machine.max_accel,
-                                                                            (n,)).copy()
+        self._vmax = np.full(n, np.inf) if machine.max_speed is None else \
+            np.broadcast_to(machine.max_speed, (n,)).copy()
+        self._amax = np.full(n, np.inf) if machine.max_accel is None else \
+            np.broadcast_to(machine.max_accel, (n,)).copy()
         if getattr(self, '_positions', None) is None:
             self._make_messages(machine.cylinder_names)
 
@@ -683,8 +682,8 @@ class ShieldIkNode(Node):
 
     def _feasibility_status(self):
         state = self._state
-        values = [('state', STATE_TEXT[state]), ('unreachable_policy',
-                                                  'scale_speed' if self._scale_speed else 'hold')]
+        policy = 'scale_speed' if self._scale_speed else 'hold'
+        values = [('state', STATE_TEXT[state]), ('unreachable_policy', policy)]
         held = self._held
         if held is not None:
             values.append(('held strokes m' if state >= HOLD_UNREACHABLE else 'strokes m',

@@ -42,8 +42,8 @@ def test_valid_setpoints_pass_the_guard(node):
     (1, 7, 0.1 + 1e-12), (1, 7, -0.1000001),     # default max_speed_m_s 0.1
     (2, 9, 0.0200001),                           # default max_accel_m_s2 0.02
 ])
-def test_bad_value_is_never_published_and_the_last_valid_strokes_are_held(node, field, index,
-                                                                           value):
+def test_bad_value_is_never_published_and_the_last_valid_strokes_are_held(
+        node, field, index, value):
     node._publish(1, *valid(node), TRACKING)
     bad = [a.copy() for a in valid(node)]
     bad[field][index] = value
