@@ -164,3 +164,13 @@ def test_twist_derived_from_successive_poses(launch):
     for msg in use:
         assert_matches(msg, expected(target1, stamp_ns(msg), stamp1, horizon))
     assert np.linalg.norm(v) > 0.03
+
+
+def test_best_effort_publisher_feeds_the_inputs(launch):
+    proc, probe = launch(PARAMS, reliable_inputs=False)
+    stamp = probe.now_ns()
+    received = send_pose_until_setpoints(probe, pose_msg(POSITION, QUATERNION, stamp), count=5)
+    target = Target(POSITION, matrix_from_quaternion(QUATERNION), np.zeros(3), np.zeros(3),
+                    np.zeros(3), np.zeros(3))
+    for msg in received:
+        assert_matches(msg, expected(target, stamp_ns(msg), stamp, PARAMS['max_extrapolation_s']))
