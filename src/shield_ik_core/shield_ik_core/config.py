@@ -62,7 +62,11 @@ def flatten(tree, prefix=''):
 
 
 def load_parameters(path, node_name=NODE_NAME):
-    """Read a ROS 2 parameters YAML and return the node's parameters, flat (dotted names)."""
+    """Read a ROS 2 parameters YAML and return the node's parameters, flat (dotted names).
+
+    Sections ``/**``, ``/<node_name>`` and ``<node_name>`` are merged in that order, a later
+    one overriding a parameter of an earlier one, as ROS 2 does.
+    """
     import yaml  # only needed for files
 
     try:
@@ -77,11 +81,22 @@ def load_parameters(path, node_name=NODE_NAME):
     if not isinstance(doc, dict):
         raise ConfigError('config file', str(path),
                           f'a mapping with "{node_name}: ros__parameters:"')
-    for key in (node_name, '/' + node_name, '/**'):
+    # ROS 2 applies every matching section, the wildcard first: /** then /node then node.
+    found = False
+    merged = {}
+    for key in ('/**', '/' + node_name, node_name):
         section = doc.get(key)
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            return flatten(section['ros__parameters'])
-    raise ConfigError('config file', str(path), f'a "{node_name}: ros__parameters:" section')
+        if section is None:
+            continue
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
+            raise ConfigError('config file', str(path),
+                              f'"{key}: ros__parameters:" to be a mapping of parameters')
+        merged.update(flatten(section['ros__parameters']))
+        found = True
+    if not found:
+        raise ConfigError('config file', str(path),
+                          f'a "{node_name}: ros__parameters:" section')
+    return merged
 
 
 def _get(params, name):
@@ -111,30 +126,71 @@ def _points(params, name, n_expected=None):
     return pts
 
 
+#: Parameters that only the explicit layout reads.
+_EXPLICIT_ONLY = ('geometry.ring_points_m', 'geometry.shield_points_m', 'geometry.closed_lengths_m')
+
+
+def _check_names(params, group_names):
+    """Refuse unknown or misplaced machine parameters (a typo must not leave a default in force).
+
+    Only names under ``geometry.``, ``limits.`` and ``groups.`` are checked: the node's own
+    parameters (``rate_hz``, ...) share the file.
+    """
+    for section in ('geometry', 'limits', 'groups'):
+        if section in params:
+            raise ConfigError(section, params[section], f'a mapping of {section}.* parameters')
+    for name in params:
+        section = name.split('.', 1)[0]
+        if section in ('geometry', 'limits') and name not in MACHINE_PARAMETERS:
+            known = ', '.join(k.split('.', 1)[1] for k in MACHINE_PARAMETERS
+                              if k.startswith(section + '.'))
+            raise ConfigError(name, params[name], f'a known {section} parameter, one of {known}')
+        if section == 'groups' and name != 'groups.names' \
+                and name[len('groups.'):] not in group_names:
+            raise ConfigError(name, params[name],
+                              f'a group listed in groups.names = {list(group_names)}')
+
+
+def _single_limit(params, name):
+    value = _get(params, name)
+    # The node declares these as DOUBLE, so a file can only give one value for all cylinders.
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(name, value, 'a single non-negative number for all cylinders '
+                          '(0 disables the limit)')
+    return value
+
+
 def machine_from_parameters(params):
-    """Build a :class:`Machine` from flat ROS-style parameters; raises :class:`ConfigError`."""
-    limits = {
-        'max_speed': _get(params, 'limits.max_speed_m_s'),
-        'max_accel': _get(params, 'limits.max_accel_m_s2'),
-        'max_sway_angle_deg': _get(params, 'limits.max_sway_angle_deg'),
-        'max_condition_number': _get(params, 'limits.max_condition_number'),
-    }
-    for key, name in (('max_speed', 'limits.max_speed_m_s'),
-                      ('max_accel', 'limits.max_accel_m_s2')):
-        value = limits[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(name, value, 'a non-negative number (0 disables the limit)')
+    """Build a :class:`Machine` from flat ROS-style parameters; raises :class:`ConfigError`.
+
+    Unknown names under ``geometry.`` and ``limits.``, groups not in ``groups.names`` and
+    explicit-layout point lists given with the uniform layout are refused.
+    """
     names = _get(params, 'groups.names')
-    if isinstance(names, str) or not all(isinstance(g, str) and g for g in names):
+    if not isinstance(names, (list, tuple)) or not all(isinstance(g, str) and g for g in names):
         raise ConfigError('groups.names', names, 'a list of non-empty group names')
     if len(set(names)) != len(names):
         raise ConfigError('groups.names', names, 'distinct group names')
-    groups = {g: list(params.get(f'groups.{g}') or []) for g in names}
+    _check_names(params, names)
+    limits = {
+        'max_speed': _single_limit(params, 'limits.max_speed_m_s'),
+        'max_accel': _single_limit(params, 'limits.max_accel_m_s2'),
+        'max_sway_angle_deg': _get(params, 'limits.max_sway_angle_deg'),
+        'max_condition_number': _get(params, 'limits.max_condition_number'),
+    }
+    groups = {}
+    for g in names:
+        members = params.get(f'groups.{g}')
+        groups[g] = [] if members is None else members
     common = dict(stroke_min=_get(params, 'limits.stroke_min_m'),
                   stroke_max=_get(params, 'limits.stroke_max_m'), groups=groups, **limits)
     layout = _get(params, 'geometry.layout')
     closed = _get(params, 'geometry.closed_length_m')
     if layout == 'uniform':
+        for name in _EXPLICIT_ONLY:
+            if not _is_unset(params.get(name)):
+                raise ConfigError(name, params[name], "no value with geometry.layout 'uniform' "
+                                  "(it is read only with layout 'explicit')")
         return Machine.uniform(
             _get(params, 'geometry.cylinder_count'), _get(params, 'geometry.ring_radius_m'),
             closed, shield_radius=_get(params, 'geometry.shield_radius_m'),
@@ -145,9 +201,9 @@ def machine_from_parameters(params):
         shield = _points(params, 'geometry.shield_points_m', len(ring))
         lengths = params.get('geometry.closed_lengths_m')
         if not _is_unset(lengths):
-            if len(lengths) != len(ring):
+            if not isinstance(lengths, (list, tuple)) or len(lengths) != len(ring):
                 raise ConfigError('geometry.closed_lengths_m', lengths,
-                                  f'{len(ring)} values, one per cylinder')
+                                  f'a list of {len(ring)} values (lengths in m), one per cylinder')
             closed = lengths
         return Machine(ring, shield, closed, **common)
     raise ConfigError('geometry.layout', layout, "'uniform' or 'explicit'")

@@ -49,16 +49,38 @@ def clock_angles_deg(cylinder_count, first_cylinder_angle_deg=0.0, numbering='co
 
 
 def uniform_points(radius, angles_deg):
-    """Points ``(0, R sin beta, R cos beta)`` on a circle in the plane x = 0 (Eq. 4), shape (n, 3)."""
+    """Points ``(0, R sin beta, R cos beta)`` on a circle in the plane x = 0 (Eq. 4), (n, 3)."""
     beta = np.radians(angles_deg)
     return np.stack([np.zeros_like(beta), radius * np.sin(beta), radius * np.cos(beta)], axis=1)
 
 
-def _finite_array(name, value, shape_desc, ndim_shape):
+def _has_bool(value):
+    """True if a (nested) list, tuple or array holds a bool: True is not the number 1 here."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype == bool or (value.dtype == object
+                                       and any(_has_bool(x) for x in value.ravel()))
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(x) for x in value)
+    return False
+
+
+def _numeric_array(name, value, expected):
+    """``value`` as a float array; ConfigError for strings, bools and other non-numbers."""
+    if isinstance(value, (str, bytes, dict)) or _has_bool(value):
+        raise ConfigError(name, value, expected)
     try:
-        arr = np.array(value, dtype=float)
+        raw = np.asarray(value)
     except (TypeError, ValueError):
-        raise ConfigError(name, value, f'a numeric array of {shape_desc}') from None
+        raise ConfigError(name, value, expected) from None
+    if raw.dtype.kind not in 'iuf':
+        raise ConfigError(name, value, expected)
+    return raw.astype(float)
+
+
+def _finite_array(name, value, shape_desc, ndim_shape):
+    arr = _numeric_array(name, value, f'a numeric array of {shape_desc}')
     if arr.shape != ndim_shape:
         raise ConfigError(name, value, f'{shape_desc}, got shape {arr.shape}')
     if not np.all(np.isfinite(arr)):
@@ -86,13 +108,19 @@ def _check_distinct(name, points):
                           f'{max(i, j) + 1} share this point')
 
 
-def _optional_limit(name, value, unit):
-    """Per-cylinder limit from a scalar or list; 0 or None disables it (stored as +inf)."""
+def _optional_limit(name, value, unit, n):
+    """Per-cylinder limit from a scalar or n values; 0 or None disables it (stored as +inf).
+
+    Returns None or an array of shape (1,) (one value for all cylinders) or (n,).
+    """
     if value is None:
         return None
-    arr = np.atleast_1d(np.array(value, dtype=float))
+    expected = f'a non-negative limit in {unit} (0 disables it), one number or {n} values'
+    arr = np.atleast_1d(_numeric_array(name, value, expected))
+    if arr.shape not in ((1,), (n,)):
+        raise ConfigError(name, value, f'{expected}, got shape {np.shape(value)}')
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ConfigError(name, value, f'a non-negative limit in {unit} (0 disables it)')
+        raise ConfigError(name, value, expected)
     return np.where(arr == 0.0, np.inf, arr)
 
 
@@ -155,20 +183,22 @@ class Machine:
                 return np.full(n, _finite_scalar(name, value))
             return _finite_array(name, value, f'{n} values, one per cylinder', (n,))
 
-        closed = per_cylinder('geometry.closed_length_m', self.closed_lengths)
+        # The parameter the user gave: one length for all, or one per cylinder.
+        closed_name = ('geometry.closed_length_m' if np.ndim(self.closed_lengths) == 0
+                       else 'geometry.closed_lengths_m')
+        closed = per_cylinder(closed_name, self.closed_lengths)
         if np.any(closed <= 0):
-            raise ConfigError('geometry.closed_length_m', self.closed_lengths,
-                              'a positive length in m')
+            raise ConfigError(closed_name, self.closed_lengths, 'a positive length in m')
         smin = per_cylinder('limits.stroke_min_m', self.stroke_min)
         smax = per_cylinder('limits.stroke_max_m', self.stroke_max)
         if np.any(smin >= smax):
-            raise ConfigError('limits.stroke_max_m', self.stroke_max,
-                              f'a value greater than limits.stroke_min_m = {_short(self.stroke_min)}')
+            raise ConfigError('limits.stroke_max_m', self.stroke_max, 'a value greater than '
+                              f'limits.stroke_min_m = {_short(self.stroke_min)}')
         if np.any(closed + smin <= 0):
-            raise ConfigError('limits.stroke_min_m', self.stroke_min,
-                              'closed_length + stroke_min > 0 (a cylinder cannot be shorter than 0)')
-        vmax = _optional_limit('limits.max_speed_m_s', self.max_speed, 'm/s')
-        amax = _optional_limit('limits.max_accel_m_s2', self.max_accel, 'm/s^2')
+            raise ConfigError('limits.stroke_min_m', self.stroke_min, 'closed_length + '
+                              'stroke_min > 0 (a cylinder cannot be shorter than 0)')
+        vmax = _optional_limit('limits.max_speed_m_s', self.max_speed, 'm/s', n)
+        amax = _optional_limit('limits.max_accel_m_s2', self.max_accel, 'm/s^2', n)
         sway = self.max_sway_angle_deg
         if sway is not None:
             sway = _finite_scalar('limits.max_sway_angle_deg', sway, lambda s: 0 <= s < 90,
@@ -228,7 +258,16 @@ class Machine:
         if numbering not in ('counterclockwise', 'clockwise'):
             raise ConfigError('geometry.numbering', numbering,
                               "'counterclockwise' or 'clockwise' (as seen looking forward)")
-        angles = clock_angles_deg(int(cylinder_count), first, numbering)
+        n = int(cylinder_count)
+        # Checked here so that an error names the uniform layout's parameter.
+        if np.ndim(closed_length) == 0:
+            lengths = _finite_scalar('geometry.closed_length_m', closed_length)
+        else:
+            lengths = _finite_array('geometry.closed_length_m', closed_length,
+                                    f'one length or {n} values, one per cylinder', (n,))
+        if np.any(np.asarray(lengths) <= 0):
+            raise ConfigError('geometry.closed_length_m', closed_length, 'a positive length in m')
+        angles = clock_angles_deg(n, first, numbering)
         return cls(uniform_points(ring_radius, angles), uniform_points(shield_radius, angles),
                    closed_length, stroke_min, stroke_max, **limits)
 
@@ -255,15 +294,18 @@ class Machine:
         return np.degrees(np.arctan2(self.ring_points[:, 1], self.ring_points[:, 2])) % 360.0
 
     def retracted_position(self):
-        """Shield origin P with zero attitude that puts every stroke at stroke_min (m).
+        """Shield origin P with zero attitude where every stroke >= stroke_min, one equal (m).
 
-        Exact for layouts whose ring and shield points differ only along x (the uniform layout);
-        the least-squares choice otherwise.
+        With zero attitude each stroke grows with the axial position x (while the shield point
+        is ahead of its ring point), so the answer is the smallest x at which every cylinder
+        has reached its stroke_min: the largest of the per-cylinder x. For layouts whose ring
+        and shield points differ only along x and whose cylinders are alike (the uniform
+        layout), every stroke is then at stroke_min.
         """
         lateral = self.shield_points[:, 1:] - self.ring_points[:, 1:]
         axial = np.sqrt(np.maximum((self.closed_lengths + self.stroke_min) ** 2
                                    - np.sum(lateral ** 2, axis=1), 0.0))
-        x = float(np.mean(self.ring_points[:, 0] + axial - self.shield_points[:, 0]))
+        x = float(np.max(self.ring_points[:, 0] + axial - self.shield_points[:, 0]))
         return np.array([x, 0.0, 0.0])
 
     def renumbered(self, order):
@@ -288,9 +330,35 @@ class Machine:
                        max_condition_number=self.max_condition_number, groups=groups)
 
 
+def _members(name, members, n):
+    """1-based cylinder numbers of a group: integers (integral floats allowed), no bools."""
+    where = f'groups.{name}'
+    expected = 'a list of 1-based cylinder numbers (integers)'
+    if isinstance(members, np.ndarray) and members.ndim == 1:
+        members = members.tolist()
+    if not isinstance(members, (list, tuple)):
+        raise ConfigError(where, members, expected)
+    out = []
+    for m in members:
+        if isinstance(m, (bool, np.bool_)) or not isinstance(m, (int, float, np.integer,
+                                                                 np.floating)):
+            raise ConfigError(where, members, f'{expected}, but found {m!r}')
+        if not (math.isfinite(m) and float(m).is_integer()):
+            raise ConfigError(where, members, f'{expected}, but found {m!r}')
+        out.append(int(m))
+    return out
+
+
 def _build_groups(groups, ring):
-    """Validate pressure zones; the default is four 90-degree sectors (top, left, bottom, right)."""
+    """Validate pressure zones; default: four 90-degree sectors (top, left, bottom, right)."""
     n = len(ring)
+    if groups is not None and not isinstance(groups, dict):
+        raise ConfigError('groups', groups, 'a mapping of group name to 1-based cylinder numbers')
+    if groups is not None:
+        for name in groups:
+            if not isinstance(name, str) or not name:
+                raise ConfigError('groups.names', list(groups), 'non-empty group names')
+        groups = {name: _members(name, members, n) for name, members in groups.items()}
     if groups is None or all(len(m) == 0 for m in groups.values()):
         names = list(groups) if groups else list(DEFAULT_GROUP_NAMES)
         if len(names) != 4:
@@ -308,12 +376,6 @@ def _build_groups(groups, ring):
     result = {}
     owner = {}
     for name, members in groups.items():
-        if not isinstance(name, str) or not name:
-            raise ConfigError('groups.names', list(groups), 'non-empty group names')
-        try:
-            members = [int(m) for m in members]
-        except (TypeError, ValueError):
-            raise ConfigError(f'groups.{name}', members, '1-based cylinder numbers') from None
         if not members:
             raise ConfigError(f'groups.{name}', members,
                               'at least one cylinder (all groups explicit, or none)')

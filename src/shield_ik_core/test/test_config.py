@@ -121,7 +121,7 @@ SQUARE = [0, 0, 2, 0, 2, 0, 0, 0, -2, 0, -2, 0]
     (explicit(SQUARE[:6], SQUARE[:6]), 'geometry.cylinder_count', 'at least 3'),
     (explicit(SQUARE[:-1] + [math.nan], SQUARE), 'geometry.ring_points_m', 'finite'),
     (explicit(SQUARE, SQUARE, [2.0, 2.0, 2.0]), 'geometry.closed_lengths_m', '4 values'),
-    (explicit(SQUARE, SQUARE, [2.0, 2.0, -1.0, 2.0]), 'geometry.closed_length_m', 'positive'),
+    (explicit(SQUARE, SQUARE, [2.0, 2.0, -1.0, 2.0]), 'geometry.closed_lengths_m', 'positive'),
 ])
 def test_bad_explicit_layout_raises_config_error_naming_it(params, parameter, expected):
     with pytest.raises(ConfigError) as info:
@@ -219,3 +219,203 @@ def test_renumbered_machine_keeps_disabled_and_scalar_limits():
     other = m.renumbered([5, 4, 3, 2, 1, 0])
     assert np.all(np.isinf(other.max_speed)) and np.allclose(other.max_accel, 0.05)
     np.testing.assert_allclose(other.ring_points, m.ring_points[::-1])
+
+
+SQUARE_PARAMS = {'geometry.layout': 'explicit', 'geometry.ring_points_m': SQUARE,
+                 'geometry.shield_points_m': SQUARE, 'groups.names': ['A'],
+                 'groups.A': [1, 2, 3, 4]}
+
+
+@pytest.mark.parametrize('overrides, parameter, expected', [
+    ({'groups.names': 5}, 'groups.names', 'list of non-empty group names'),
+    ({'groups.names': ['A'], 'groups.A': 5}, 'groups.A', 'list of 1-based cylinder numbers'),
+    ({**SQUARE_PARAMS, 'geometry.closed_lengths_m': 5}, 'geometry.closed_lengths_m',
+     '4 values'),
+    ({**SQUARE_PARAMS, 'geometry.closed_lengths_m': 'abcd'}, 'geometry.closed_lengths_m',
+     '4 values'),
+    ({**SQUARE_PARAMS, 'geometry.closed_lengths_m': [True] * 4}, 'geometry.closed_lengths_m',
+     'numeric'),
+    ({**SQUARE_PARAMS, 'geometry.closed_lengths_m': [2.0, 2.0, 0.0, 2.0]},
+     'geometry.closed_lengths_m', 'positive'),
+    ({'geometry.closed_length_m': [2.6] * 3}, 'geometry.closed_length_m', '27 values'),
+])
+def test_wrongly_typed_parameter_raises_config_error_naming_it(overrides, parameter, expected):
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters(good_params(**overrides))
+    assert info.value.parameter == parameter
+    assert re.search(expected, str(info.value)), str(info.value)
+
+
+@pytest.mark.parametrize('members, found', [
+    (['12', 2, 3], "'12'"),
+    ('12', None),
+    ([1.7, 2, 3], '1.7'),
+    ([True, 2, 3], 'True'),
+    ([1, None, 3], 'None'),
+])
+def test_group_members_must_be_integers(members, found):
+    params = good_params(**{'groups.names': ['A', 'B'], 'groups.A': members,
+                            'groups.B': list(range(4, 28))})
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters(params)
+    assert info.value.parameter == 'groups.A' and 'cylinder numbers' in str(info.value)
+    if found:
+        assert f'found {found}' in str(info.value)
+
+
+def test_integral_float_group_members_are_accepted_as_integers():
+    m = machine_from_parameters(good_params(**{'groups.names': ['A', 'B'],
+                                               'groups.A': [1.0, 2.0, 3.0],
+                                               'groups.B': list(range(4, 28))}))
+    assert m.groups['A'] == [1, 2, 3] and all(type(x) is int for x in m.groups['A'])
+
+
+@pytest.mark.parametrize('overrides, parameter', [
+    ({'limits.stroke_min_m': [False] * 27}, 'limits.stroke_min_m'),
+    ({'limits.stroke_max_m': [True] * 27}, 'limits.stroke_max_m'),
+    ({'limits.stroke_max_m': ['2.0'] * 27}, 'limits.stroke_max_m'),
+])
+def test_bools_and_strings_are_not_numbers_in_arrays(overrides, parameter):
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters(good_params(**overrides))
+    assert info.value.parameter == parameter
+
+
+@pytest.mark.parametrize('kwargs, parameter, expected', [
+    ({'max_speed': [0.1, 0.2]}, 'limits.max_speed_m_s', 'one number or 6 values'),
+    ({'max_speed': 'abc'}, 'limits.max_speed_m_s', 'non-negative limit'),
+    ({'max_accel': [True] * 6}, 'limits.max_accel_m_s2', 'non-negative limit'),
+    ({'max_speed': [[0.1] * 6]}, 'limits.max_speed_m_s', 'got shape'),
+    ({'groups': {'A': 5}}, 'groups.A', 'cylinder numbers'),
+    ({'groups': ['A']}, 'groups', 'mapping'),
+    ({'closed_length': [2.0] * 6, 'layout': 'explicit'}, 'geometry.closed_lengths_m',
+     'positive|finite'),
+])
+def test_bad_machine_arguments_raise_config_error(kwargs, parameter, expected):
+    points = Machine.uniform(6, 2.0, 2.0, 0.0, 1.0).ring_points
+    closed = kwargs.pop('closed_length', 2.0)
+    if kwargs.pop('layout', None):
+        closed = [2.0, 2.0, math.nan, 2.0, 2.0, 2.0]
+    with pytest.raises(ConfigError) as info:
+        Machine(points, points, closed, 0.0, 1.0, **kwargs)
+    assert info.value.parameter == parameter
+    assert re.search(expected, str(info.value)), str(info.value)
+
+
+def test_per_cylinder_speed_limits_in_the_machine():
+    points = Machine.uniform(6, 2.0, 2.0, 0.0, 1.0).ring_points
+    m = Machine(points, points, 2.0, 0.0, 1.0, max_speed=[0.1, 0.2, 0.0, 0.1, 0.1, 0.1])
+    assert m.max_speed.tolist() == [0.1, 0.2, math.inf, 0.1, 0.1, 0.1]
+
+
+def test_speed_limit_list_in_the_file_is_refused_as_the_node_declares_a_double():
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters(good_params(**{'limits.max_speed_m_s': [0.1] * 27}))
+    assert info.value.parameter == 'limits.max_speed_m_s'
+    assert 'a single non-negative number' in str(info.value)
+
+
+@pytest.mark.parametrize('name, section', [
+    ('geometry.ring_radius', 'geometry'),
+    ('geometry.cylinders', 'geometry'),
+    ('limits.max_speed', 'limits'),
+    ('limits.stroke_max_m.x', 'limits'),
+])
+def test_unknown_geometry_or_limits_key_is_refused_naming_the_known_ones(name, section):
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters(good_params(**{name: 1.0}))
+    assert info.value.parameter == name
+    message = str(info.value)
+    assert f'a known {section} parameter' in message
+    known = [k.split('.', 1)[1] for k in MACHINE_PARAMETERS if k.startswith(section + '.')]
+    assert all(k in message for k in known)
+
+
+def test_node_parameters_outside_the_machine_sections_are_not_refused(tmp_path):
+    path = write(tmp_path, '''
+shield_ik_node:
+  ros__parameters:
+    rate_hz: 200.0
+    unreachable_policy: hold
+    geometry: {cylinder_count: 6, ring_radius_m: 2.0}
+''')
+    assert load_machine(path).cylinder_count == 6
+
+
+def test_group_not_in_names_is_refused():
+    params = good_params(**{'groups.names': ['A', 'B'], 'groups.A': list(range(1, 15)),
+                            'groups.B': list(range(15, 28)), 'groups.C': [1]})
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters(params)
+    assert info.value.parameter == 'groups.C' and 'groups.names' in str(info.value)
+
+
+@pytest.mark.parametrize('name', ['geometry.ring_points_m', 'geometry.shield_points_m',
+                                  'geometry.closed_lengths_m'])
+def test_explicit_layout_key_with_uniform_layout_is_refused(name):
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters(good_params(**{name: [0.0, 0.0, 2.0]}))
+    assert info.value.parameter == name
+    assert "layout 'uniform'" in str(info.value)
+
+
+def test_section_given_as_a_scalar_is_refused(tmp_path):
+    path = write(tmp_path, 'shield_ik_node:\n  ros__parameters:\n    limits: 5\n')
+    with pytest.raises(ConfigError, match='limits = 5: expected a mapping'):
+        load_machine(path)
+
+
+def test_wildcard_then_node_sections_are_merged_later_wins(tmp_path):
+    path = write(tmp_path, '''
+/**:
+  ros__parameters:
+    limits: {stroke_max_m: 1.0, stroke_min_m: 0.1}
+    geometry: {cylinder_count: 9}
+/shield_ik_node:
+  ros__parameters:
+    limits: {stroke_max_m: 1.5}
+shield_ik_node:
+  ros__parameters:
+    geometry: {cylinder_count: 12}
+''')
+    params = load_parameters(path)
+    assert params['limits.stroke_max_m'] == 1.5          # /node over /**
+    assert params['limits.stroke_min_m'] == 0.1          # only in /**
+    assert params['geometry.cylinder_count'] == 12       # node over /**
+    m = load_machine(path)
+    assert m.cylinder_count == 12 and m.stroke_max[0] == 1.5 and m.stroke_min[0] == 0.1
+
+
+def test_retracted_position_of_staggered_explicit_layout_has_no_negative_stroke():
+    rng = np.random.default_rng(7)
+    n = 9
+    beta = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.2, 0.2, n)
+    ring = np.stack([rng.uniform(-0.1, 0.1, n), 2.5 * np.sin(beta), 2.5 * np.cos(beta)], 1)
+    shield = np.stack([rng.uniform(-0.1, 0.1, n), 2.3 * np.sin(beta + 0.05),
+                       2.3 * np.cos(beta + 0.05)], 1)
+    smin = rng.uniform(0.0, 0.2, n)
+    m = Machine(ring, shield, rng.uniform(2.0, 2.6, n), smin, 2.0)
+    p = m.retracted_position()
+    from shield_ik_core import strokes
+    s = strokes(m, p, np.eye(3))
+    assert np.all(s >= smin - 1e-9)
+    assert np.min(np.abs(s - smin)) < 1e-9
+
+
+@pytest.mark.parametrize('text, parameter', [
+    ('groups: {names: 5}', 'groups.names'),
+    ('groups: {names: [A], A: 5}', 'groups.A'),
+    ('geometry: {layout: explicit, ring_points_m: [0, 0, 2, 0, 2, 0, 0, 0, -2], '
+     'shield_points_m: [0, 0, 2, 0, 2, 0, 0, 0, -2], closed_lengths_m: 5}',
+     'geometry.closed_lengths_m'),
+    ('limits: {max_speed_m_s: [0.1, 0.2]}', 'limits.max_speed_m_s'),
+    ('limits: {max_speed_m_s: abc}', 'limits.max_speed_m_s'),
+    ('geometry: {ring_radius: 2.0}', 'geometry.ring_radius'),
+])
+def test_bad_file_is_one_line_on_stderr_from_the_cli(tmp_path, text, parameter, capsys):
+    from shield_ik_core.cli import main
+    path = write(tmp_path, 'shield_ik_node:\n  ros__parameters:\n    ' + text + '\n')
+    code = main(['solve', '--config', path, '--pose', '4', '0', '0', '0', '0', '0', '1'])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count('\n') == 1 and 'Traceback' not in err and parameter + ' = ' in err
