@@ -71,3 +71,41 @@ def test_signal_stops_the_node_within_two_seconds(launch, sig):
     assert seconds <= 2.0, (seconds, proc.output())
     assert rc == 0, proc.output()
     assert 'Traceback' not in proc.output()
+
+
+EXPLICIT = """/**:
+  ros__parameters:
+    geometry:
+      layout: explicit
+      ring_points_m: [0.0, 0.0, 2.0, 0.0, 1.732051, 1.0, 0.0, 1.732051, -1.0,
+                      0.0, 0.0, -2.0, 0.0, -1.732051, -1.0, 0.0, -1.732051, 1.0]
+      shield_points_m: [0.0, 0.0, 1.9, 0.0, 1.645448, 0.95, 0.0, 1.645448, -0.95,
+                        0.0, 0.0, -1.9, 0.0, -1.645448, -0.95, 0.0, -1.645448, 0.95]
+      closed_lengths_m: [1.5, 1.5, 1.5, 1.5, 1.5, 1.6]
+    limits:
+      stroke_min_m: 0.0
+      stroke_max_m: 1.0
+    groups:
+      names: [upper, lower]
+      upper: [1, 2, 6]
+      lower: [3, 4, 5]
+"""
+
+
+def test_explicit_layout_and_groups_from_a_file_build_the_machine(launch, tmp_path):
+    from shield_ik_core import load_machine, solve
+    path = tmp_path / 'explicit.yaml'
+    path.write_text(EXPLICIT, encoding='utf-8')
+    proc, probe = launch({'diagnostics_period_s': 0.2, 'input_timeout_s': 5.0},
+                         params_file=path)
+    machine = load_machine(str(path))
+    assert machine.groups == {'upper': [1, 2, 6], 'lower': [3, 4, 5]}
+    position = (1.6, 0.0, 0.0)
+    msg = pose_msg(position, (0.0, 0.0, 0.0, 1.0), probe.now_ns())
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    setpoint = probe.setpoints[-1]
+    assert list(setpoint.joint_names) == [f'cylinder_{i:02d}' for i in range(1, 7)]
+    expected = solve(machine, position, (0.0, 0.0, 0.0, 1.0)).strokes
+    assert list(setpoint.points[0].positions) == pytest.approx(list(expected), abs=1e-9)
+    # Cylinder 6 is 0.1 m longer when closed: its stroke is 0.1 m shorter.
+    assert setpoint.points[0].positions[5] == pytest.approx(expected[0] - 0.1, abs=1e-6)
