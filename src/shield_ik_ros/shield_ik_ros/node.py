@@ -108,7 +108,6 @@ class ShieldIkNode(Node):
         # Held inputs. Pose: (stamp_ns, position (3,), rotation (3, 3)); twist/accel: raw vectors
         # as received (in twist_frame) with their receive time on the node clock.
         self._pose = None
-        self._previous_pose = None
         self._derived_twist = None
         self._twist = None
         self._accel = None
@@ -428,7 +427,6 @@ class ShieldIkNode(Node):
                                                        (stamp_ns - held[0]) * 1e-9)
             elif held is None:
                 self._derived_twist = None
-        self._previous_pose = self._pose
         self._pose = (stamp_ns, position, rotation)
         self._pose_rx_ns = now_ns
         self._rebuild_target()
@@ -623,7 +621,8 @@ class ShieldIkNode(Node):
         if state in (HOLD_UNREACHABLE, HOLD_STALE, HOLD_GUARD):
             self._logger.error(text, throttle_duration_sec=1.0)
         else:
-            self._logger.info(text)
+            # Throttled too: a target on the edge of a limit can flip the state every tick.
+            self._logger.info(text, throttle_duration_sec=1.0)
 
     def _violation_text(self, limit=8):
         violations = self._infeasible.violations
