@@ -29,14 +29,16 @@ eigenvalue), far finer than any condition limit.
 from dataclasses import dataclass
 import functools
 import math
+from typing import Optional
 
 import numpy as np
 
-from .machine import STROKE_TOLERANCE_M
+from .machine import RATE_TOLERANCE, STROKE_TOLERANCE_M
 from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
 
-__all__ = ['STROKE_TOLERANCE_M', 'IKSolution', 'Violation', 'solve', 'paper_stroke_accelerations',
-           'strokes', 'as_rotation', 'ring_from_shield', 'LIMITS']
+__all__ = ['STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'ROTATION_TOLERANCE', 'IKSolution',
+           'Violation', 'solve', 'paper_stroke_accelerations', 'strokes', 'as_rotation',
+           'ring_from_shield', 'LIMITS']
 
 
 #: Limit names used in :class:`Violation`.
@@ -49,6 +51,14 @@ _ROWS = 10
 _COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION = 0, 6, 7, 8, 9
 #: Poses per chunk in the batch path (temporaries of (n, chunk) floats stay in cache).
 _CHUNK = 512
+#: Largest accepted max |R^T R - I| of a rotation matrix given as input.
+ROTATION_TOLERANCE = 1e-6
+# Added to every q^2 (m^2): below one ulp of any real length, it keeps q > 0 when a ring and
+# a shield point coincide, so no division by zero (the stroke is then -L, infeasible).
+_TINY_Q2 = 1e-200
+# The single-pose path takes inputs with sum of squares below this; larger ones (whose
+# products could overflow) and non-finite ones go to the batch path, which handles them.
+_SINGLE_MAX_SQUARES = 1e100
 
 
 @dataclass(frozen=True)
@@ -56,14 +66,20 @@ class Violation:
     """One broken limit: which cylinder (1-based, None for the whole mechanism), by how much."""
 
     limit: str
-    cylinder: int
+    cylinder: Optional[int]
     value: float
     bound: float
-    sample: int = None
+    sample: Optional[int] = None
 
     @property
     def excess(self):
-        """How far ``value`` lies beyond ``bound`` (positive), in the limit's unit."""
+        """How far ``value`` lies beyond ``bound`` (positive), in the limit's unit.
+
+        inf when the value is not finite (NaN: undefined, e.g. from a NaN input; or infinite),
+        since no finite margin would make it acceptable.
+        """
+        if not math.isfinite(self.value):
+            return math.inf
         return abs(self.value - self.bound)
 
     def __str__(self):
@@ -75,14 +91,41 @@ class Violation:
                 f'by {self.excess:.3g}{at}').replace('  ', ' ')
 
 
+def _check_rotation_matrices(o):
+    """Raise ValueError unless every (3, 3) in ``o`` is a rotation (orthonormal, det +1)."""
+    if not np.all(np.isfinite(o)):
+        raise ValueError('rotation matrix has non-finite entries')
+    if o.size == 0:
+        return
+    # Screen as in _single_rotation: rows 0 and 1 orthonormal, row 2 their cross product.
+    r0, r1, r2 = o[..., 0, :], o[..., 1, :], o[..., 2, :]
+    residual = (np.square(np.sum(r0 * r0, axis=-1) - 1.0) + np.square(np.sum(r1 * r1, axis=-1)
+                - 1.0) + np.square(np.sum(r0 * r1, axis=-1))
+                + np.sum(np.square(np.cross(r0, r1) - r2), axis=-1))
+    if np.all(residual <= 1e-16):
+        return
+    gram = np.swapaxes(o, -1, -2) @ o
+    error = float(np.max(np.abs(gram - np.eye(3))))
+    if not error <= ROTATION_TOLERANCE:
+        raise ValueError(f'rotation matrix is not orthonormal: max |R^T R - I| = {error:.3g} > '
+                         f'{ROTATION_TOLERANCE:g}')
+    det = np.linalg.det(o)
+    if np.any(det < 0):
+        raise ValueError(f'rotation matrix is a reflection (det = {float(np.min(det)):.6g}), '
+                         'not a rotation')
+
+
 def as_rotation(orientation, tolerance=QUATERNION_NORM_TOLERANCE):
-    """Rotation matrix from a matrix (..., 3, 3) or a quaternion (..., 4) in ROS order."""
+    """Rotation matrix from a matrix (..., 3, 3) or a quaternion (..., 4) in ROS order.
+
+    A matrix must be a rotation: ValueError when it is not orthonormal (max |R^T R - I| above
+    :data:`ROTATION_TOLERANCE`), is a reflection (det < 0) or has non-finite entries.
+    """
     o = np.asarray(orientation, dtype=float)
     if o.shape[-1:] == (4,):
         return matrix_from_quaternion(o, tolerance)
     if o.shape[-2:] == (3, 3):
-        if not np.all(np.isfinite(o)):
-            raise ValueError('rotation matrix has non-finite entries')
+        _check_rotation_matrices(o)
         return o
     raise ValueError(f'orientation must be a quaternion (..., 4) or a matrix (..., 3, 3), '
                      f'got shape {o.shape}')
@@ -94,6 +137,7 @@ def ring_from_shield(rotation, vector):
 
 
 def _vec(value, batch, name):
+    """``value`` as a float array (..., 3), zeros of shape batch + (3,) when None."""
     if value is None:
         return np.zeros(batch + (3,))
     arr = np.asarray(value, dtype=float)
@@ -103,7 +147,7 @@ def _vec(value, batch, name):
 
 
 def _dot3(x, y):
-    """Sum over the component axis (-2) of two (..., 3, n) arrays."""
+    """Dot products over the component axis (-2) of two (..., 3, n) arrays, shape (..., n)."""
     return x[..., 0, :] * y[..., 0, :] + x[..., 1, :] * y[..., 1, :] + x[..., 2, :] * y[..., 2, :]
 
 
@@ -112,7 +156,7 @@ def strokes(machine, position, orientation):
     rotation = as_rotation(orientation)
     d = (rotation @ machine._derived['shield_T']
          + (np.asarray(position, float)[..., :, None] - machine._derived['ring_T']))
-    return np.sqrt(_dot3(d, d)) - machine.closed_lengths
+    return np.sqrt(_dot3(d, d) + _TINY_Q2) - machine.closed_lengths
 
 
 # --------------------------------------------------------------------------- precomputed tables
@@ -146,20 +190,21 @@ def _base_matrix_index():
 # Pairs of Kb rows whose elementwise products the summing matrix combines.
 _LEFT = [_R + 1, _R + 2, _R + 0, _R + 2, _R + 0, _R + 1,                 # r x d, two halves
          _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _B, _B + 1, _B + 2,     # d.d, d.b, b.b
-         _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _DX]                   # d.e, d, d . R x_B
+         _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _DX, _ONE]             # d.e, d, d . R x_B, 1
 _RIGHT = [_D + 2, _D + 0, _D + 1, _D + 1, _D + 2, _D + 0,
           _D, _D + 1, _D + 2, _B, _B + 1, _B + 2, _B, _B + 1, _B + 2,
-          _E, _E + 1, _E + 2, _ONE, _ONE, _ONE, _ONE]
+          _E, _E + 1, _E + 2, _ONE, _ONE, _ONE, _ONE, _ONE]
 
 
 def _summing_matrix():
-    """(10, 22): products -> [d, r x d, d . R x_B, q^2, d . b, |b|^2 + d . e]."""
+    """(10, 23): products -> [d, r x d, d . R x_B, q^2, d . b, |b|^2 + d . e]."""
     s = np.zeros((_ROWS, len(_LEFT)))
     s[0, 18], s[1, 19], s[2, 20] = 1, 1, 1
     for i in range(3):
         s[3 + i, i], s[3 + i, 3 + i] = 1, -1
     s[6, 21] = 1
     s[7, 6:9] = 1
+    s[7, 22] = _TINY_Q2                 # q^2 + _TINY_Q2: no division by zero
     s[8, 9:12] = 1
     s[9, 12:18] = 1
     return s
@@ -183,10 +228,13 @@ def _build_tables(machine):
     hi = np.full((_ROWS, n), np.inf)
     lo[_COS_RING] = lo[_COS_SHIELD] = der['cos_sway']
     lo[_LENGTH], hi[_LENGTH] = closed + der['stroke_lo'], closed + der['stroke_hi']
-    lo[_VELOCITY], hi[_VELOCITY] = -der['vmax'], der['vmax']
-    lo[_ACCELERATION], hi[_ACCELERATION] = -der['amax'], der['amax']
+    # Rates get a relative rounding tolerance (RATE_TOLERANCE), like the strokes' 1 nm.
+    vmax, amax = der['vmax'] * (1.0 + RATE_TOLERANCE), der['amax'] * (1.0 + RATE_TOLERANCE)
+    lo[_VELOCITY], hi[_VELOCITY] = -vmax, vmax
+    lo[_ACCELERATION], hi[_ACCELERATION] = -amax, amax
     kb = _base_matrix_index()
     group_t = der['group_matrix_T']
+    checked = (_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION)
     return {
         'features': np.ascontiguousarray(np.vstack([der['shield_T'], np.ones((1, n)),
                                                     der['ring_T']])),
@@ -195,6 +243,8 @@ def _build_tables(machine):
         'steering_rows': np.array([_COS_RING, 4, 5]),     # u_x, (r x u)_y, (r x u)_z
         'sum': _summing_matrix(),
         'lo': lo, 'hi': hi,
+        # Bounds equal for all cylinders: the batch path checks min and max over cylinders.
+        'uniform': all(np.all(lo[j] == lo[j, 0]) and np.all(hi[j] == hi[j, 0]) for j in checked),
         'closed': closed,
         'group_T': group_t,
         'group_closed': closed @ group_t,
@@ -280,7 +330,8 @@ class IKSolution:
     @functools.cached_property
     def _group_means(self):
         rows = self._rows[..., _LENGTH:_VELOCITY + 1, :]
-        return rows @ _tables(self.machine)['group_T']
+        with np.errstate(invalid='ignore', over='ignore'):     # NaN in, NaN out (infeasible)
+            return rows @ _tables(self.machine)['group_T']
 
     @functools.cached_property
     def group_mean_strokes(self):
@@ -378,16 +429,22 @@ def _condition_ok(condition, max_condition):
 def _single(machine, tables, p, rot, v, w, a, alpha):
     """One pose, all inputs finite Python floats; see the module docstring."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    px, py, pz = p
+    vx, vy, vz = v
     wx, wy, wz = w
+    bx, by, bz = a
     ax, ay, az = alpha
     ww = wx * wx + wy * wy + wz * wz
+    # Non-finite or huge inputs (|x| > 1e50, products could overflow): the batch path.
+    if not (px * px + py * py + pz * pz + vx * vx + vy * vy + vz * vz + ww + bx * bx + by * by
+            + bz * bz + ax * ax + ay * ay + az * az) < _SINGLE_MAX_SQUARES:
+        return None
     # M = [alpha]x + [omega]x^2 = [alpha]x + omega omega^T - |omega|^2 I.
     m00, m11, m22 = wx * wx - ww, wy * wy - ww, wz * wz - ww
     wxy, wxz, wyz = wx * wy, wx * wz, wy * wz
     m01, m10 = wxy - az, wxy + az
     m02, m20 = wxz + ay, wxz - ay
     m12, m21 = wyz - ax, wyz + ax
-    px, py, pz = p
     params = [
         r00, r01, r02, r10, r11, r12, r20, r21, r22,
         wy * r20 - wz * r10, wy * r21 - wz * r11, wy * r22 - wz * r12,     # [omega]x R
@@ -399,17 +456,15 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
         m10 * r02 + m11 * r12 + m12 * r22,
         m20 * r00 + m21 * r10 + m22 * r20, m20 * r01 + m21 * r11 + m22 * r21,
         m20 * r02 + m21 * r12 + m22 * r22,
-        px, py, pz, *v, *a,
+        px, py, pz, vx, vy, vz, bx, by, bz,
         px * r00 + py * r10 + pz * r20, -r00, -r10, -r20,
         0.0, 1.0, -1.0]
-    if not math.isfinite(sum(params)):             # NaN or inf: the batch path reports it
-        return None
     k = np.fromiter(params, float, len(params)).take(tables['take'])
     # ndarray.dot: the same BLAS call as @ with less per-call overhead.
     y = k.dot(tables['features'])                  # Eq. 5-7 and the hinge velocities, (44, n)
     half = tables['half']
     o = tables['sum'].dot(y[:half] * y[half:])     # dot and cross products, (10, n)
-    q = np.sqrt(o[_LENGTH])                        # q_i = L + l_i (Eq. 8, 10)
+    q = np.sqrt(o[_LENGTH])                        # q_i = L + l_i (Eq. 8, 10), > 0
     rows = o / q                                   # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
     # Exact acceleration (DESIGN.md): l'' = (|b|^2 + d . e - l'^2) / q.
     ldot = rows[_VELOCITY]
@@ -438,6 +493,8 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
     shape = np.broadcast_shapes(position.shape[:-1], rotation.shape[:-2], v.shape[:-1],
                                 w.shape[:-1], a.shape[:-1], alpha.shape[:-1])
     count = math.prod(shape)
+    if count == 0:
+        raise ValueError(f'no poses: the inputs broadcast to the empty batch shape {shape}')
     n = machine.cylinder_count
     # Per-pose inputs as rows (24, count): R row-major, P, v, omega, a, alpha.
     pose = np.empty((24, count))
@@ -450,9 +507,7 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
     # rows are finite whenever these are. With bounds equal for all cylinders (the usual case)
     # the check is on the min and max over the cylinders, which propagate NaN.
     lo_all, hi_all = tables['lo'], tables['hi']
-    checked = (_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION)
-    uniform = all(np.all(lo_all[j] == lo_all[j, 0]) and np.all(hi_all[j] == hi_all[j, 0])
-                  for j in checked)
+    uniform = tables['uniform']
     lo, hi = lo_all[_COS_SHIELD:, :, None], hi_all[_LENGTH:, :, None]
     cos_ring_lo = lo_all[_COS_RING][:, None]
     # Result block laid out (10, n, count); `rows` below is a (count, 10, n) view of it.
@@ -479,7 +534,7 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
             e0 = al1 * r2 - al2 * r1 + (w1 * c2 - w2 * c1) + a0
             e1 = al2 * r0 - al0 * r2 + (w2 * c0 - w0 * c2) + a1
             e2 = al0 * r1 - al1 * r0 + (w0 * c1 - w1 * c0) + a2
-            q = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2, out=block[_LENGTH])
+            q = np.sqrt(d0 * d0 + d1 * d1 + (d2 * d2 + _TINY_Q2), out=block[_LENGTH])
             inv = 1.0 / q
             np.multiply(d0, inv, out=block[0])
             np.multiply(d1, inv, out=block[1])
@@ -524,7 +579,10 @@ _TWIST_NAMES = ('velocity', 'angular_velocity', 'acceleration', 'angular_acceler
 
 
 def _single_rotation(o, tolerance):
-    """Row-major rotation entries of a single quaternion or matrix, or None for a batch."""
+    """Row-major rotation entries of a single quaternion or matrix, or None for a batch.
+
+    A matrix is checked as in :func:`as_rotation`; ValueError if it is not a rotation.
+    """
     if o.shape == (4,):
         x, y, z, w = o.tolist()
         norm = math.sqrt(x * x + y * y + z * z + w * w)
@@ -538,7 +596,17 @@ def _single_rotation(o, tolerance):
                 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
                 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]
     if o.shape == (3, 3):
-        return o.ravel().tolist()       # non-finite entries: as_rotation refuses them
+        rot = o.ravel().tolist()
+        a, b, c, d, e, f, g, h, i = rot
+        # Cheap screen: rows 0 and 1 orthonormal and row 2 their cross product is exactly
+        # "R in SO(3)"; a sum of squared residuals <= 1e-16 keeps max |R^T R - I| well below
+        # ROTATION_TOLERANCE. Anything else (or NaN) gets the exact check, which may raise.
+        n0, n1 = a * a + b * b + c * c - 1.0, d * d + e * e + f * f - 1.0
+        d01 = a * d + b * e + c * f
+        x0, x1, x2 = b * f - c * e - g, c * d - a * f - h, a * e - b * d - i
+        if not (n0 * n0 + n1 * n1 + d01 * d01 + x0 * x0 + x1 * x1 + x2 * x2) <= 1e-16:
+            _check_rotation_matrices(o)
+        return rot
     return None
 
 
@@ -582,7 +650,7 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
     >>> round(float(s.strokes[0]), 6), round(float(s.velocities[0]), 6), bool(s.feasible)
     (0.5, 0.05, True)
     """
-    tables = machine._derived.get('kinematics') or _tables(machine)
+    tables = _tables(machine)
     position = np.asarray(position, dtype=float)
     o = np.asarray(orientation, dtype=float)
     twist = (velocity, angular_velocity, acceleration, angular_acceleration)
@@ -635,41 +703,58 @@ def paper_stroke_accelerations(machine, position, orientation, velocity=None,
 
 
 def _violations(sol):
-    """Build the list of violations from the result block (slow path, only when asked)."""
+    """Build the list of violations from the result block (slow path, only when asked).
+
+    Ordered by sample, then cylinder (the mechanism-wide condition last), then :data:`LIMITS`.
+    """
     m = sol.machine
     tables = _tables(m)
+    n = m.cylinder_count
     single = np.ndim(sol.strokes) == 1
-    rows = sol._rows.reshape((-1, _ROWS, m.cylinder_count))
+    rows = sol._rows.reshape((-1, _ROWS, n))
+    count = rows.shape[0]
     lo_ok = rows >= tables['lo']          # the comparisons behind `feasible`
     hi_ok = rows <= tables['hi']
-    strokes = np.atleast_2d(sol.strokes).reshape(rows.shape[0], -1)
-    checks = [('stroke_min', _LENGTH, lo_ok, strokes, m.stroke_min),
-              ('stroke_max', _LENGTH, hi_ok, strokes, m.stroke_max)]
-    # Without a limit the bound is inf: only a NaN value is reported.
+    strokes = sol.strokes.reshape(count, n)
     der = m._derived
-    for limit, row, bound in (('speed', _VELOCITY, der['vmax']),
-                              ('acceleration', _ACCELERATION, der['amax'])):
-        checks.append((limit, row, lo_ok & hi_ok, rows[:, row], bound))
+    # Per limit (LIMITS order): broken (count, n), value (count, n), bound (n,) or scalar.
+    # Without a limit the bound is inf: only a NaN value is reported.
+    checks = [(~lo_ok[:, _LENGTH], strokes, m.stroke_min),
+              (~hi_ok[:, _LENGTH], strokes, m.stroke_max)]
+    for row, bound in ((_VELOCITY, der['vmax']), (_ACCELERATION, der['amax'])):
+        checks.append((~(lo_ok[:, row] & hi_ok[:, row]), rows[:, row], bound))
     if m.max_sway_angle_deg is not None:
-        for limit, row, values in (('ring_sway', _COS_RING, sol.ring_sway_deg),
-                                   ('shield_sway', _COS_SHIELD, sol.shield_sway_deg)):
-            checks.append((limit, row, lo_ok, np.reshape(values, strokes.shape),
-                           m.max_sway_angle_deg))
+        for row, name in ((_COS_RING, 'ring_sway_deg'), (_COS_SHIELD, 'shield_sway_deg')):
+            broken = ~lo_ok[:, row]
+            # The angles are only computed when some sway limit is broken.
+            values = getattr(sol, name).reshape(count, n) if broken.any() else strokes
+            checks.append((broken, values, m.max_sway_angle_deg))
     conditions = np.atleast_1d(sol.steering_condition).ravel()
     limit_c = m.max_condition_number
-    out = []
-    n = m.cylinder_count
-    for k in range(rows.shape[0]):
-        sample = None if single else k
-        for i in range(n):
-            for limit, row, within, values, bound in checks:
-                if not within[k, row, i]:
-                    value = float(values[k, i])
-                    b = float(np.broadcast_to(bound, (n,))[i])
-                    if limit in ('speed', 'acceleration') and value < 0:
-                        b = -b
-                    out.append(Violation(limit, i + 1, value, b, sample))
-        cond = float(conditions[k])
-        if not math.isfinite(cond) or (limit_c and cond > limit_c):
-            out.append(Violation('condition', None, cond, limit_c or math.inf, sample))
-    return out
+    with np.errstate(invalid='ignore'):
+        cond_broken = ~np.isfinite(conditions) | ((conditions > limit_c) if limit_c else False)
+    # broken[k, i, j]: sample k, cylinder i (n = the mechanism), limit j; np.nonzero walks it
+    # in exactly the order of the list.
+    broken = np.zeros((count, n + 1, len(LIMITS)), dtype=bool)
+    for j, (mask, _, _) in enumerate(checks):
+        broken[:, :n, j] = mask
+    broken[:, n, len(LIMITS) - 1] = cond_broken
+    ks, cs, js = np.nonzero(broken)
+    values = np.empty(len(ks))
+    bounds = np.empty(len(ks))
+    for j, (_, vals, bound) in enumerate(checks):
+        sel = js == j
+        if sel.any():
+            k, c = ks[sel], cs[sel]
+            values[sel] = vals[k, c]
+            bounds[sel] = np.broadcast_to(bound, (n,))[c]
+    sel = js == len(LIMITS) - 1
+    values[sel] = conditions[ks[sel]]
+    bounds[sel] = limit_c or math.inf
+    # Speed and acceleration below -limit are reported against -limit.
+    signed = ((js == LIMITS.index('speed')) | (js == LIMITS.index('acceleration'))) & (values < 0)
+    bounds[signed] = -bounds[signed]
+    cylinders = [None if c == n else c + 1 for c in cs.tolist()]
+    samples = [None] * len(ks) if single else ks.tolist()
+    return [Violation(LIMITS[j], c, v, b, k) for j, c, v, b, k in zip(
+        js.tolist(), cylinders, values.tolist(), bounds.tolist(), samples)]

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 __all__ = ['ConfigError', 'Machine', 'clock_angles_deg', 'uniform_points', 'DEFAULT_GROUP_NAMES',
-           'MIN_CYLINDERS']
+           'MIN_CYLINDERS', 'STROKE_TOLERANCE_M', 'RATE_TOLERANCE']
 
 #: Fewest cylinders accepted: the steering Jacobian (advance, pitch, yaw) needs rank 3.
 MIN_CYLINDERS = 3
@@ -18,6 +18,10 @@ MIN_CYLINDERS = 3
 DEFAULT_GROUP_NAMES = ('A', 'B', 'C', 'D')
 #: Strokes within this much (m) of a stroke limit count as on it (rounding at the limits).
 STROKE_TOLERANCE_M = 1e-9
+#: Relative rounding tolerance of the speed and acceleration limits: a rate up to
+#: ``limit * (1 + RATE_TOLERANCE)`` counts as on the limit (a rate derived from poses exactly at
+#: the limit rounds to a few ulp above it).
+RATE_TOLERANCE = 1e-9
 #: Two hinge points closer than this (m) are the same point.
 DUPLICATE_POINT_TOLERANCE_M = 1e-6
 

@@ -23,8 +23,8 @@ For speed limits the envelope moves the shield at ``advance_rate_m_s`` along its
 the same direction (Euler rates ``(0, cos phi, sin phi) * rate``, mapped by Eq. 28). Accelerations
 are zero, so the acceleration limit only sees the velocity-product terms.
 
-Limits are those of :func:`shield_ik_core.solve` (strokes with their 1 nm tolerance, speed,
-acceleration, ring and shield sway, steering condition number). Each has a *normalised slack*
+Limits are those of :func:`shield_ik_core.solve` (strokes with their 1 nm tolerance, speed and
+acceleration with their relative 1e-9, ring and shield sway, steering condition number). Each has a *normalised slack*
 (positive inside, zero on the limit, negative beyond, dimensionless): the distance to the limit
 divided by the stroke range (strokes), the limit value (speed, acceleration, sway angle,
 condition number).
@@ -40,6 +40,7 @@ import math
 import numpy as np
 
 from .kinematics import as_rotation, LIMITS, solve, strokes
+from .machine import RATE_TOLERANCE
 from .rotations import (angular_velocity_from_euler_rates, euler_zyx_from_matrix,
                         matrix_from_euler_zyx)
 
@@ -53,6 +54,7 @@ DEFAULT_MAX_ANGLE_DEG = 30.0
 _DEFAULT_MAX_ANGLE_RAD = math.radians(DEFAULT_MAX_ANGLE_DEG)
 #: Most directions per envelope (each holds a solution of all cylinders while searching).
 MAX_DIRECTIONS = 10000
+_RATE_FACTOR = 1.0 + RATE_TOLERANCE
 #: Name reported when a ray reaches ``max_angle_rad`` without meeting a limit.
 SEARCH_BOUND = 'search_bound'
 
@@ -94,8 +96,9 @@ def limit_slacks(solution):
     per_cylinder = [
         _slack(solution.strokes - der['stroke_lo'], span),
         _slack(der['stroke_hi'] - solution.strokes, span),
-        _slack(der['vmax'] - np.abs(solution.velocities), der['vmax']),
-        _slack(der['amax'] - np.abs(solution.accelerations), der['amax']),
+        # Rates count as within up to the relative RATE_TOLERANCE, as in solve.
+        _slack(der['vmax'] * _RATE_FACTOR - np.abs(solution.velocities), der['vmax']),
+        _slack(der['amax'] * _RATE_FACTOR - np.abs(solution.accelerations), der['amax']),
         _slack(sway_bound - solution.ring_sway_deg, sway_bound),
         _slack(sway_bound - solution.shield_sway_deg, sway_bound),
     ]
