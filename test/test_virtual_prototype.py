@@ -18,6 +18,8 @@ sys.path.append(str(pathlib.Path(__file__).resolve().parents[1]))
 
 from shield_ik_core import (default_config_path, default_machine, load_parameters,  # noqa: E402
                             Machine, machine_from_parameters)
+from validation.reproduce_paper import (_bias, bias_verdict, ordering_verdict,  # noqa: E402
+                                       PICKS)
 from validation.virtual_prototype import (ModelSettings, run_comparison,  # noqa: E402
                                           VirtualPrototype)
 
@@ -117,3 +119,66 @@ def test_prototype_of_irregular_explicit_layout_matches_core():
     assert diff['strokes'].max_rel < STROKE_REL_BOUND
     assert diff['velocities'].max_rel < VELOCITY_REL_BOUND
     assert diff['accelerations'].max_rel < ACCEL_REL_BOUND
+
+
+def _pick_values(order_low_to_high, sign=1.0, samples=20):
+    # Values (samples, 27) in which the picks rank as given; the other cylinders sit between.
+    values = np.full((samples, 27), 2.5)
+    ramp = np.linspace(1.0, 2.0, samples)[:, None]
+    for rank, k in enumerate(order_low_to_high):
+        values[:, k - 1] = 1.0 + rank
+    return sign * values * ramp
+
+
+def test_ordering_verdict_tells_claimed_reversed_and_magnitude_orders():
+    # The paper's Fig. 10 claim: No. 4 maximal, No. 18 minimal.
+    assert ordering_verdict(_pick_values([18, 11, 25, 4]), PICKS, 18, 4)[0] is True
+    verdict, _, count, reversed_all = ordering_verdict(_pick_values([4, 11, 25, 18]), PICKS,
+                                                       18, 4)
+    assert verdict is False and reversed_all and count == 20
+    # Fig. 12: No. 4 minimal, No. 18 maximal -- negative values hold only in magnitude.
+    negative = _pick_values([4, 11, 25, 18], sign=-1.0)
+    assert ordering_verdict(negative, PICKS, 4, 18)[0] == 'holds in magnitude'
+    verdict, _, _, reversed_all = ordering_verdict(_pick_values([11, 4, 18, 25]), PICKS, 18, 4)
+    assert verdict is False and not reversed_all
+
+
+def test_ordering_verdict_ignores_samples_where_the_values_vanish():
+    values = _pick_values([18, 11, 25, 4])
+    values[0] = 0.0                         # e.g. every acceleration at t = 0
+    values[1, [3, 17]] = values[1, [17, 3]]  # a reversed sample, but still active: counts
+    assert ordering_verdict(values, PICKS, 18, 4)[0] is False
+    values[1] = 1e-6 * values[1]            # now below the activity threshold: ignored
+    verdict, _, count, _ = ordering_verdict(values, PICKS, 18, 4)
+    assert verdict is True and count == 18
+
+
+@pytest.mark.parametrize('factor, expected', [
+    (1 + 1e-3, True),                               # one-signed and as large as the paper's
+    (1 + 1e-9, 'reproduced in sign, not in size'),  # one-signed but far too small to see
+    (1 - 1e-6, False),                              # one-signed the other way
+])
+def test_bias_verdict_follows_a_planted_bias(factor, expected):
+    times = np.linspace(0.0, 50.0, 501)
+    core = {'velocities': np.cos(np.pi * times / 100)[:, None] * np.linspace(1, 2, 27),
+            'accelerations': -np.sin(np.pi * times / 100)[:, None] * np.linspace(1, 2, 27)}
+    comparison = type('FakeComparison', (), {})()
+    comparison.core = core
+    comparison.sim = {q: factor * v for q, v in core.items()}
+    fraction, relative = {}, {}
+    for q in core:
+        fraction[q], relative[q] = _bias(comparison, q)
+    assert bias_verdict(fraction, relative) == expected
+
+
+def test_bias_verdict_of_unsigned_noise_is_not_reproduced():
+    rng = np.random.default_rng(3)
+    core = {'velocities': np.ones((400, 27)), 'accelerations': -np.ones((400, 27))}
+    comparison = type('FakeComparison', (), {})()
+    comparison.core = core
+    comparison.sim = {q: v + 1e-3 * rng.standard_normal(v.shape) for q, v in core.items()}
+    fraction, relative = {}, {}
+    for q in core:
+        fraction[q], relative[q] = _bias(comparison, q)
+    assert 0.3 < fraction['velocities'] < 0.7
+    assert bias_verdict(fraction, relative) == 'not reproduced'

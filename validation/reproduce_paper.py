@@ -19,7 +19,7 @@ import numpy as np
 
 from shield_ik_core import (default_machine, load_parameters, default_config_path,
                             machine_from_parameters, paper_stroke_accelerations)
-from shield_ik_core.trajectories import PAPER_ATTITUDE_DEG
+from shield_ik_core.trajectories import PAPER_ATTITUDE_DEG, paper_trajectory
 from shield_ik_core.workspace import plot_envelope, workspace_envelope
 
 from .virtual_prototype import (format_table, ModelSettings, QUANTITIES, reference_trajectories,
@@ -28,6 +28,14 @@ from .virtual_prototype import (format_table, ModelSettings, QUANTITIES, referen
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PICKS = (4, 11, 18, 25)             # the paper's Figs. 10 and 12 (1-based)
 PAPER_TOLERANCE = 1e-3              # "within 0.1 %" (Sec. 6)
+#: A bias below this fraction of the peak (a hundredth of the paper's 0.1 %) is far too small
+#: to be the "slightly larger" that the paper's 0.1 % comparison could see.
+RESOLVABLE_BIAS = 1e-2 * PAPER_TOLERANCE
+#: Samples whose |value| is below this fraction of the peak are left out of orderings and sign
+#: counts (at t = 0 every acceleration, at 50 s every velocity is zero).
+ACTIVE_FRACTION = 1e-2
+#: A sign that holds at this fraction of the active samples counts as one-signed.
+ONE_SIGNED = 0.99
 
 
 def _plt():
@@ -37,9 +45,105 @@ def _plt():
     return plt
 
 
-def _group_means(machine, values):
-    return np.stack([values[..., np.asarray(m) - 1].mean(axis=-1)
-                     for m in machine.groups.values()], axis=-1)
+def _member_means(solution, values):
+    """Group means of per-cylinder ``values`` (..., n) that the core does not average.
+
+    The core gives group means of its own strokes and velocities only; the prototype's strokes
+    and the magnitudes of the accelerations need the same averaging over ``machine.groups``.
+    It is checked against ``solution.group_mean_strokes`` so that the two cannot drift apart.
+    """
+    machine = solution.machine
+    members = [np.asarray(m) - 1 for m in machine.groups.values()]
+    check = np.stack([solution.strokes[..., m].mean(axis=-1) for m in members], axis=-1)
+    if not np.allclose(check, solution.group_mean_strokes, rtol=0.0, atol=1e-12):
+        raise AssertionError('group averaging differs from IKSolution.group_mean_strokes')
+    return np.stack([values[..., m].mean(axis=-1) for m in members], axis=-1)
+
+
+def _clock_distance_deg(a_deg, b_deg):
+    """Angle between two clock angles (deg, 0..180)."""
+    return np.abs((np.asarray(a_deg) - b_deg + 180.0) % 360.0 - 180.0)
+
+
+def _turn_clock_deg(rotation):
+    """Clock angle (deg from 12 o'clock toward +y) toward which the shield axis R e_x leans."""
+    axis = rotation[:, 0]
+    return float(np.degrees(np.arctan2(axis[1], axis[2])) % 360.0)
+
+
+def _pick_order(values, picks):
+    """Per sample, the picked cylinders with the smallest and largest value.
+
+    ``values`` (N, n); returns (active, lowest, highest): a mask of the samples where
+    every pick is above ``ACTIVE_FRACTION`` of the picks' peak magnitude, and the 1-based
+    cylinder numbers (N,) of the smallest and largest value.
+    """
+    sub = values[:, [k - 1 for k in picks]]
+    active = np.abs(sub).min(axis=1) > ACTIVE_FRACTION * np.abs(sub).max()
+    picks = np.asarray(picks)
+    return active, picks[np.argmin(sub, axis=1)], picks[np.argmax(sub, axis=1)]
+
+
+def ordering_verdict(values, picks, low, high):
+    """Check the paper's "No. ``low`` minimal, No. ``high`` maximal" among ``picks``.
+
+    ``values`` (N, n) over time; only the samples where every pick exceeds ``ACTIVE_FRACTION``
+    of the picks' peak magnitude count. Returns (verdict, description, count, reversed_all):
+    True if the order holds algebraically at every counted sample, 'holds in magnitude' if it
+    holds for |values| and every value is negative, else False; ``reversed_all`` if No.
+    ``high`` is minimal and No. ``low`` maximal at every counted sample.
+    """
+    active, lo, hi = _pick_order(values, picks)
+    _, m_lo, m_hi = _pick_order(np.abs(values), picks)         # same active samples
+    algebraic = np.mean(((lo == low) & (hi == high))[active])
+    rev = np.mean(((lo == high) & (hi == low))[active])
+    magnitude = np.mean(((m_lo == low) & (m_hi == high))[active])
+    negative = bool(np.all(values[active][:, [k - 1 for k in picks]] < 0))
+    n = len(picks)
+    if algebraic == 1.0:
+        verdict, what = True, f'No. {low} minimal and No. {high} maximal at every one'
+    elif magnitude == 1.0 and negative:
+        verdict = 'holds in magnitude'
+        what = (f'|No. {low}| minimal and |No. {high}| maximal at every one, all {n} picks '
+                f'negative, so algebraically reversed (No. {low} the largest)')
+    elif rev == 1.0:
+        verdict = False
+        what = f'reversed at every one: No. {high} minimal, No. {low} maximal'
+    else:
+        verdict = False
+        what = (f'the claimed order at {100 * algebraic:.0f} %, in magnitude at '
+                f'{100 * magnitude:.0f} %, reversed at {100 * rev:.0f} %')
+    return verdict, what, int(active.sum()), bool(rev == 1.0)
+
+
+def bias_verdict(fraction, relative):
+    """Verdict on Sec. 6's "simulation slightly larger than theory in velocity and acceleration".
+
+    ``fraction`` and ``relative`` map 'velocities' and 'accelerations' to the share of samples
+    with |sim| > |core| and the mean excess relative to the peak (see :func:`_bias`). True if
+    both are one-signed and at least ``RESOLVABLE_BIAS``; 'reproduced in sign, not in size' if
+    one-signed but smaller; False if both are one-signed the other way; else 'not reproduced'.
+    """
+    quantities = ('velocities', 'accelerations')
+    if all(fraction[q] >= ONE_SIGNED for q in quantities):
+        size = max(relative[q] for q in quantities)
+        return True if size >= RESOLVABLE_BIAS else 'reproduced in sign, not in size'
+    if all(fraction[q] <= 1 - ONE_SIGNED for q in quantities):
+        return False
+    return 'not reproduced'
+
+
+def _bias(comparison, quantity, reference='accelerations'):
+    """How one-signed "simulation larger than theory" is on a comparison.
+
+    Returns (fraction, relative): the fraction of the active samples (|core| above
+    ``ACTIVE_FRACTION`` of the cylinder's peak) where |sim| > |core|, and the mean of
+    (sim - core) sign(core) over them divided by the peak |core|.
+    """
+    core = comparison.core[quantity if quantity in comparison.core else reference]
+    diff = (comparison.sim[quantity] - core) * np.sign(core)
+    active = np.abs(core) > ACTIVE_FRACTION * np.abs(core).max(axis=0)
+    return float(np.mean(diff[active] > 0)), float(diff[active].mean() / np.abs(core).max())
 
 
 def _group_colour(machine):
@@ -80,6 +184,7 @@ class Report:
     def check(self, claim, holds, detail):
         """One row of the findings table; ``holds`` is True, False or a verdict string."""
         mark = 'holds' if holds is True else ('does not hold' if holds is False else holds)
+        claim, detail = (text.replace('|', '\\|') for text in (claim, detail))   # |x| in cells
         self.add(f'| {claim} | **{mark}** | {detail} |')
 
 
@@ -88,6 +193,183 @@ def _fit(x, y):
     slope, intercept = np.polyfit(x, y, 1)
     residual = y - (slope * x + intercept)
     return float(slope), float(intercept), float(np.max(np.abs(residual)))
+
+
+def _study_text(study):
+    """What the residual study shows, in numbers (``study`` as built in :func:`main`)."""
+    by = dict(study)
+    base = study[0][1].differences
+
+    def ratio(label, quantity):
+        return by[label].differences[quantity].max_rel / base[quantity].max_rel
+
+    base_soft = 1.0 - study[0][1].settings.impedance
+    soft = []
+    for d in (0.999, 0.99):
+        label = f'RK4, dt 1 ms, solimp {d}'
+        soft.append(f'{(1 - d) / base_soft:.0f} times larger (solimp {d}) gives stroke '
+                    f'differences x{ratio(label, "strokes"):.1f}, velocity '
+                    f'x{ratio(label, "velocities"):.1f}, qacc '
+                    f'x{ratio(label, "accelerations"):.1f}')
+    out = ['Softer constraints: 1 - solimp ' + ' and '.join(soft) + '.']
+    dts = [(f'RK4, dt {k} ms', k) for k in (2, 5)]
+    out.append('With RK4 the time step acts through the default time constant tc = 10 dt: '
+               + ' and '.join(f'dt {k} ms (tc^2 x{k * k}) gives strokes '
+                              f'x{ratio(label, "strokes"):.1f}, qacc '
+                              f'x{ratio(label, "accelerations"):.2f}' for label, k in dts)
+               + ', so the closure sag grows as tc^2 while the accelerations '
+               + ('do not change.' if all(abs(ratio(label, 'accelerations') - 1) < 0.2
+                                          for label, _ in dts) else 'change too.'))
+    euler = by['semi-implicit Euler, dt 1 ms']
+    amax = float(np.abs(euler.core['accelerations']).max())
+    dt = euler.settings.timestep_s
+    lag = euler.differences['velocities'].max_abs / (amax * dt / 2)
+    out.append(f'Semi-implicit Euler: velocity error {euler.differences["velocities"].max_abs:.1e}'
+               f' m/s against a dt / 2 = {amax * dt / 2:.1e} m/s (largest |a| on the window)'
+               + ('; its velocities lag the positions by half a step.' if 0.5 < lag < 2.0
+                  else '.'))
+    stiff = 'RK4, dt 1 ms, solref 2 ms'
+    out.append(f'A stiffer solref (2 ms) changes strokes x{ratio(stiff, "strokes"):.2f}, '
+               f'velocities x{ratio(stiff, "velocities"):.1f}, qacc '
+               f'x{ratio(stiff, "accelerations"):.0f}'
+               + (': its damping 2 / tc multiplies small velocity residuals into `qacc`.'
+                  if ratio(stiff, 'accelerations') > 2 else '.'))
+    return ' '.join(out)
+
+
+def _bias_analysis(comparison, study):
+    """Sign and size of "simulation larger than theory" (Sec. 6) on one run, with its cause.
+
+    ``study`` is the residual study of :func:`main`: the cause is constraint softness if the
+    stroke difference is the closure sag and every difference scales with 1 - solimp there.
+
+    Returns a dict with the fractions and relative sizes, the Sec. 6 ``verdict`` (True, False
+    or a string) and its ``evidence``, and a paragraph ``text``.
+    """
+    s = comparison.settings
+    frac, rel = {}, {}
+    for q in ('strokes', 'velocities', 'accelerations', 'fd_accelerations'):
+        frac[q], rel[q] = _bias(comparison, q)
+    t = comparison.times
+    tc = s.solref_timeconst_s
+    late = t > 10.0 * tc                          # past any start-up transient
+    a = comparison.core['accelerations'][late]
+    ds = (comparison.sim['strokes'] - comparison.core['strokes'])[late]
+    da = (comparison.sim['accelerations'] - comparison.core['accelerations'])[late]
+    sag = float(np.sum(ds * -a) / np.sum(a * a))                  # ds = sag * (-a), s^2
+    sag_res = float(np.abs(ds - sag * -a).max() / np.abs(ds).max())
+    gain = float(np.sum(da * a) / np.sum(a * a))                  # da = gain * a
+    gain_res = float(np.abs(da - gain * a).max() / np.abs(da).max())
+    jerk = np.gradient(comparison.core['accelerations'], t, axis=0)[late]
+    dv = (comparison.sim['velocities'] - comparison.core['velocities'])[late]
+    rate_res = float(np.abs(dv - sag * -jerk).max() / np.abs(dv).max())
+    active = np.abs(a) > ACTIVE_FRACTION * np.abs(a).max(axis=0)
+    negative = float(np.mean(a[active] < 0))
+    predicted = (1.0 - s.impedance) * tc ** 2
+    pct = {q: f'{100 * f:.2f} %' for q, f in frac.items()}
+
+    orders = {q: math.log10(PAPER_TOLERANCE / max(abs(r), 1e-300)) for q, r in rel.items()}
+    verdict = bias_verdict(frac, rel)
+
+    text = [f'**Bias.** On the Eq. 37 run the simulated magnitude is larger than the core\'s at '
+            f'{pct["strokes"]} of the samples in stroke, {pct["velocities"]} in velocity and '
+            f'{pct["accelerations"]} in acceleration (qacc), by {rel["strokes"]:.1e}, '
+            f'{rel["velocities"]:.1e} and {rel["accelerations"]:.1e} of the peak on average '
+            f'(samples above {100 * ACTIVE_FRACTION:g} % of the cylinder\'s peak).']
+    if sag_res < 0.1:
+        text.append(
+            f'The stroke difference is the closure sag: it is {sag:.2e} s^2 x (-a), a the '
+            f'core\'s stroke acceleration (the fit leaves {100 * sag_res:.1f} % of the largest '
+            f'difference), against (1 - solimp) tc^2 = {predicted:.1e} s^2. The solver '
+            'realises only the fraction solimp of the constraint acceleration, so each rod '
+            'tip trails its shield point by the unrealised part, held by the stabilisation '
+            'stiffness 1 / tc^2'
+            + (f'; the core\'s accelerations are negative at {100 * negative:.1f} % of the '
+               'samples (the extension decelerates), so the rods run ahead and the strokes '
+               'read long.' if negative >= ONE_SIGNED else '.'))
+    else:
+        text.append(f'The stroke difference is not proportional to the acceleration (a fit '
+                    f'to (-a) leaves {100 * sag_res:.0f} % of it).')
+    text.append(
+        'The velocity difference ' + (f'is the sag\'s rate, {sag:.2e} s^2 x (-jerk) (the fit '
+                                      f'leaves {100 * rate_res:.1f} %).' if rate_res < 0.1 else
+                                      'is one-signed too, but not the sag\'s rate alone (sag x '
+                                      f'(-jerk) leaves {100 * rate_res:.0f} % of it).'))
+    if gain_res < 0.1:
+        text.append(
+            f'qacc is (1 + {gain:.2e}) times the core\'s a (the fit leaves '
+            f'{100 * gain_res:.1f} %),'
+            f' while the central difference of the simulator\'s own qvel is larger at only '
+            f'{pct["fd_accelerations"]} of the samples (mean {rel["fd_accelerations"]:+.1e} of '
+            'the peak)'
+            + (': the acceleration bias is in the solver\'s reported acceleration at the '
+               'recorded state, not in the motion.' if abs(frac['fd_accelerations'] - 0.5) < 0.1
+               else '.'))
+    base, softer = study[0][1], dict(study)['RK4, dt 1 ms, solimp 0.999']
+    factor = (1.0 - softer.settings.impedance) / (1.0 - base.settings.impedance)
+    scaling = {q: softer.differences[q].max_rel / base.differences[q].max_rel
+               for q in ('strokes', 'velocities', 'accelerations')}
+    scales = all(0.5 * factor < r < 2.0 * factor for r in scaling.values())
+    text.append(f'In the residual study {factor:.0f} times more softness multiplies the stroke, '
+                'velocity and acceleration differences by ' + ', '.join(
+                    f'{r:.1f}' for r in scaling.values()) + '.')
+    cause = ('from constraint softness' if sag_res < 0.1 and scales
+             else 'of unexplained origin')
+    if verdict == 'reproduced in sign, not in size':
+        tail = (f'The paper\'s Sec. 6 finds ADAMS "slightly larger" than the theory in velocity '
+                "and acceleration and blames the spherical joints' size. The sign is reproduced "
+                f'here, {cause}, but at {rel["velocities"]:.1e} of the peak in velocity and '
+                f'{rel["accelerations"]:.1e} in acceleration, {orders["velocities"]:.0f} and '
+                f'{orders["accelerations"]:.0f} orders of magnitude below the paper\'s 0.1 %: '
+                'the prototype has point joints, like the theory, so a bias large enough for '
+                'the paper to see cannot come from the kinematics the two models share.')
+        evidence = (f'|sim| > |core| at {pct["velocities"]} (velocity) and '
+                    f'{pct["accelerations"]} (acceleration, qacc) of the samples; mean '
+                    f'signed differences {comparison.differences["velocities"].mean_signed:+.1e}'
+                    f' m/s, {comparison.differences["accelerations"].mean_signed:+.1e} m/s^2'
+                    + (' (a < 0, so a negative difference is a larger magnitude)'
+                       if negative >= ONE_SIGNED else '') + ', '
+                    f'i.e. {rel["velocities"]:.1e} and {rel["accelerations"]:.1e} of the peak, '
+                    f'{cause}; the paper\'s visible bias cannot come from the kinematics '
+                    '(point joints in both models; it blames the joints\' size)')
+    else:
+        tail = (f'The paper\'s Sec. 6 finds ADAMS "slightly larger" than the theory; here the '
+                f'verdict is: {verdict}.')
+        evidence = (f'|sim| > |core| at {pct["velocities"]} (velocity) and '
+                    f'{pct["accelerations"]} (acceleration) of the samples, '
+                    f'{rel["velocities"]:.1e} and {rel["accelerations"]:.1e} of the peak')
+    text.append(tail)
+    return {'fraction': frac, 'relative': rel, 'sag_s2': sag, 'verdict': verdict,
+            'evidence': evidence, 'text': ' '.join(text)}
+
+
+def _workspace_text(machine, radius, envelopes):
+    """Summary of the workspace envelopes in numbers (``envelopes`` as built in :func:`main`)."""
+
+    def span(env):
+        r = np.degrees(env.radius_rad)
+        return f'{r.min():.2f} to {r.max():.2f} deg ({", ".join(sorted(set(env.limits)))})'
+
+    default, free = envelopes['default'], envelopes['no sway limit']
+    mid = default[len(default) // 2]
+    mid_min = float(np.degrees(mid.radius_rad.min()))
+    out = [f'With the assumed {machine.max_sway_angle_deg:g} deg cone of the spherical joints '
+           f'the reachable attitude at mid-stroke ({mid.advance_m:g} m) is {span(mid)}'
+           + (' -- the shield axis tilts against the nearly axial cylinders' if
+              set(mid.limits) == {'shield_sway'} else '')
+           + f'; R0 sin({mid_min:.1f} deg) = {radius * math.sin(math.radians(mid_min)):.2f} m '
+           'is the stroke change such a tilt causes at the rim, so near the ends of the stroke '
+           'the strokes can bind first: ' + '; '.join(
+               f'at {env.advance_m:g} m {span(env)}' for env in default if env is not mid)
+           + '.']
+    fmid = free[len(free) // 2]
+    single = math.degrees(math.asin(min(1.0, fmid.advance_m / radius)))
+    out.append(f'Without the sway limit: at mid-stroke {span(fmid)}, against asin('
+               f'{fmid.advance_m:g} / {radius:g}) = {single:.1f} deg for one cylinder reaching '
+               'the end of its stroke; ' + '; '.join(
+                   f'at {env.advance_m:g} m {span(env)}' for env in free if env is not fmid)
+               + '.')
+    return ' '.join(out)
 
 
 def main(argv=None):
@@ -139,8 +421,12 @@ def main(argv=None):
     gm = sol.group_mean_strokes
     names = machine.group_names
     colours, group_colours = _group_colour(machine)
-    sim_gm = _group_means(machine, sim['strokes'])
-    sim_adv = 1.5 * np.sin(math.pi * sim_t / 100.0)
+    sim_gm = _member_means(sol, sim['strokes'])
+    start = machine.retracted_position()
+    sim_adv = paper_trajectory(sim_t, start_position=start).positions[:, 0] - start[0]
+    # Direction the shield axis turns toward (Eq. 37 run, assumed attitude), at 50 s.
+    turn_deg = _turn_clock_deg(traj.rotations[-1])
+    clock = machine.clock_angles_deg
 
     # Geometry of the groups (Fig. 9 prediction): mean cos and sin of the clock angles.
     beta = np.radians(machine.clock_angles_deg)
@@ -225,15 +511,10 @@ def main(argv=None):
         head(f'| {label} | {d["strokes"].max_rel:.1e} | {d["velocities"].max_rel:.1e} | '
              f'{d["accelerations"].max_rel:.1e} | {c.closure_error_m:.1e} |')
     head('')
-    head('Ten times softer (solimp 0.999, 0.99) gives ten times larger differences. With RK4 the'
-         ' time step acts only through the default time constant tc = 10 dt: the closure sag '
-         'grows as tc^2 (stroke column), the accelerations do not change. Semi-implicit Euler '
-         'shows a velocity error of about a dt / 2 (its velocities lag the positions by half a '
-         'step); a stiffer solref (2 ms) multiplies tiny velocity residuals into `qacc` through '
-         'its damping 2 / tc. The paper\'s Sec. 6 finds its ADAMS results "slightly larger" than '
-         "the theory in velocity and acceleration and blames the spherical joints' size; the "
-         'prototype here uses point joints, like the theory, and shows no bias (mean signed '
-         'difference column).')
+    head(_study_text(study))
+    head('')
+    bias = _bias_analysis(paper_cmp, study)
+    head(bias['text'])
     head('')
     head('The assembly gives a consistent initial position and velocity but not the small '
          'closure sag that the softness needs under load, so a run started where the target '
@@ -482,19 +763,32 @@ def main(argv=None):
     head('Checked on the core solution with the assumed attitude (numbers computed by the '
          'script).')
     head('')
-    head('| paper\'s statement | verdict | evidence |')
-    head('|---|---|---|')
     v, a = sol.velocities, sol.accelerations
     j10, j30, j50 = (int(round(x / 0.1)) for x in (10, 30, 50))
     gi = g_index
+    dist = _clock_distance_deg(clock, turn_deg)               # from the turn direction, deg
+
+    def where(k):
+        return f'No. {k} (clock {clock[k - 1]:.0f} deg, {dist[k - 1]:.0f} deg from the turn)'
+
+    head(f'The shield axis turns toward clock angle {turn_deg:.1f} deg (measured from 12 '
+         'o\'clock toward the left, as the cylinders\' clock angles); "from the turn" below is a '
+         'cylinder\'s angular distance from that direction. Orderings and sign counts use the '
+         f'samples where every compared value exceeds {100 * ACTIVE_FRACTION:g} % of the peak.')
+    head('')
+    head('| paper\'s statement | verdict | evidence |')
+    head('|---|---|---|')
+    fig11_ok = []
     if have_abcd:
         ab_small = (max(gm[-1, gi['A']], gm[-1, gi['B']])
                     < min(gm[-1, gi['C']], gm[-1, gi['D']]))
+        worst_slope = max(abs(f[0] - f[3]) for f in fits.values())
         report.check('Fig. 7: group mean strokes linear in the advance', all(
             fits[g][2] < 1e-4 for g in names),
             'largest deviation from a straight line '
-            f'{1e3 * max(f[2] for f in fits.values()):.4f} mm (a consequence of the attitude '
-            'assumption)')
+            f'{1e3 * max(f[2] for f in fits.values()):.4f} mm; fitted slopes within '
+            f'{worst_slope:.1e} of the first-order prediction for an attitude proportional to '
+            'the advance (the assumption)')
         report.check('Fig. 7: mean strokes of A and B smaller than C and D', bool(ab_small),
                      'at 50 s: ' + ', '.join(f'{g} {1e3 * gm[-1, gi[g]]:.1f}' for g in 'ABCD')
                      + ' mm')
@@ -502,70 +796,101 @@ def main(argv=None):
         closest = int(np.argmin(np.abs(final - reference)))
         below = [int(i) + 1 for g in 'AB' for i in members[g] if final[i] >= reference]
         above = [int(i) + 1 for g in 'CD' for i in members[g] if final[i] <= reference]
+        side = abs(dist[closest] - 90.0) < 15.0
         report.check('Fig. 8: at 50 s every stroke of A and B below the advance, of C and D '
                      'above', not below and not above,
                      'exceptions: ' + (', '.join(f'No. {k}' for k in below + above) or 'none')
-                     + f'; closest to the advance: No. {closest + 1} at '
-                     f'{1e3 * (final[closest] - reference):+.2f} mm (top-right and bottom-left '
-                     'cylinders see the up and left turns cancel)')
+                     + f'; closest to the advance: {where(closest + 1)} at '
+                     f'{1e3 * (final[closest] - reference):+.2f} mm'
+                     + (', near 90 deg from the turn, where it leaves the stroke unchanged to '
+                        'first order' if side else ''))
         report.check('Fig. 9: pitch proportional to A - C, yaw to B - D, slope set by the '
                      'structure', abs(fit_p[0] / pred_p - 1) < 0.01
                      and abs(fit_y[0] / pred_y - 1) < 0.01,
                      f'fitted {fit_p[0]:.5f} / {fit_y[0]:.5f} rad/m against the geometry\'s '
                      f'{pred_p:.5f} / {pred_y:.5f} rad/m')
-    dv = np.diff(v[:, [k - 1 for k in PICKS]], axis=0)
-    report.check('Fig. 10: velocities decrease with time, faster and faster',
-                 bool(np.all(dv < 0) and np.all(np.diff(dv, axis=0) < 0)),
-                 'v ~ cos(pi t / 100): dv/dt < 0 and d2v/dt2 < 0 at every sample for 4, 11, '
-                 '18, 25')
-    order = [PICKS[int(i)] for i in np.argsort(v[j10, [k - 1 for k in PICKS]])]
-    report.check('Fig. 10: "the velocity of No. 4 was maximal, No. 18 minimal"',
-                 bool(v[j10, 3] > v[j10, 17]),
-                 f'reversed: at 10 s, from smallest to largest: No. {order} '
-                 f'({", ".join(f"{1e3 * v[j10, k - 1]:.4f}" for k in PICKS)} mm/s for '
-                 f'4, 11, 18, 25). No. 4 is top-left, on the side the shield turns toward, so it '
-                 f'extends least; the paper\'s own Fig. 11 text and Sec. 6 say the same '
-                 f'(smaller velocities on top/left), so its Fig. 10 sentence contradicts them')
-    gap_11_25 = float(np.max(np.abs(v[:, 10] - v[:, 24])))
-    spread = float(np.max(np.abs(v[:, 3] - v[:, 17])))
-    report.check('Fig. 10: velocities of No. 11 and No. 25 basically equal', gap_11_25
-                 < 0.1 * spread, f'max |v11 - v25| = {1e3 * gap_11_25:.4f} mm/s against a '
-                 f'4-to-18 spread of {1e3 * spread:.4f} mm/s (their up and left offsets '
-                 'cancel)')
-    if have_abcd:
         for ts, j in ((10, j10), (30, j30)):
-            vg = _group_means(machine, v[j])
-            ok = max(vg[gi['A']], vg[gi['B']]) < min(vg[gi['C']], vg[gi['D']])
+            vg = sol.group_mean_velocities[j]
+            fig11_ok.append(bool(max(vg[gi['A']], vg[gi['B']]) < min(vg[gi['C']], vg[gi['D']])))
+    picks = [k - 1 for k in PICKS]
+
+    def monotone_row(claim, values, sign, bend):
+        # sign: required sign of d/dt; bend: required sign of d2/dt2 (both at every sample).
+        d1 = np.diff(values[:, picks], axis=0)
+        d2 = np.diff(d1, axis=0)
+        ok1, ok2 = np.mean(sign * d1 > 0), np.mean(bend * d2 > 0)
+        report.check(claim, bool(ok1 == 1.0 and ok2 == 1.0),
+                     f'd/dt {"<" if sign < 0 else ">"} 0 at {100 * ok1:.1f} % and d2/dt2 '
+                     f'{"<" if bend < 0 else ">"} 0 at {100 * ok2:.1f} % of the 0.1 s steps '
+                     f'for No. {", ".join(map(str, PICKS))} (from finite differences of the '
+                     'core solution)')
+
+    def order_row(values, low, high, at_j, unit, scale, digits):
+        verdict, what, count, reversed_all = ordering_verdict(values, PICKS, low, high)
+        order = [PICKS[int(i)] for i in np.argsort(values[at_j, picks])]
+        nearest = PICKS[int(np.argmin(dist[picks]))]
+        farthest = PICKS[int(np.argmax(dist[picks]))]
+        at = ', '.join(f'{scale * values[at_j, k]:.{digits}f}' for k in picks)
+        evidence = (f'{count} samples: {what}; at {at_j * 0.1:g} s from smallest to largest '
+                    f'No. {order} ({at} {unit} for {", ".join(map(str, PICKS))}). Of the '
+                    f'four, {where(nearest)} is nearest the turn and {where(farthest)} '
+                    'farthest')
+        return verdict, evidence, reversed_all
+
+    monotone_row('Fig. 10: velocities decrease with time, faster and faster', v, -1, -1)
+    verdict, evidence, reversed_ = order_row(v, 18, 4, j10, 'mm/s', 1e3, 4)
+    # The paper's claim is No. 4 maximal, No. 18 minimal: "low" = 18, "high" = 4.
+    deflect_small = fig11_ok and all(fig11_ok)
+    nearest = PICKS[int(np.argmin(dist[picks]))]
+    if reversed_ and nearest == 4 and deflect_small:
+        evidence += (f'; No. {nearest}, on the side the shield turns toward, extends least, as '
+                     'the Fig. 11 rows below and the paper\'s own Fig. 11 text and Sec. 6 say '
+                     '(smaller velocities in the deflection direction), so its Fig. 10 sentence '
+                     'contradicts them')
+    report.check('Fig. 10: "the velocity of No. 4 was maximal, No. 18 minimal"', verdict,
+                 evidence)
+
+    def equal_row(claim, values, unit, scale, digits):
+        gap = float(np.max(np.abs(values[:, 10] - values[:, 24])))
+        spread = float(np.max(np.abs(values[:, 3] - values[:, 17])))
+        both = all(abs(dist[k - 1] - 90.0) < 15.0 for k in (11, 25))
+        report.check(claim, gap < 0.1 * spread,
+                     f'max |No. 11 - No. 25| = {scale * gap:.{digits}f} {unit} against a '
+                     f'4-to-18 spread of {scale * spread:.{digits}f} {unit} '
+                     f'({100 * gap / spread:.1f} %; bound 10 %)'
+                     + (f'; both lie near 90 deg from the turn ({dist[10]:.0f} and '
+                        f'{dist[24]:.0f} deg), where it changes the strokes least'
+                        if both else ''))
+
+    equal_row('Fig. 10: velocities of No. 11 and No. 25 basically equal', v, 'mm/s', 1e3, 4)
+    if have_abcd:
+        for (ts, j), ok in zip(((10, j10), (30, j30)), fig11_ok):
+            vg = sol.group_mean_velocities[j]
             report.check(f'Fig. 11: at {ts} s velocities of A and B smaller than C and D',
-                         bool(ok), 'group means ' + ', '.join(
+                         ok, 'group means (core) ' + ', '.join(
                              f'{g} {1e3 * vg[gi[g]]:.4f}' for g in 'ABCD') + ' mm/s')
-    da = np.diff(a[:, [k - 1 for k in PICKS]], axis=0)
-    report.check('Fig. 12: accelerations grow in the negative direction, more and more '
-                 'slowly', bool(np.all(a[1:, [k - 1 for k in PICKS]] < 0) and np.all(da < 0)
-                                and np.all(np.diff(da, axis=0) > 0)),
-                 'a ~ -sin(pi t / 100): negative, decreasing, with a shrinking rate')
-    mag = np.abs(a[j30, [k - 1 for k in PICKS]])
+    monotone_row('Fig. 12: accelerations grow in the negative direction, more and more '
+                  'slowly', a, -1, +1)
+    verdict, evidence, _ = order_row(a, 4, 18, j30, 'mm/s^2', 1e3, 5)
     report.check('Fig. 12: "the acceleration of No. 4 was minimal, and the velocity [sic: '
-                 'acceleration] of No. 18 maximal"', 'holds in magnitude',
-                 f'|a| at 30 s: {", ".join(f"{1e3 * x:.5f}" for x in mag)} mm/s^2 for 4, 11, '
-                 f'18, 25; the values are negative, so algebraically No. 4 is the largest. The '
-                 f'paper writes "velocity" where it means acceleration')
+                 'acceleration] of No. 18 maximal"', verdict, evidence)
+    equal_row('Fig. 12: "the velocities [sic: accelerations] of No. 11 and No. 25 were '
+              'basically equal"', a, 'mm/s^2', 1e3, 5)
     if have_abcd:
         for ts, j in ((30, j30), (50, j50)):
-            ag = _group_means(machine, np.abs(a[j]))
+            ag = _member_means(sol, np.abs(a[j]))
             ok = max(ag[gi['A']], ag[gi['B']]) < min(ag[gi['C']], ag[gi['D']])
             report.check(f'Fig. 13: at {ts} s the accelerations are smallest (in magnitude) in '
                          'the deflection direction', bool(ok), 'group mean |a| ' + ', '.join(
                              f'{g} {1e3 * ag[gi[g]]:.5f}' for g in 'ABCD') + ' mm/s^2')
     worst_rel = max(worst.values())
+    worst_q = max(worst, key=worst.get)
     report.check('Sec. 6: analytical model and virtual prototype agree within 0.1 %',
                  bool(worst_rel < PAPER_TOLERANCE),
-                 f'largest relative difference here {worst_rel:.1e} (Section 1)')
+                 f'largest relative difference here {worst_rel:.1e} ({worst_q}, Section 1), '
+                 f'{PAPER_TOLERANCE / worst_rel:.0e} times below 0.1 %')
     report.check('Sec. 6: simulation "slightly larger" than theory in velocity and '
-                 'acceleration', 'not reproduced', 'no bias here: mean signed differences '
-                 f'{paper_cmp.differences["velocities"].mean_signed:+.1e} m/s, '
-                 f'{paper_cmp.differences["accelerations"].mean_signed:+.1e} m/s^2 (point '
-                 'joints in both models; the paper attributes its bias to the joints\' size)')
+                 'acceleration', bias['verdict'], bias['evidence'])
     head('')
     head('Figure 6 (the target pose parameters against time) is not in the paper\'s text, so '
          'neither it nor anything that depends on the real attitude profile can be compared; '
@@ -582,7 +907,7 @@ def main(argv=None):
     head('| run | max abs error of Eq. 32/34 | relative to peak | prototype vs exact | '
          'prototype vs Eq. 32/34 |')
     head('|---|---|---|---|---|')
-    form_rel = {}
+    form_rel, separation = {}, {}
     for name, c in comparisons.items():
         tr = runs[name][0](c.times)
         paper_acc = paper_stroke_accelerations(machine, tr.positions, tr.rotations,
@@ -593,13 +918,19 @@ def main(argv=None):
         peak = np.abs(exact).max()
         form_rel[name] = err.max() / peak
         vp_paper = np.abs(c.sim['accelerations'] - paper_acc).max()
+        separation[name] = (err.max() / c.differences['accelerations'].max_abs,
+                            vp_paper > c.differences['accelerations'].max_abs)
         head(f'| {name} | {err.max():.2e} m/s^2 | {form_rel[name]:.1e} | '
              f'{c.differences["accelerations"].max_abs:.1e} m/s^2 | {vp_paper:.1e} m/s^2 |')
     head('')
     above = [name for name, r in form_rel.items() if r > PAPER_TOLERANCE]
-    head('On both runs the error of the paper\'s form is orders of magnitude above the '
-         'prototype\'s disagreement with the exact form: the simulator tells the two apart, '
-         'and sides with the exact form. '
+    factor = min(r for r, _ in separation.values())
+    sides = all(closer for _, closer in separation.values())
+    head(f'On {"both runs" if len(separation) == 2 else "every run"} the error of the paper\'s '
+         f'form is at least {factor:.0f} times the prototype\'s disagreement with the exact '
+         'form: ' + ('the simulator tells the two apart and sides with the exact form. '
+                     if factor > 10 and sides else
+                     'the simulator does not clearly separate the two forms. ')
          + ''.join(f'On the {name} run the paper\'s form is off by {form_rel[name]:.1e} of the '
                    f'peak acceleration, {form_rel[name] / PAPER_TOLERANCE:.0f} times the 0.1 % '
                    'agreement the paper reports. ' for name in above)
@@ -641,12 +972,7 @@ def main(argv=None):
         report.written.append(path)
         head(f'![workspace {label}](figures/{fname})')
         head('')
-    head('With the assumed 5 deg cone of the spherical joints, the shield-side sway limits the '
-         'attitude to about 4.8 deg in every direction (the shield axis tilts against the '
-         'nearly axial cylinders), until the advance comes within about R0 sin(4.8 deg) = '
-         '0.25 m of either end of the stroke, where the strokes bind first. Without the sway '
-         'limit the strokes decide everywhere: at mid-stroke about asin(1.075 / 2.99) = 21 deg '
-         '(the exact single-cylinder value is a test case), shrinking toward either end.')
+    head(_workspace_text(machine, radius, envelopes))
     head('')
     elapsed = time.perf_counter() - started
     head(f'*Generated in {elapsed:.0f} s.*')
