@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .rotations import skew
+
 __all__ = ['Target', 'rotation_exp', 'rotation_log', 'extrapolate', 'twist_from_poses',
            'derivatives_from_samples']
 
@@ -29,9 +31,7 @@ def rotation_exp(rotation_vector):
     """Rodrigues: rotation matrix of the rotation vector ``theta`` (rad), shape (..., 3)."""
     th = np.asarray(rotation_vector, dtype=float)
     angle = np.linalg.norm(th, axis=-1)[..., None, None]
-    k = np.zeros(th.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -th[..., 2], th[..., 1], -th[..., 0]
-    k[..., 1, 0], k[..., 2, 0], k[..., 2, 1] = th[..., 2], -th[..., 1], th[..., 0]
+    k = skew(th)
     small = angle < 1e-8
     safe = np.where(small, 1.0, angle)
     # Series for small angles keeps full precision (sin x / x, (1 - cos x) / x^2).
@@ -52,7 +52,9 @@ def rotation_log(rotation):
     sin = 0.5 * np.linalg.norm(vee, axis=-1)
     angle = np.arctan2(sin, cos)           # accurate at every angle, unlike arccos near 0 and pi
     small = angle < 1e-6
-    scale = np.where(small, 0.5 + angle ** 2 / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
+    # sin = 0 only at angle 0 (small) or exactly pi (replaced below): no division by zero.
+    safe = np.where(small | (sin == 0.0), 1.0, sin)
+    scale = np.where(small, 0.5 + angle ** 2 / 12.0, angle / (2.0 * safe))
     out = vee * scale[..., None]
     near_pi = cos < -0.9
     if np.any(near_pi):
@@ -102,8 +104,12 @@ def derivatives_from_samples(times, positions, rotations):
     """Twist and accel of a sampled trajectory by finite differences (for files without them).
 
     Velocities: central differences of position and of the attitude increment
-    (``Log(R_{k+1} R_{k-1}^T) / (t_{k+1} - t_{k-1})``), second-order one-sided at the ends. Accelerations: the
-    same differences applied to the velocities. Second-order accurate for uniform sampling.
+    (``Log(R_{k+1} R_{k-1}^T) / (t_{k+1} - t_{k-1})``), second-order one-sided at the ends.
+    Accelerations directly from the samples: the three-point second difference inside, a
+    four-point one-sided one at the two ends. Attitude: the second derivative at t_k of
+    ``phi_j = Log(R_j R_k^T)`` (``phi_k = 0``), which is alpha_k since
+    ``omega = phi' + phi x phi' / 2 + ...``. Everything is second-order accurate for uniform
+    sampling; with only 3 samples the end accelerations are first order.
 
     Returns ``(v, omega, a, alpha)``, each shape (N, 3).
     """
@@ -114,6 +120,7 @@ def derivatives_from_samples(times, positions, rotations):
         raise ValueError(f'need at least 3 samples to derive twist and accel, got {len(t)}')
     if not np.all(np.diff(t) > 0):
         raise ValueError('sample times must be strictly increasing')
+    count = len(t)
     v = np.gradient(p, t, axis=0, edge_order=2)
     # Angular velocity: the rotation between neighbours, divided by their time gap.
     w = np.empty_like(p)
@@ -122,8 +129,42 @@ def derivatives_from_samples(times, positions, rotations):
                       t[1] - t[0], t[2] - t[1])
     w[-1] = -_one_sided(rotation_log(r[-2] @ r[-1].T), rotation_log(r[-3] @ r[-1].T),
                         t[-1] - t[-2], t[-2] - t[-3])
-    return (v, w, np.gradient(v, t, axis=0, edge_order=2),
-            np.gradient(w, t, axis=0, edge_order=2))
+    # Stencils (sample indices) for the second derivatives: neighbours inside, the first or
+    # last four samples (three if that is all there is) at the ends.
+    ends = min(count, 4)
+    inner = np.arange(1, count - 1)[:, None] + [-1, 0, 1]               # (N - 2, 3)
+    weights = _second_derivative_weights(t[inner] - t[1:-1, None])
+    a = np.empty_like(p)
+    alpha = np.empty_like(p)
+    a[1:-1] = np.einsum('kj,kjc->kc', weights, p[inner])
+    # phi at k +- 1 relative to R_k (phi_k = 0 drops out).
+    after = rotation_log(r[2:] @ np.swapaxes(r[1:-1], -1, -2))
+    before = rotation_log(r[:-2] @ np.swapaxes(r[1:-1], -1, -2))
+    alpha[1:-1] = weights[:, 0, None] * before + weights[:, 2, None] * after
+    for k, idx in ((0, np.arange(ends)), (count - 1, np.arange(count - ends, count))):
+        wk = _second_derivative_weights((t[idx] - t[k])[None, :])[0]
+        a[k] = wk @ p[idx]
+        phi = rotation_log(r[idx] @ r[k].T)
+        phi[idx == k] = 0.0
+        alpha[k] = wk @ phi
+    return v, w, a, alpha
+
+
+def _second_derivative_weights(offsets):
+    """Weights c_j with sum_j c_j f(tau_j) = f''(0), exact for polynomials of degree < M.
+
+    offsets : (K, M) sample times tau_j relative to the point, M >= 3 distinct values.
+    """
+    offsets = np.asarray(offsets, float)
+    m = offsets.shape[-1]
+    # In units of the widest offset, so the Vandermonde system stays well conditioned:
+    # sum_j c_j x_j^i = (d/dx)^2 x^i at 0 = 2 for i = 2, else 0.
+    scale = np.max(np.abs(offsets), axis=-1, keepdims=True)
+    x = offsets / scale
+    powers = x[..., None, :] ** np.arange(m)[:, None]                    # (K, M, M)
+    rhs = np.zeros(offsets.shape[:-1] + (m, 1))
+    rhs[..., 2, 0] = 2.0
+    return np.linalg.solve(powers, rhs)[..., 0] / scale ** 2
 
 
 def _one_sided(f1, f2, h1, h2):

@@ -75,9 +75,24 @@ def check_quaternion(quaternion, tolerance=QUATERNION_NORM_TOLERANCE):
     error = np.abs(norm - 1.0)
     if np.any(error > tolerance):
         worst = float(np.atleast_1d(norm)[np.argmax(np.atleast_1d(error))])
-        raise QuaternionError(f'quaternion norm {worst:.6g} is not 1 '
-                              f'(|norm - 1| = {abs(worst - 1.0):.3g} > tolerance {tolerance:g})')
+        shown, limit = _distinct(abs(worst - 1.0), float(tolerance))
+        raise QuaternionError(f'quaternion norm {_digits(worst, len(shown) + 3)} is not 1 '
+                              f'(|norm - 1| = {shown} > tolerance {limit})')
     return q / norm[..., None]
+
+
+def _distinct(a, b):
+    """``a`` and ``b`` as short strings with enough digits that they differ (if they do)."""
+    for digits in range(3, 18):
+        x, y = f'{a:.{digits}g}', f'{b:.{digits}g}'
+        if x != y:
+            return x, y
+    return repr(a), repr(b)
+
+
+def _digits(value, digits):
+    """``value`` with at least 6 and at most 17 significant digits."""
+    return f'{value:.{min(max(digits, 6), 17)}g}'
 
 
 def matrix_from_quaternion(quaternion, tolerance=QUATERNION_NORM_TOLERANCE):
@@ -106,19 +121,20 @@ def quaternion_from_matrix(rotation):
     m = m.reshape(-1, 3, 3)
     q = np.empty((m.shape[0], 4))
     for k, r in enumerate(m):
-        tr = r[0, 0] + r[1, 1] + r[2, 2]
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = r.tolist()
+        tr = m00 + m11 + m22
         if tr > 0:
             s = 2.0 * math.sqrt(tr + 1.0)
-            q[k] = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
-        elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-            s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-            q[k] = [s / 4, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s]
-        elif r[1, 1] > r[2, 2]:
-            s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-            q[k] = [(r[0, 1] + r[1, 0]) / s, s / 4, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s]
+            q[k] = [(m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, s / 4]
+        elif m00 > m11 and m00 > m22:
+            s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+            q[k] = [s / 4, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s]
+        elif m11 > m22:
+            s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+            q[k] = [(m01 + m10) / s, s / 4, (m12 + m21) / s, (m02 - m20) / s]
         else:
-            s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-            q[k] = [(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, s / 4, (r[1, 0] - r[0, 1]) / s]
+            s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+            q[k] = [(m02 + m20) / s, (m12 + m21) / s, s / 4, (m10 - m01) / s]
     q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return q.reshape(batch + (4,))
@@ -126,7 +142,8 @@ def quaternion_from_matrix(rotation):
 
 def matrix_from_euler_zyx(roll, pitch, yaw):
     """``R = Rz(yaw) Ry(pitch) Rx(roll)`` (Eq. 2); angles in rad, any broadcastable shape."""
-    roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (roll, pitch, yaw)))
+    roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float)
+                                             for a in (roll, pitch, yaw)))
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
     cy, sy = np.cos(yaw), np.sin(yaw)
@@ -158,7 +175,8 @@ def euler_zyx_from_matrix(rotation):
 def _split_angles(euler):
     e = np.asarray(euler, dtype=float)
     if e.shape[-1:] != (3,):
-        raise ValueError(f'Euler angles must have shape (..., 3) as (roll, pitch, yaw), got {e.shape}')
+        raise ValueError('Euler angles must have shape (..., 3) as (roll, pitch, yaw), '
+                         f'got {e.shape}')
     return e[..., 0], e[..., 1], e[..., 2]
 
 
@@ -222,8 +240,12 @@ def angular_velocity_from_euler_rates(euler, euler_rates):
 
 
 def euler_rates_from_angular_velocity(euler, omega):
-    """Eq. 30: ``(roll_rate, pitch_rate, yaw_rate)`` from ring-frame ``omega``; gimbal lock raises."""
-    return np.einsum('...ij,...j->...i', inverse_euler_rate_matrix(euler), np.asarray(omega, float))
+    """Eq. 30: ``(roll_rate, pitch_rate, yaw_rate)`` from ring-frame ``omega``.
+
+    Raises GimbalLockError at cos(pitch) = 0.
+    """
+    return np.einsum('...ij,...j->...i', inverse_euler_rate_matrix(euler),
+                     np.asarray(omega, float))
 
 
 def angular_acceleration_from_euler(euler, euler_rates, euler_accelerations):
@@ -245,7 +267,8 @@ def euler_accelerations_from_angular(euler, euler_rates, alpha):
 def skew(vector):
     """The cross-product matrix ``[w]x`` of Eq. 26, shape (..., 3) -> (..., 3, 3)."""
     w = np.asarray(vector, dtype=float)
-    x, y, z = w[..., 0], w[..., 1], w[..., 2]
-    zero = np.zeros_like(x)
-    m = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1)
-    return m.reshape(m.shape[:-1] + (3, 3))
+    # Filled in place: cheaper than stacking nine arrays (rotation_exp runs every node tick).
+    m = np.zeros(w.shape[:-1] + (3, 3))
+    m[..., 0, 1], m[..., 0, 2], m[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    m[..., 1, 0], m[..., 2, 0], m[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return m

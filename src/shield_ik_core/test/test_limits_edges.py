@@ -1,4 +1,4 @@
-"""Limits at their edges: tolerances, each limit alone on both batch paths, bad rotations."""
+"""Limits at their edges: tolerances, each limit alone on both batch paths, bad rotations.
 
 The batch path has two feasibility checks: min/max over cylinders when every cylinder has the
 same bounds ('uniform'), and per-cylinder comparisons otherwise. Each limit is broken alone on

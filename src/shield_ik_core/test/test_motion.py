@@ -123,13 +123,39 @@ def test_derivatives_from_samples_match_analytic_paper_trajectory():
     t = np.linspace(0.0, 50.0, 501)
     traj = paper_trajectory(t, m.retracted_position())
     v, w, a, alpha = derivatives_from_samples(t, traj.positions, traj.rotations)
-    inner = slice(2, -2)      # the ends are one-sided (first order)
-    np.testing.assert_allclose(v[inner], traj.velocities[inner], rtol=0, atol=1e-6)
-    np.testing.assert_allclose(w[inner], traj.angular_velocities[inner], rtol=0, atol=1e-8)
-    np.testing.assert_allclose(a[inner], traj.accelerations[inner], rtol=0, atol=1e-6)
-    np.testing.assert_allclose(alpha[inner], traj.angular_accelerations[inner], rtol=0,
-                               atol=1e-8)
-    np.testing.assert_allclose(v[[0, -1]], traj.velocities[[0, -1]], rtol=0, atol=1e-3)
+    # Second order everywhere, the one-sided ends included (their error is a few times larger).
+    np.testing.assert_allclose(v, traj.velocities, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(w, traj.angular_velocities, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(a, traj.accelerations, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(alpha, traj.angular_accelerations, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize('make, duration_s', [(paper_trajectory, 50.0),
+                                              (steering_manoeuvre, 60.0)])
+def test_derivatives_from_samples_are_second_order_at_every_sample(make, duration_s):
+    # Halving the step must divide every error by about 4, at the ends as well as inside.
+    m = default_machine()
+    errors = []
+    for count in (121, 241):
+        t = np.linspace(0.0, duration_s, count)
+        traj = make(t, m.retracted_position())
+        got = derivatives_from_samples(t, traj.positions, traj.rotations)
+        want = (traj.velocities, traj.angular_velocities, traj.accelerations,
+                traj.angular_accelerations)
+        errors.append([[np.max(np.abs(g[k] - x[k])) for k in (0, 1, -2, -1)]
+                       for g, x in zip(got, want)])
+    ratio = np.array(errors[0]) / np.array(errors[1])
+    assert np.all(ratio > 3.5), ratio
+
+
+def test_derivatives_from_samples_with_three_samples_are_exact_for_a_parabola():
+    t = np.array([0.0, 0.5, 1.5])
+    p = np.outer(1.0 + 2.0 * t - 0.7 * t ** 2, [1.0, -2.0, 0.5])
+    rot = np.broadcast_to(np.eye(3), (3, 3, 3))
+    v, w, a, alpha = derivatives_from_samples(t, p, rot)
+    np.testing.assert_allclose(v, np.outer(2.0 - 1.4 * t, [1.0, -2.0, 0.5]), atol=1e-12)
+    np.testing.assert_allclose(a, np.outer(np.full(3, -1.4), [1.0, -2.0, 0.5]), atol=1e-12)
+    assert np.all(w == 0.0) and np.all(alpha == 0.0)
 
 
 def test_derivatives_from_samples_refuses_bad_times():
@@ -185,3 +211,25 @@ def test_solve_docstring_example_runs():
     result = doctest.testmod(shield_ik_core.kinematics, optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0
     assert result.failed == 0
+
+
+def test_rotation_log_at_exactly_half_a_turn_gives_no_warning():
+    import warnings
+    for axis in ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.6, 0.8, 0.0]):
+        rot = 2.0 * np.outer(axis, axis) - np.eye(3)        # exactly pi about axis
+        with warnings.catch_warnings():
+            warnings.simplefilter('error')
+            log = rotation_log(rot)
+        assert np.linalg.norm(log) == pytest.approx(math.pi)
+        np.testing.assert_allclose(rotation_exp(log), rot, atol=1e-12)
+
+
+def test_rotation_exp_is_exp_of_the_skew_matrix():
+    from shield_ik_core.rotations import skew
+    th = np.array([0.3, -0.2, 0.5])
+    series = np.eye(3)
+    term = np.eye(3)
+    for k in range(1, 30):
+        term = term @ skew(th) / k
+        series = series + term
+    np.testing.assert_allclose(rotation_exp(th), series, atol=1e-14)

@@ -1,5 +1,7 @@
 """Quaternions, Z-Y-X Euler angles (Eq. 2), Euler-rate maps T0, T0^-1, dT0/dt (Eq. 28-36)."""
 
+import re
+
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -182,3 +184,14 @@ def test_check_quaternion_refuses_with_clear_message(q, message):
 def test_skew_is_cross_product():
     w, x = np.array([0.3, -1.2, 2.0]), np.array([-0.5, 0.7, 0.1])
     np.testing.assert_allclose(skew(w) @ x, np.cross(w, x), atol=1e-15)
+
+
+@pytest.mark.parametrize('norm', [1.0010000001, 1.0 + 1.001e-3, 1.0 - 1.0000001e-3, 2.0])
+def test_quaternion_refusal_shows_numbers_that_differ_from_the_tolerance(norm):
+    with pytest.raises(QuaternionError) as info:
+        check_quaternion([0.0, 0.0, 0.0, norm])
+    message = str(info.value)
+    error, tolerance = re.search(r'\|norm - 1\| = (\S+) > tolerance (\S+)\)', message).groups()
+    assert error != tolerance
+    assert float(error) > float(tolerance) == 1e-3
+    assert float(error) == pytest.approx(abs(norm - 1.0), rel=1e-6)
