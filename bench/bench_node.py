@@ -140,9 +140,16 @@ def run_bare(rate_hz, seconds, tmp):
     return tick_stats(out)
 
 
-def run_node(rate_hz, seconds, tmp, gc_freeze=True):
-    out = tmp / f'node_{rate_hz:g}_{gc_freeze}.npz'
-    log = open(tmp / f'node_{rate_hz:g}_{gc_freeze}.log', 'w')
+def run_node(rate_hz, seconds, tmp, gc_freeze=True, subscriber=False):
+    out = tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}.npz'
+    log = open(tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}.log', 'w')
+    recorder = None
+    if subscriber:
+        # A reliable subscriber of cylinder_setpoints (and best effort of the joint states), in
+        # its own process on the same 2 cores, as a controller would be.
+        recorder = subprocess.Popen(
+            [str(LIB / 'record_setpoints'), '--ros-args', '-p', f'output:={tmp / "rec.npz"}'],
+            env=env(), stdout=log, stderr=subprocess.STDOUT)
     node = subprocess.Popen(
         [str(LIB / 'shield_ik_node'), '--ros-args', '--params-file', str(PARAMS),
          '-p', f'rate_hz:={rate_hz}', '-p', f'stats_file:={out}',
@@ -156,6 +163,8 @@ def run_node(rate_hz, seconds, tmp, gc_freeze=True):
     finally:
         stop(guidance)
         stop(node)
+        if recorder is not None:
+            stop(recorder)
         log.close()
     return tick_stats(out)
 
@@ -261,8 +270,10 @@ def report(results, seconds, started):
         'node with the bare timer measured in the same run, not with other runs.',
         '',
         'Node: installed `shield_ik_node`, default machine (27 cylinders), fed by `fake_guidance`',
-        '(Eq. 37, 10 Hz, looping), stats from its own `stats_file`. Bare: an rclpy timer with an',
-        'empty callback measured the same way. First 2 s dropped. Units: microseconds.',
+        '(Eq. 37, 10 Hz, looping), stats from its own `stats_file`; no subscriber of its outputs',
+        'unless the row says "with a subscriber" (`record_setpoints`: reliable on the setpoints,',
+        'best effort on the joint states, a Python process on the same 2 cores). Bare: an rclpy',
+        'timer with an empty callback measured the same way. First 2 s dropped. Units: us.',
         '',
         '| run | ticks | missed (%) | achieved Hz | jitter p50 / p99 / max | start latency '
         'p50 / p99 / max | compute p50 / p99 / max | GC collections (gen 0/1/2), max pause |',
@@ -279,6 +290,14 @@ def report(results, seconds, started):
     by = dict(results['ticks'])
     for rate in ('100', '1000'):
         node, bare = by.get(f'node {rate} Hz'), by.get(f'bare {rate} Hz')
+        sub = by.get(f'node {rate} Hz, with a subscriber')
+        if node and bare and sub:
+            ratio = sub['jitter_us'][1] / bare['jitter_us'][1]
+            lines.append(
+                f"- {rate} Hz with a subscriber: missed {sub['missed_pct']:.3f}%, p99 jitter "
+                f"{sub['jitter_us'][1]:.0f} us = {ratio:.2f}x "
+                f"the bare timer's, callback p50 / p99 {sub['compute_us'][0]:.0f} / "
+                f"{sub['compute_us'][1]:.0f} us.")
         if node and bare:
             ratio = node['jitter_us'][1] / bare['jitter_us'][1]
             lines.append(
@@ -328,6 +347,10 @@ def main():
         print('running node 1000 Hz with gc_freeze false', flush=True)
         results['ticks'].append(('node 1000 Hz, gc_freeze false',
                                  run_node(1000.0, seconds, tmp, gc_freeze=False)))
+        for rate in (100.0, 1000.0):
+            print(f'running node {rate:g} Hz with a reliable subscriber', flush=True)
+            results['ticks'].append((f'node {rate:g} Hz, with a subscriber',
+                                     run_node(rate, seconds, tmp, subscriber=True)))
         for rate in (1000.0, 100.0):
             print(f'running latency at {rate:g} Hz', flush=True)
             results['latency'].append((f'{rate:g} Hz',
