@@ -8,7 +8,9 @@ Subcommands:
 * ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
 
 Errors are one line on stderr and a non-zero exit: 2 for bad arguments or files, 1 when a
-trajectory contains unreachable poses and ``--strict`` is given.
+trajectory contains unreachable poses and ``--strict`` is given, 3 for an internal error (a bug:
+reported as one line too, with the exception type). Output files get their directory created.
+JSON output is standard JSON: non-finite numbers (NaN, inf) are written as null.
 """
 
 import argparse
@@ -20,6 +22,7 @@ import sys
 
 import numpy as np
 
+from . import workspace
 from .config import default_config_path, load_machine
 from .kinematics import paper_stroke_accelerations, solve
 from .machine import ConfigError
@@ -30,6 +33,8 @@ from .trajectories import PAPER_ATTITUDE_DEG, PAPER_DURATION_S, paper_trajectory
 POSE_COLUMNS = ['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw']
 TWIST_COLUMNS = ['vx', 'vy', 'vz', 'wx', 'wy', 'wz']
 ACCEL_COLUMNS = ['ax', 'ay', 'az', 'bx', 'by', 'bz']
+#: Most samples ``paper`` will compute (each holds all cylinders' setpoints in memory).
+MAX_SAMPLES = 1_000_000
 
 
 class CliError(Exception):
@@ -52,9 +57,10 @@ def _finite_float(text):
 
 
 def _add_config(parser):
+    default = os.path.basename(default_config_path())
     parser.add_argument('--config', metavar='FILE',
                         help='ROS 2 parameters YAML (shield_ik_node: ros__parameters:); '
-                             f'default: the paper\'s machine, {os.path.basename(default_config_path())}')
+                             f"default: the paper's machine, {default}")
 
 
 def build_parser():
@@ -98,19 +104,8 @@ def build_parser():
     p.add_argument('--setpoints-csv', metavar='FILE', help='write the setpoints CSV')
     p.set_defaults(handler=_cmd_paper)
 
-    _add_workspace_command(sub)
+    workspace.add_cli_command(sub, _add_config, _finite_float)
     return parser
-
-
-def _add_workspace_command(sub):
-    """Hook for the ``workspace`` subcommand (see workspace.py), when present."""
-    try:
-        from . import workspace
-    except ImportError:
-        return
-    add = getattr(workspace, 'add_cli_command', None)
-    if add is not None:
-        add(sub, _add_config, _finite_float)
 
 
 def _load(args):
@@ -128,9 +123,36 @@ def _cmd_solve(args, out):
     if args.paper_accel:
         result['paper_accelerations'] = paper_stroke_accelerations(
             machine, [x, y, z], rotation, twist[:3], twist[3:], accel[:3], accel[3:]).tolist()
-    json.dump(result, out, indent=2)
-    out.write('\n')
+    out.write(json.dumps(_json_safe(result), indent=2, allow_nan=False) + '\n')
     return 0
+
+
+def _json_safe(value):
+    """``value`` with every non-finite float replaced by None (JSON has no NaN or Infinity)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _output_path(path):
+    """Create the directory of an output file if needed; returns the path."""
+    folder = os.path.dirname(os.fspath(path))
+    if folder:
+        os.makedirs(folder, exist_ok=True)
+    return path
+
+
+def _plot(plot, path, *args):
+    """``plot(*args, path)`` (a matplotlib function); no matplotlib is a one-line user error."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise CliError(f'--plot needs matplotlib, which is not installed ({exc})') from None
+    plot(*args, _output_path(path))
 
 
 def read_trajectory_csv(path):
@@ -139,7 +161,7 @@ def read_trajectory_csv(path):
     Raises CliError naming the file, line and column of the first bad value.
     """
     try:
-        with open(path, newline='', encoding='utf-8') as f:
+        with open(path, newline='', encoding='utf-8-sig') as f:     # a BOM is not a column
             rows = list(csv.reader(f))
     except OSError as exc:
         raise CliError(f'cannot read {path}: {exc.strerror}') from None
@@ -196,7 +218,8 @@ def write_trajectory_csv(path, times, positions, rotations, velocities=None,
 
 def _write_csv(path_or_file, header, data):
     own = isinstance(path_or_file, (str, os.PathLike))
-    f = open(path_or_file, 'w', newline='', encoding='utf-8') if own else path_or_file
+    f = open(_output_path(path_or_file), 'w', newline='', encoding='utf-8') if own \
+        else path_or_file
     try:
         w = csv.writer(f)
         w.writerow(header)
@@ -222,8 +245,10 @@ def _cmd_batch(args, out):
     if twist is None or accel is None:
         v, w, a, alpha = derivatives_from_samples(t, positions, rotations)
         what = 'twist and accel' if twist is None else 'accel'
+        order = ('second order, one-sided at the ends' if len(t) > 3
+                 else 'second order, the end accelerations first order with only 3 samples')
         print(f'shield-ik: {args.input} has no {what} columns: derived by central finite '
-              'differences of the poses (second order, one-sided at the ends)', file=sys.stderr)
+              f'differences of the poses ({order})', file=sys.stderr)
         if twist is not None:
             v, w = twist[:, :3], twist[:, 3:]
     else:
@@ -299,6 +324,9 @@ def _cmd_paper(args, out):
     machine = _load(args)
     if not 0 < args.step <= args.duration:
         raise CliError(f'--step {args.step:g} must be in (0, --duration {args.duration:g}]')
+    if args.duration / args.step + 1 > MAX_SAMPLES:
+        raise CliError(f'--duration {args.duration:g} / --step {args.step:g} gives more than '
+                       f'{MAX_SAMPLES} samples; use a larger --step')
     times = np.arange(0.0, args.duration + 0.5 * args.step, args.step)
     traj = paper_trajectory(times, machine.retracted_position())
     sol = traj.solve(machine)
@@ -312,7 +340,7 @@ def _cmd_paper(args, out):
         _write_csv(args.setpoints_csv, *_setpoint_table(machine, times, sol))
         out.write(f'wrote {args.setpoints_csv}\n')
     if args.plot:
-        plot_paper(machine, times, sol, args.plot)
+        _plot(plot_paper, args.plot, machine, times, sol)
         out.write(f'wrote {args.plot}\n')
     return 0
 
@@ -330,8 +358,16 @@ def main(argv=None, out=None):
         print(f'shield-ik: error: {exc}', file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f'shield-ik: error: {exc.filename or ""}: {exc.strerror}', file=sys.stderr)
+        where = f'{exc.filename}: ' if exc.filename else ''
+        print(f'shield-ik: error: {where}{exc.strerror or exc}', file=sys.stderr)
         return 2
+    except MemoryError:
+        print('shield-ik: error: out of memory (the request is too large)', file=sys.stderr)
+        return 2
+    except Exception as exc:        # a bug: still one line, but not mistaken for a user error
+        text = ' '.join(str(exc).split())
+        print(f'shield-ik: internal error: {type(exc).__name__}: {text}', file=sys.stderr)
+        return 3
 
 
 if __name__ == '__main__':

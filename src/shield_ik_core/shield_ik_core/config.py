@@ -21,7 +21,8 @@ MACHINE_PARAMETERS = {
     'geometry.layout': ('uniform', "'uniform' (Eq. 4, clock angles) or 'explicit' point lists"),
     'geometry.cylinder_count': (27, 'number of thrust cylinders (uniform layout)'),
     'geometry.ring_radius_m': (2.990, 'R0 of the circle of shoes on the segment ring, m'),
-    'geometry.shield_radius_m': (2.990, 'radius of the circle of front hinges on the backplane, m'),
+    'geometry.shield_radius_m': (2.990, 'radius of the circle of front hinges on the '
+                                 'backplane, m'),
     'geometry.first_cylinder_angle_deg': (0.0, "clock angle of cylinder 1 from 12 o'clock "
                                           'toward the left (+y), deg'),
     'geometry.numbering': ('counterclockwise', "'counterclockwise' or 'clockwise' as seen "
@@ -127,7 +128,8 @@ def _points(params, name, n_expected=None):
 
 
 #: Parameters that only the explicit layout reads.
-_EXPLICIT_ONLY = ('geometry.ring_points_m', 'geometry.shield_points_m', 'geometry.closed_lengths_m')
+_EXPLICIT_ONLY = ('geometry.ring_points_m', 'geometry.shield_points_m',
+                  'geometry.closed_lengths_m')
 
 
 def _check_names(params, group_names):

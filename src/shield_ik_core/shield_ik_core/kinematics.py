@@ -690,9 +690,8 @@ def paper_stroke_accelerations(machine, position, orientation, velocity=None,
     position = np.asarray(position, dtype=float)
     rotation = as_rotation(orientation)
     batch = position.shape[:-1]
-    v, w, a, alpha = (_vec(x, batch, name) for x, name in (
-        (velocity, 'velocity'), (angular_velocity, 'angular_velocity'),
-        (acceleration, 'acceleration'), (angular_acceleration, 'angular_acceleration')))
+    v, w, a, alpha = (_vec(x, batch, name) for x, name in zip(
+        (velocity, angular_velocity, acceleration, angular_acceleration), _TWIST_NAMES))
     sol = _batch(machine, _tables(machine), position, rotation, v, w, a, alpha)
     u, rxu = sol.jacobian[..., 0:3], sol.jacobian[..., 3:6]      # (..., n, 3)
     v, w, a, alpha = (x[..., None, :] for x in (v, w, a, alpha))

@@ -24,10 +24,11 @@ the same direction (Euler rates ``(0, cos phi, sin phi) * rate``, mapped by Eq. 
 are zero, so the acceleration limit only sees the velocity-product terms.
 
 Limits are those of :func:`shield_ik_core.solve` (strokes with their 1 nm tolerance, speed and
-acceleration with their relative 1e-9, ring and shield sway, steering condition number). Each has a *normalised slack*
-(positive inside, zero on the limit, negative beyond, dimensionless): the distance to the limit
-divided by the stroke range (strokes), the limit value (speed, acceleration, sway angle,
-condition number).
+acceleration with their relative 1e-9, ring and shield sway, steering condition number). Each
+has a *normalised slack* (positive inside, zero on the limit, negative beyond, dimensionless):
+the distance to the limit divided by the stroke range (strokes), the limit value (speed,
+acceleration, sway angle, condition number). A NaN value has slack -inf (infeasible, as in
+``solve``); only a disabled limit has +inf.
 
 Search: along each ray, a scan of ``scan_steps`` magnitudes up to ``max_angle_rad`` finds the
 first change of feasibility, and bisection narrows it to ``tolerance_rad``. A feasible region
@@ -516,7 +517,7 @@ def add_cli_command(subparsers, add_config, finite_float):
 
 
 def _cmd_workspace(args, out):
-    from .cli import _write_csv, CliError, load_machine
+    from .cli import _plot, _write_csv, CliError, load_machine
     if not 0 < args.max_angle < 90:
         raise CliError(f'--max-angle {args.max_angle:g} must be in (0, 90) deg')
     machine = load_machine(args.config)
@@ -529,7 +530,7 @@ def _cmd_workspace(args, out):
         _write_csv(args.csv, header, rows)
         out.write(f'wrote {args.csv}\n')
     if args.plot:
-        plot_envelope(envelope, args.plot)
+        _plot(plot_envelope, args.plot, envelope)
         out.write(f'wrote {args.plot}\n')
     return 0
 

@@ -197,3 +197,77 @@ def test_module_runs_as_a_process_without_traceback():
     assert proc.stderr.strip() == ('shield-ik: error: quaternion norm 5 is not 1 '
                                    '(|norm - 1| = 4 > tolerance 0.001)')
     assert 'Traceback' not in proc.stderr
+
+
+def _strict_json(text):
+    def refuse(name):
+        raise ValueError(f'non-standard JSON constant {name}')
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_solve_json_is_standard_with_null_for_non_finite_numbers():
+    code, out, err = run(['solve', '--pose', '1e308', '1e308', '0', '0', '0', '0', '1'])
+    assert code == 0, err
+    result = _strict_json(out)
+    assert result['feasible'] is False
+    assert None in result['strokes'] or None in result['lengths']
+    assert result['violations'] and all(v['excess'] is None or v['excess'] >= 0
+                                        for v in result['violations'])
+
+
+def test_paper_refuses_too_many_samples_in_one_line():
+    code, out, err = run(['paper', '--duration', '1e12', '--step', '1'])
+    assert code == 2 and out == ''
+    assert err.count('\n') == 1 and 'samples' in err and 'Traceback' not in err
+
+
+def test_plot_without_matplotlib_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, 'matplotlib', None)      # import raises ImportError
+    for argv in (['paper', '--step', '5'], ['workspace', '--advance', '1', '--directions', '8']):
+        code, _, err = run(argv + ['--plot', str(tmp_path / 'p.png')])
+        assert code == 2, err
+        assert err.count('\n') == 1 and 'needs matplotlib' in err
+
+
+def test_unexpected_exception_is_one_line_internal_error_exit_3(monkeypatch):
+    import shield_ik_core.cli as cli
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError('something\nbroke')
+    monkeypatch.setattr(cli, 'solve', broken)
+    code, _, err = run(['solve', '--pose', '4', '0', '0', '0', '0', '0', '1'])
+    assert code == 3
+    assert err == 'shield-ik: internal error: ZeroDivisionError: something broke\n'
+
+
+def test_output_files_get_their_directories_created(tmp_path):
+    out = tmp_path / 'out' / 'deeper'
+    code, _, err = run(['paper', '--step', '5', '--setpoints-csv', str(out / 's.csv'),
+                        '--trajectory-csv', str(out / 't.csv')])
+    assert code == 0, err
+    code, _, err = run(['batch', str(out / 't.csv'), '-o', str(tmp_path / 'b' / 's.csv')])
+    assert code == 0, err
+    code, _, err = run(['workspace', '--advance', '1', '--directions', '8', '--csv',
+                        str(tmp_path / 'w' / 'e.csv')])
+    assert code == 0, err
+    for path in (out / 's.csv', out / 't.csv', tmp_path / 'b' / 's.csv', tmp_path / 'w' / 'e.csv'):
+        assert path.stat().st_size > 0
+
+
+def test_trajectory_csv_with_utf8_byte_order_mark_is_read(tmp_path):
+    m = default_machine()
+    times = np.linspace(0.0, 5.0, 6)
+    traj = paper_trajectory(times, m.retracted_position())
+    plain = tmp_path / 'plain.csv'
+    write_trajectory_csv(plain, times, traj.positions, traj.rotations, traj.velocities,
+                         traj.angular_velocities, traj.accelerations, traj.angular_accelerations)
+    bom = tmp_path / 'bom.csv'
+    bom.write_bytes(b'\xef\xbb\xbf' + plain.read_bytes())
+    code, _, err = run(['batch', str(bom), '-o', str(tmp_path / 'o.csv')])
+    assert code == 0, err
+    assert (tmp_path / 'o.csv').read_text() == _batch_output(plain, tmp_path)
+
+
+def _batch_output(src, tmp_path):
+    assert run(['batch', str(src), '-o', str(tmp_path / 'o2.csv')])[0] == 0
+    return (tmp_path / 'o2.csv').read_text()

@@ -11,7 +11,8 @@ shield_ik_node:
       shield_radius_m: 2.990          # R0, Table 1 (circle of front hinges on the backplane)
       first_cylinder_angle_deg: 0.0   # cylinder 1 at 12 o'clock (paper Figs. 10-13)
       numbering: counterclockwise     # as seen looking forward: No. 4 top-left, No. 11 bottom-left
-      closed_length_m: 2.600          # ASSUMPTION: hinge-to-hinge length at zero stroke (not in the paper)
+      # Hinge-to-hinge length at zero stroke; the paper does not give it.
+      closed_length_m: 2.600          # ASSUMPTION: not in the paper
       # Explicit layout (layout: explicit) adds flat [x1, y1, z1, x2, ...] lists in metres:
       #   ring_points_m: [...]        # A_i in the ring frame
       #   shield_points_m: [...]      # B_i in the shield frame
@@ -19,9 +20,11 @@ shield_ik_node:
     limits:
       stroke_min_m: 0.0               # fully retracted
       stroke_max_m: 2.150             # Table 1: 220/180 x 2150 mm cylinders
-      max_speed_m_s: 0.10             # ASSUMPTION: |stroke velocity| limit; 0 disables (Eq. 37 peaks at 0.047)
-      max_accel_m_s2: 0.02            # ASSUMPTION: |stroke acceleration| limit; 0 disables (Eq. 37 peaks at 0.0015)
-      max_sway_angle_deg: 5.0         # ASSUMPTION: cone half-angle of both spherical joints; 0 disables
+      # Rate limits are one value for all cylinders; 0 disables a limit. The Eq. 37 run peaks at
+      # 0.049 m/s (0.0493) and 0.00155 m/s^2.
+      max_speed_m_s: 0.10             # ASSUMPTION: |stroke velocity| limit
+      max_accel_m_s2: 0.02            # ASSUMPTION: |stroke acceleration| limit
+      max_sway_angle_deg: 5.0         # ASSUMPTION: cone half-angle of both joints; 0 disables
       max_condition_number: 1000.0    # steering Jacobian (advance, pitch, yaw columns); 0 disables
     groups:
       # Pressure zones. Four names and no member lists mean the default 90-degree sectors
