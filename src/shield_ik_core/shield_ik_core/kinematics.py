@@ -330,8 +330,11 @@ class IKSolution:
     @functools.cached_property
     def _group_means(self):
         rows = self._rows[..., _LENGTH:_VELOCITY + 1, :]
+        group_t = _tables(self.machine)['group_T']
+        if self.feasible is True:           # one feasible pose: finite, no warning to silence
+            return rows @ group_t
         with np.errstate(invalid='ignore', over='ignore'):     # NaN in, NaN out (infeasible)
-            return rows @ _tables(self.machine)['group_T']
+            return rows @ group_t
 
     @functools.cached_property
     def group_mean_strokes(self):
