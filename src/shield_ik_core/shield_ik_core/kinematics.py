@@ -430,7 +430,11 @@ def _condition_ok(condition, max_condition):
 
 # --------------------------------------------------------------------------- solve
 def _single(machine, tables, p, rot, v, w, a, alpha):
-    """One pose, all inputs finite Python floats; see the module docstring."""
+    """One pose from Python floats (see the module docstring); None for non-finite or huge ones.
+
+    The batch path then solves the pose: it silences the floating-point warnings that such
+    inputs raise and reports the result as infeasible.
+    """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
     px, py, pz = p
     vx, vy, vz = v

@@ -288,16 +288,17 @@ def test_bools_and_strings_are_not_numbers_in_arrays(overrides, parameter):
     ({'max_speed': [[0.1] * 6]}, 'limits.max_speed_m_s', 'got shape'),
     ({'groups': {'A': 5}}, 'groups.A', 'cylinder numbers'),
     ({'groups': ['A']}, 'groups', 'mapping'),
-    ({'closed_length': [2.0] * 6, 'layout': 'explicit'}, 'geometry.closed_lengths_m',
-     'positive|finite'),
+    ({'closed_lengths': [2.0, 2.0, math.nan, 2.0, 2.0, 2.0]}, 'geometry.closed_lengths_m',
+     'finite'),
+    ({'closed_lengths': [2.0, 2.0, -1.0, 2.0, 2.0, 2.0]}, 'geometry.closed_lengths_m',
+     'positive'),
+    ({'closed_lengths': -1.0}, 'geometry.closed_length_m', 'positive'),
 ])
 def test_bad_machine_arguments_raise_config_error(kwargs, parameter, expected):
     points = Machine.uniform(6, 2.0, 2.0, 0.0, 1.0).ring_points
-    closed = kwargs.pop('closed_length', 2.0)
-    if kwargs.pop('layout', None):
-        closed = [2.0, 2.0, math.nan, 2.0, 2.0, 2.0]
+    kwargs = {'closed_lengths': 2.0, **kwargs}
     with pytest.raises(ConfigError) as info:
-        Machine(points, points, closed, 0.0, 1.0, **kwargs)
+        Machine(points, points, stroke_min=0.0, stroke_max=1.0, **kwargs)
     assert info.value.parameter == parameter
     assert re.search(expected, str(info.value)), str(info.value)
 
