@@ -3,17 +3,20 @@
 
 Run after building, in the project environment::
 
-    . scripts/env.sh && python bench/bench_node.py            # about 4 minutes
-    python bench/bench_node.py --seconds 5                      # quick look
+    . scripts/env.sh && python bench/bench_node.py            # about 6 minutes
+    python bench/bench_node.py --seconds 6 --rounds 2           # quick look
 
-Phases (each ``--seconds`` long, default 30), run one after the other on the same machine:
+Configurations, each ``--seconds`` in total (default 30), run in ``--rounds`` interleaved rounds
+(default 3) so that a noisy spell of the shared machine hits all of them alike:
 
-1. a bare rclpy timer (SingleThreadedExecutor, empty callback that only records its timing) at
-   100 Hz, then the installed node at 100 Hz fed by ``fake_guidance`` (Eq. 37, 10 Hz, looping);
-2. the same pair at 1 kHz; then the node at 1 kHz with ``gc_freeze:=false``;
-3. input-to-output latency at 1 kHz and 100 Hz: this script publishes a new target pose and
-   times the first setpoint that carries its strokes (seen from this process, so the number
-   includes this process's own receive latency: an upper bound).
+1. a bare rclpy timer (SingleThreadedExecutor, empty callback that only records its timing) and
+   the installed node fed by ``fake_guidance`` (Eq. 37, 10 Hz, looping), at 100 Hz and 1 kHz;
+2. the node at 1 kHz with ``gc_freeze:=false``;
+3. the node at 100 Hz and 1 kHz with a reliable subscriber of its setpoints (``record_setpoints``);
+
+then the input-to-output latency at 1 kHz and 100 Hz: this script publishes a new target pose
+and times the first setpoint that carries its strokes (seen from this process, so the number
+includes this process's own receive latency: an upper bound).
 
 The node writes its raw per-tick timing (callback start on the node clock, start latency after
 the scheduled time, compute time) and every garbage-collector pause to ``stats_file`` at
@@ -89,30 +92,38 @@ def bare_timer(rate_hz, seconds, out):
 
 
 # ---------------------------------------------------------------------------- statistics
-def tick_stats(path):
-    """Statistics of one stats file (warm-up dropped)."""
-    d = np.load(path)
-    start = d['start_ns']
-    keep = start >= start[0] + WARMUP_S * 1e9
-    start, latency, compute = start[keep], d['latency_ns'][keep], d['compute_ns'][keep]
-    period = int(d['period_ns'])
-    periods = np.diff(start)
-    jitter = np.abs(periods - period) * 1e-3
-    span_s = (start[-1] - start[0]) * 1e-9
-    expected = int(round(span_s * 1e9 / period)) + 1
-    # Grid points with no callback: from the scheduled times (start - latency).
-    scheduled = start - latency
-    gaps = np.rint(np.diff(scheduled) / period).astype(np.int64)
-    missed = int(np.sum(np.maximum(gaps - 1, 0)))
-    gc_pauses = d['gc_pauses']
+def tick_stats(paths):
+    """Statistics of the stats files of one configuration's rounds (warm-up dropped)."""
+    jitter, latency, compute, gc_pauses = [], [], [], []
+    ticks = expected = missed = 0
+    span_s = 0.0
+    for path in paths:
+        d = np.load(path)
+        start = d['start_ns']
+        keep = start >= start[0] + WARMUP_S * 1e9
+        start, lat = start[keep], d['latency_ns'][keep]
+        period = int(d['period_ns'])
+        jitter.append(np.abs(np.diff(start) - period) * 1e-3)
+        latency.append(lat * 1e-3)
+        compute.append(d['compute_ns'][keep] * 1e-3)
+        gc_pauses.append(d['gc_pauses'])
+        span = (start[-1] - start[0]) * 1e-9
+        span_s += span
+        ticks += len(start) - 1
+        expected += int(round(span * 1e9 / period))
+        # Grid points with no callback: from the scheduled times (start - latency).
+        gaps = np.rint(np.diff(start - lat) / period).astype(np.int64)
+        missed += int(np.sum(np.maximum(gaps - 1, 0)))
+    jitter, latency, compute = (np.concatenate(x) for x in (jitter, latency, compute))
+    gc_pauses = np.concatenate(gc_pauses)
     return {
-        'ticks': len(start), 'expected': expected, 'missed': missed,
+        'ticks': ticks, 'expected': expected, 'missed': missed,
         'missed_pct': 100.0 * missed / expected,
-        'rate_hz': (len(start) - 1) / span_s,
+        'rate_hz': ticks / span_s,
         'jitter_us': np.percentile(jitter, [50, 99, 100]),
-        'latency_us': np.percentile(latency * 1e-3, [50, 99, 100]),
-        'compute_us': np.percentile(compute * 1e-3, [50, 99, 100]),
-        'compute_over_200us': int(np.sum(compute > 200_000)),
+        'latency_us': np.percentile(latency, [50, 99, 100]),
+        'compute_us': np.percentile(compute, [50, 99, 100]),
+        'compute_over_200us': int(np.sum(compute > 200.0)),
         'gc_count': len(gc_pauses),
         'gc_by_generation': {g: int(np.sum(gc_pauses[:, 0] == g)) for g in (0, 1, 2)}
         if len(gc_pauses) else {},
@@ -133,16 +144,16 @@ def stop(proc, timeout=10):
             proc.wait()
 
 
-def run_bare(rate_hz, seconds, tmp):
-    out = tmp / f'bare_{rate_hz:g}.npz'
+def run_bare(rate_hz, seconds, tmp, tag):
+    out = tmp / f'bare_{rate_hz:g}_{tag}.npz'
     subprocess.run([sys.executable, __file__, '--bare', str(rate_hz), str(seconds), str(out)],
                    env=env(), check=True)
-    return tick_stats(out)
+    return out
 
 
-def run_node(rate_hz, seconds, tmp, gc_freeze=True, subscriber=False):
-    out = tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}.npz'
-    log = open(tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}.log', 'w')
+def run_node(rate_hz, seconds, tmp, tag, gc_freeze=True, subscriber=False):
+    out = tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}_{tag}.npz'
+    log = open(tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}_{tag}.log', 'w')
     recorder = None
     if subscriber:
         # A reliable subscriber of cylinder_setpoints (and best effort of the joint states), in
@@ -166,7 +177,7 @@ def run_node(rate_hz, seconds, tmp, gc_freeze=True, subscriber=False):
         if recorder is not None:
             stop(recorder)
         log.close()
-    return tick_stats(out)
+    return out
 
 
 def run_latency(rate_hz, samples, tmp):
@@ -261,11 +272,12 @@ def fmt(values, digits=0):
     return ' / '.join(f'{v:.{digits}f}' for v in values)
 
 
-def report(results, seconds, started):
+def report(results, seconds, rounds, started):
     lines = [
         '# shield_ik_node tick benchmark',
         '',
-        f'Generated by `python bench/bench_node.py --seconds {seconds:g}` on {started} UTC.',
+        f'Generated by `python bench/bench_node.py --seconds {seconds:g} --rounds {rounds}` on '
+        f'{started} UTC.',
         f'Machine: {machine_text()}. The machine is shared (other jobs may run): compare the',
         'node with the bare timer measured in the same run, not with other runs.',
         '',
@@ -273,7 +285,9 @@ def report(results, seconds, started):
         '(Eq. 37, 10 Hz, looping), stats from its own `stats_file`; no subscriber of its outputs',
         'unless the row says "with a subscriber" (`record_setpoints`: reliable on the setpoints,',
         'best effort on the joint states, a Python process on the same 2 cores). Bare: an rclpy',
-        'timer with an empty callback measured the same way. First 2 s dropped. Units: us.',
+        'timer with an empty callback measured the same way. The configurations run in',
+        'interleaved rounds (each process started anew, its first 2 s dropped); statistics pool',
+        'the rounds. Units: us.',
         '',
         '| run | ticks | missed (%) | achieved Hz | jitter p50 / p99 / max | start latency '
         'p50 / p99 / max | compute p50 / p99 / max | GC collections (gen 0/1/2), max pause |',
@@ -324,6 +338,7 @@ def report(results, seconds, started):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=30.0)
+    parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--latency-samples', type=int, default=40)
     parser.add_argument('--output', default=str(ROOT / 'bench' / 'results_node.md'))
     parser.add_argument('--bare', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
@@ -335,27 +350,35 @@ def main():
     if not (LIB / 'shield_ik_node').exists():
         raise SystemExit(f'{LIB}/shield_ik_node missing: build first (. scripts/env.sh)')
     started = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M')
-    seconds = args.seconds + WARMUP_S
     results = {'ticks': [], 'latency': []}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        for rate in (100.0, 1000.0):
-            for name, fn in ((f'bare {rate:g} Hz', lambda: run_bare(rate, seconds, tmp)),
-                             (f'node {rate:g} Hz', lambda: run_node(rate, seconds, tmp))):
-                print(f'running {name} for {seconds:g} s', flush=True)
-                results['ticks'].append((name, fn()))
-        print('running node 1000 Hz with gc_freeze false', flush=True)
-        results['ticks'].append(('node 1000 Hz, gc_freeze false',
-                                 run_node(1000.0, seconds, tmp, gc_freeze=False)))
-        for rate in (100.0, 1000.0):
-            print(f'running node {rate:g} Hz with a reliable subscriber', flush=True)
-            results['ticks'].append((f'node {rate:g} Hz, with a subscriber',
-                                     run_node(rate, seconds, tmp, subscriber=True)))
+        configs = [
+            ('bare 100 Hz', lambda s, t: run_bare(100.0, s, tmp, t)),
+            ('node 100 Hz', lambda s, t: run_node(100.0, s, tmp, t)),
+            ('bare 1000 Hz', lambda s, t: run_bare(1000.0, s, tmp, t)),
+            ('node 1000 Hz', lambda s, t: run_node(1000.0, s, tmp, t)),
+            ('node 1000 Hz, gc_freeze false',
+             lambda s, t: run_node(1000.0, s, tmp, t, gc_freeze=False)),
+            ('node 100 Hz, with a subscriber',
+             lambda s, t: run_node(100.0, s, tmp, t, subscriber=True)),
+            ('node 1000 Hz, with a subscriber',
+             lambda s, t: run_node(1000.0, s, tmp, t, subscriber=True)),
+        ]
+        # Interleaved rounds, so that a noisy spell of the shared machine hits every
+        # configuration alike; each configuration gets `seconds` in total.
+        files = {name: [] for name, _ in configs}
+        per_round = args.seconds / args.rounds + WARMUP_S
+        for r in range(args.rounds):
+            for name, fn in configs:
+                print(f'round {r + 1}/{args.rounds}: {name} for {per_round:g} s', flush=True)
+                files[name].append(fn(per_round, r))
+        results['ticks'] = [(name, tick_stats(files[name])) for name, _ in configs]
         for rate in (1000.0, 100.0):
             print(f'running latency at {rate:g} Hz', flush=True)
             results['latency'].append((f'{rate:g} Hz',
                                        run_latency(rate, args.latency_samples, tmp)))
-    text = report(results, args.seconds, started)
+    text = report(results, args.seconds, args.rounds, started)
     Path(args.output).write_text(text, encoding='utf-8')
     print(text)
     return 0
