@@ -304,6 +304,13 @@ def report(results, seconds, rounds, started):
     by = dict(results['ticks'])
     for rate in ('100', '1000'):
         node, bare = by.get(f'node {rate} Hz'), by.get(f'bare {rate} Hz')
+        if node and bare:
+            ratio = node['jitter_us'][1] / bare['jitter_us'][1]
+            lines.append(
+                f"- {rate} Hz: missed {node['missed_pct']:.3f}% (target <= 0.1% at 1 kHz); "
+                f"p99 jitter {node['jitter_us'][1]:.0f} us vs bare {bare['jitter_us'][1]:.0f} us"
+                f" = {ratio:.2f}x (target <= 1.5x); callback p99 {node['compute_us'][1]:.0f} us"
+                f" (target <= 200 us), {node['compute_over_200us']} ticks over 200 us.")
         sub = by.get(f'node {rate} Hz, with a subscriber')
         if node and bare and sub:
             ratio = sub['jitter_us'][1] / bare['jitter_us'][1]
@@ -312,13 +319,6 @@ def report(results, seconds, rounds, started):
                 f"{sub['jitter_us'][1]:.0f} us = {ratio:.2f}x "
                 f"the bare timer's, callback p50 / p99 {sub['compute_us'][0]:.0f} / "
                 f"{sub['compute_us'][1]:.0f} us.")
-        if node and bare:
-            ratio = node['jitter_us'][1] / bare['jitter_us'][1]
-            lines.append(
-                f"- {rate} Hz: missed {node['missed_pct']:.3f}% (target <= 0.1% at 1 kHz); "
-                f"p99 jitter {node['jitter_us'][1]:.0f} us vs bare {bare['jitter_us'][1]:.0f} us"
-                f" = {ratio:.2f}x (target <= 1.5x); callback p99 {node['compute_us'][1]:.0f} us"
-                f" (target <= 200 us), {node['compute_over_200us']} ticks over 200 us.")
     nf, ff = by.get('node 1000 Hz'), by.get('node 1000 Hz, gc_freeze false')
     if nf and ff:
         lines.append(f"- GC at 1 kHz: with gc.freeze {nf['gc_count']} collections, median "
