@@ -748,6 +748,12 @@ class ShieldIkNode(Node):
         return self._status('timing', level, message, values)
 
     # ------------------------------------------------------------------ shutdown
+    def destroy_node(self):
+        """Also unhook the GC callback (it holds a reference to the node)."""
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
+        return super().destroy_node()
+
     def write_stats(self):
         """Write the raw tick timing to ``stats_file`` (if set)."""
         if not self._stats_file:
