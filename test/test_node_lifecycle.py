@@ -1,5 +1,6 @@
 """Start-up with a bad configuration exits non-zero naming the parameter; signals stop it fast."""
 
+from pathlib import Path
 import signal
 
 import pytest
@@ -109,3 +110,9 @@ def test_explicit_layout_and_groups_from_a_file_build_the_machine(launch, tmp_pa
     assert list(setpoint.points[0].positions) == pytest.approx(list(expected), abs=1e-9)
     # Cylinder 6 is 0.1 m longer when closed: its stroke is 0.1 m shorter.
     assert setpoint.points[0].positions[5] == pytest.approx(expected[0] - 0.1, abs=1e-6)
+
+
+def test_installed_default_parameters_are_a_real_copy_of_the_core_file():
+    from shield_ik_core import default_config_path
+    assert DEFAULT_PARAMS.is_file() and not DEFAULT_PARAMS.is_symlink()
+    assert DEFAULT_PARAMS.read_bytes() == Path(default_config_path()).read_bytes()
