@@ -7,6 +7,8 @@ are in the ring frame {A}.
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from .rotations import skew
@@ -30,6 +32,8 @@ class Target:
 def rotation_exp(rotation_vector):
     """Rodrigues: rotation matrix of the rotation vector ``theta`` (rad), shape (..., 3)."""
     th = np.asarray(rotation_vector, dtype=float)
+    if th.shape == (3,):
+        return _rotation_exp_one(*th.tolist())
     angle = np.linalg.norm(th, axis=-1)[..., None, None]
     k = skew(th)
     small = angle < 1e-8
@@ -38,6 +42,21 @@ def rotation_exp(rotation_vector):
     a = np.where(small, 1.0 - angle ** 2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - angle ** 2 / 24.0, (1.0 - np.cos(safe)) / safe ** 2)
     return np.eye(3) + a * k + b * (k @ k)
+
+
+def _rotation_exp_one(x, y, z):
+    """Rodrigues for one vector in Python floats: the node's per-tick extrapolation."""
+    angle2 = x * x + y * y + z * z
+    if angle2 < 1e-16:
+        a, b = 1.0 - angle2 / 6.0, 0.5 - angle2 / 24.0
+    else:
+        angle = math.sqrt(angle2)
+        a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle2
+    # I + a [x] + b [x]^2, with [x]^2 = x x^T - |x|^2 I.
+    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
+    return np.array([[1.0 - b * (y * y + z * z), bxy - a * z, bxz + a * y],
+                     [bxy + a * z, 1.0 - b * (x * x + z * z), byz - a * x],
+                     [bxz - a * y, byz + a * x, 1.0 - b * (x * x + y * y)]])
 
 
 def rotation_log(rotation):

@@ -57,6 +57,17 @@ def test_rotation_log_recovers_the_axis_near_half_a_turn(gap):
     np.testing.assert_allclose(back, unit * angle, atol=1e-9)
 
 
+@pytest.mark.parametrize('scale', [0.0, 1e-12, 1e-8, 1e-7, 1e-3, 1.0, 3.0])
+def test_rotation_exp_of_one_vector_equals_the_batch_path(scale):
+    axes = np.array([[0.3, -0.5, 0.8], [1.0, 0.0, 0.0], [-0.2, 0.9, 0.1]])
+    vecs = scale * axes
+    batch = rotation_exp(vecs)
+    for axis, vec, rot in zip(axes, vecs, batch):
+        np.testing.assert_allclose(rotation_exp(vec), rot, rtol=0, atol=4e-16)
+        np.testing.assert_allclose(rotation_exp(vec), axis_angle_matrix(
+            axis, np.linalg.norm(vec)), rtol=0, atol=1e-15)
+
+
 def test_rotation_exp_log_batches():
     vecs = np.array([[0.1, 0.2, 0.3], [0.0, 0.0, 0.0], [-1.0, 0.5, 2.0]])
     rots = rotation_exp(vecs)

@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from shield_ik_core import (ConfigError, extrapolate, MACHINE_PARAMETERS,
                             machine_from_parameters, matrix_from_quaternion, NODE_NAME,
                             QuaternionError, ring_from_shield, solve, Target, twist_from_poses)
-from shield_ik_core.machine import STROKE_TOLERANCE_M
+from shield_ik_core.machine import RATE_TOLERANCE, STROKE_TOLERANCE_M
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .parameters import (ARRAY_MACHINE_PARAMETERS, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
@@ -311,6 +311,11 @@ class ShieldIkNode(Node):
             np.broadcast_to(machine.max_speed, (n,)).copy()
         self._amax = np.full(n, np.inf) if machine.max_accel is None else \
             np.broadcast_to(machine.max_accel, (n,)).copy()
+        self._stroke_min, self._stroke_max = machine.stroke_min, machine.stroke_max
+        self._vmin, self._amin = -self._vmax, -self._amax
+        # The core accepts rates up to the limit times (1 + RATE_TOLERANCE) as rounding.
+        self._vmax_tol = self._vmax * (1.0 + RATE_TOLERANCE)
+        self._amax_tol = self._amax * (1.0 + RATE_TOLERANCE)
         if getattr(self, '_positions', None) is None:
             self._make_messages(machine.cylinder_names)
 
@@ -584,12 +589,14 @@ class ShieldIkNode(Node):
         # Final output guard: finite (NaN fails every comparison), strokes in range with the
         # core's 1 nm tolerance, speeds and accelerations within their limits.
         if not ((strokes >= self._stroke_lo) & (strokes <= self._stroke_hi)
-                & (np.abs(velocities) <= self._vmax)
-                & (np.abs(accelerations) <= self._amax)).all():
+                & (np.abs(velocities) <= self._vmax_tol)
+                & (np.abs(accelerations) <= self._amax_tol)).all():
             return self._hold(HOLD_GUARD, tick_ns)
-        self._positions_view[:] = strokes
-        self._velocities_view[:] = velocities
-        self._accelerations_view[:] = accelerations
+        # Values within the core's rounding tolerances of a limit are put on the limit, so
+        # that no published number lies beyond it, not even by 1e-9.
+        np.clip(strokes, self._stroke_min, self._stroke_max, out=self._positions_view)
+        np.clip(velocities, self._vmin, self._vmax, out=self._velocities_view)
+        np.clip(accelerations, self._amin, self._amax, out=self._accelerations_view)
         self._held = self._positions_view.copy()
         self._state = state
         self._send(tick_ns)

@@ -39,7 +39,7 @@ def test_valid_setpoints_pass_the_guard(node):
 @pytest.mark.parametrize('field, index, value', [
     (0, 3, math.nan), (1, 0, math.inf), (2, 26, -math.inf),
     (0, 5, 2.15 + 2e-9), (0, 5, -2e-9),          # beyond the stroke range and its 1 nm tolerance
-    (1, 7, 0.1 + 1e-12), (1, 7, -0.1000001),     # default max_speed_m_s 0.1
+    (1, 7, 0.1 + 1e-9), (1, 7, -0.1000001),      # default max_speed_m_s 0.1 (tolerance 1e-10)
     (2, 9, 0.0200001),                           # default max_accel_m_s2 0.02
 ])
 def test_bad_value_is_never_published_and_the_last_valid_strokes_are_held(
@@ -54,11 +54,16 @@ def test_bad_value_is_never_published_and_the_last_valid_strokes_are_held(
     assert np.all(velocities == 0.0) and np.all(accelerations == 0.0)
 
 
-def test_strokes_within_the_tolerance_of_a_limit_pass(node):
+def test_values_within_the_rounding_tolerance_of_a_limit_are_published_on_the_limit(node):
     strokes, velocities, accelerations = valid(node)
     strokes[0], strokes[1] = -0.5e-9, 2.15 + 0.5e-9
+    velocities[2], accelerations[3] = -0.1 * (1 + 5e-10), 0.02 * (1 + 5e-10)
     node._publish(1, strokes, velocities, accelerations, TRACKING)
     assert node._state == TRACKING
+    sent_strokes, sent_velocities, sent_accelerations = node.sent[-1]
+    assert sent_strokes[0] == 0.0 and sent_strokes[1] == 2.15
+    assert sent_velocities[2] == -0.1 and sent_accelerations[3] == 0.02
+    np.testing.assert_array_equal(sent_strokes[2:], strokes[2:])
 
 
 def test_nothing_is_published_when_no_valid_setpoint_was_ever_published(node):
