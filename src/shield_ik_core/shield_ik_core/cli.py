@@ -6,6 +6,7 @@ Subcommands:
   feasibility and violations.
 * ``batch``: a trajectory CSV -> setpoints CSV (derives twist and accel when the file lacks them).
 * ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
+* ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (see workspace.py).
 
 Errors are one line on stderr and a non-zero exit: 2 for bad arguments or files, 1 when a
 trajectory contains unreachable poses and ``--strict`` is given, 3 for an internal error (a bug:
