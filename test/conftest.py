@@ -17,6 +17,8 @@ def ros():
     if not NODE_EXE.exists():
         pytest.fail(f'{NODE_EXE} is missing: build first (. scripts/env.sh)')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    # Without scripts/env.sh, still one domain per run, shared by this process and its nodes.
+    os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
     rclpy.init()
     yield
     rclpy.try_shutdown()

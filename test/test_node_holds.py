@@ -94,7 +94,8 @@ def test_unreachable_first_target_publishes_nothing(launch):
 
 
 def test_speed_limit_breach_holds_or_scales_by_policy(launch):
-    proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 5.0,
+    # A long input timeout: the pose and twist are not republished during the scale phase.
+    proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 60.0,
                           'max_extrapolation_s': 0.0})
     # 0.3 m/s advance: three times the default 0.1 m/s stroke speed limit.
     track(probe, REACHABLE)

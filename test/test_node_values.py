@@ -4,6 +4,7 @@ import math
 
 from geometry_msgs.msg import Accel, Twist
 import numpy as np
+import pytest
 from shield_ik_core import (default_machine, extrapolate, matrix_from_euler_zyx,
                             matrix_from_quaternion, quaternion_from_matrix, ring_from_shield,
                             solve, Target, twist_from_poses)
@@ -134,8 +135,10 @@ def test_shield_frame_twist_is_rotated_into_the_ring_frame(launch):
     assert np.max(np.abs(arrays(received[0])[1] - other.velocities)) > 1e-4
 
 
-def test_twist_derived_from_successive_poses(launch):
-    proc, probe = launch({**PARAMS, 'derive_twist_from_poses': True})
+@pytest.mark.parametrize('twist_frame', ['ring', 'shield'])
+def test_twist_derived_from_successive_poses(launch, twist_frame):
+    # Derived from ring-frame poses, the twist is in {A} whatever twist_frame says.
+    proc, probe = launch({**PARAMS, 'derive_twist_from_poses': True, 'twist_frame': twist_frame})
     r0 = matrix_from_euler_zyx(0.0, 0.0, 0.0)
     r1 = matrix_from_euler_zyx(0.0, math.radians(-0.01), math.radians(0.02))
     p1 = POSITION + np.array([0.004, 0.0001, 0.0])

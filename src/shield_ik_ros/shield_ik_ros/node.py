@@ -63,7 +63,8 @@ WAITING, TRACKING, SCALED, HOLD_UNREACHABLE, HOLD_STALE, HOLD_GUARD = range(6)
 STATE_TEXT = {
     WAITING: 'waiting for the first valid target_pose (publishing nothing)',
     TRACKING: 'tracking',
-    SCALED: 'tracking, velocity/acceleration setpoints scaled to the limits (scale_speed)',
+    SCALED: 'tracking at reduced speed: setpoints scaled to the speed and acceleration limits '
+            '(scale_speed)',
     HOLD_UNREACHABLE: 'holding the last valid strokes: target unreachable',
     HOLD_STALE: 'holding the last valid strokes: guidance stale',
     HOLD_GUARD: 'holding the last valid strokes: output guard refused the solution',
@@ -126,6 +127,7 @@ class ShieldIkNode(Node):
         self._last_logged_state = WAITING
         self._held = None            # last published valid strokes, ndarray (n,)
         self._infeasible = None      # last infeasible IKSolution (violations built on demand)
+        self._guard_reason = ''      # what the output guard refused (when _infeasible is None)
         self._scale = 1.0
         self._setup_machine(self._machine)
 
@@ -471,10 +473,7 @@ class ShieldIkNode(Node):
         zero = np.zeros(3)
         v = w = a = alpha = zero
         expiry = []
-        if self._derive_twist:
-            if self._derived_twist is not None:
-                v, w = self._derived_twist
-        elif self._twist is not None:
+        if not self._derive_twist and self._twist is not None:
             v, w = self._twist
             expiry.append(self._twist_rx_ns + self._timeout_ns)
         if self._accel is not None:
@@ -483,6 +482,9 @@ class ShieldIkNode(Node):
         if self._twist_in_shield:
             # Body-frame ({B}) vectors expressed in {A} with the held attitude.
             v, w, a, alpha = (ring_from_shield(rotation, x) for x in (v, w, a, alpha))
+        if self._derive_twist and self._derived_twist is not None:
+            # Differences of ring-frame poses: already in {A}, whatever twist_frame says.
+            v, w = self._derived_twist
         self._input_expiry_ns = min(expiry) if expiry else None
         self._target = Target(position, rotation, v, w, a, alpha)
         self._target_stamp_ns = stamp_ns
@@ -565,7 +567,11 @@ class ShieldIkNode(Node):
         """scale_speed policy: time-scale v, omega by k and a, alpha by k^2 to meet the limits.
 
         Only when the strokes, sway and condition limits hold at the pose (scaling cannot fix
-        those); the scaled solution is solved by the core and guarded like any other.
+        those); the scaled solution is solved by the core and guarded like any other. The
+        strokes move from the last published ones toward the target's by at most what the
+        speed limit allows in one tick (one common fraction for all cylinders), so the
+        positions, not only the velocity fields, respect the limit; they catch up with the
+        target once it slows down.
         """
         bad = {v.limit for v in sol.violations}
         if bad - {'speed', 'acceleration'}:
@@ -583,7 +589,14 @@ class ShieldIkNode(Node):
             return self._hold(HOLD_UNREACHABLE, tick_ns)
         self._scale = k
         self._infeasible = sol
-        self._publish(tick_ns, scaled.strokes, scaled.velocities, scaled.accelerations, SCALED)
+        strokes = scaled.strokes
+        if self._held is not None:
+            step = strokes - self._held
+            with np.errstate(divide='ignore', invalid='ignore'):
+                room = np.min(self._vmax * (self._timer_period_ns * 1e-9) / np.abs(step))
+            if room < 1.0:
+                strokes = self._held + room * step
+        self._publish(tick_ns, strokes, scaled.velocities, scaled.accelerations, SCALED)
 
     def _publish(self, tick_ns, strokes, velocities, accelerations, state):
         # Final output guard: finite (NaN fails every comparison), strokes in range with the
@@ -591,6 +604,8 @@ class ShieldIkNode(Node):
         if not ((strokes >= self._stroke_lo) & (strokes <= self._stroke_hi)
                 & (np.abs(velocities) <= self._vmax_tol)
                 & (np.abs(accelerations) <= self._amax_tol)).all():
+            self._infeasible = None
+            self._guard_reason = self._guard_text(strokes, velocities, accelerations)
             return self._hold(HOLD_GUARD, tick_ns)
         # Values within the core's rounding tolerances of a limit are put on the limit, so
         # that no published number lies beyond it, not even by 1e-9.
@@ -600,6 +615,19 @@ class ShieldIkNode(Node):
         self._held = self._positions_view.copy()
         self._state = state
         self._send(tick_ns)
+
+    def _guard_text(self, strokes, velocities, accelerations, limit=8):
+        """Name each value the output guard refused (slow path, only on a refusal)."""
+        faults = []
+        for name, values, ok in (
+                ('stroke', strokes, (strokes >= self._stroke_lo) & (strokes <= self._stroke_hi)),
+                ('velocity', velocities, np.abs(velocities) <= self._vmax_tol),
+                ('acceleration', accelerations, np.abs(accelerations) <= self._amax_tol)):
+            faults += [f'cylinder {i + 1} {name} {values[i]:.6g}' for i in np.flatnonzero(~ok)]
+        text = 'output guard refused ' + '; '.join(faults[:limit])
+        if len(faults) > limit:
+            text += f'; and {len(faults) - limit} more'
+        return text
 
     def _hold(self, state, tick_ns):
         self._state = state
@@ -623,7 +651,7 @@ class ShieldIkNode(Node):
         state = self._state
         self._last_logged_state = state
         text = STATE_TEXT[state]
-        if state in (HOLD_UNREACHABLE, HOLD_GUARD) and self._infeasible is not None:
+        if state == HOLD_GUARD or (state == HOLD_UNREACHABLE and self._infeasible is not None):
             text += ': ' + self._violation_text()
         if state in (HOLD_UNREACHABLE, HOLD_STALE, HOLD_GUARD):
             self._logger.error(text, throttle_duration_sec=1.0)
@@ -632,6 +660,8 @@ class ShieldIkNode(Node):
             self._logger.info(text, throttle_duration_sec=1.0)
 
     def _violation_text(self, limit=8):
+        if self._infeasible is None:
+            return self._guard_reason
         violations = self._infeasible.violations
         text = '; '.join(str(v) for v in violations[:limit])
         if len(violations) > limit:
@@ -701,6 +731,8 @@ class ShieldIkNode(Node):
                 sorted({f'{v.cylinder}' for v in violations if v.cylinder is not None},
                        key=int)) or 'mechanism'))
             values.append(('limits at fault', ' '.join(sorted({v.limit for v in violations}))))
+        if state == HOLD_GUARD and self._infeasible is None:
+            values.append(('output guard', self._guard_reason))
         if state == SCALED:
             values.append(('scale factor', f'{self._scale:.6g}'))
         if state in (HOLD_UNREACHABLE, HOLD_GUARD):

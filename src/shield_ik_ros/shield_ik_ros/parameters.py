@@ -63,7 +63,8 @@ NODE_PARAMETERS = {
     'unreachable_policy': NodeParameter(
         'hold', "'hold': an infeasible target holds the last valid strokes; 'scale_speed': "
         'when only speed/acceleration limits break, the velocity and acceleration setpoints '
-        'are time-scaled (v*k, a*k^2) to the limits', choices=('hold', 'scale_speed')),
+        'are time-scaled (v*k, a*k^2) to the limits and the strokes advance toward the '
+        "target's at most at the speed limit", choices=('hold', 'scale_speed')),
     'ring_frame_id': NodeParameter(
         'ring', 'required header.frame_id of target_pose and frame_id of the outputs'),
     'diagnostics_period_s': NodeParameter(

@@ -4,10 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
 import rclpy
 from rclpy.context import Context
+from shield_ik_core import solve, Target
 
-from shield_ik_ros.node import HOLD_GUARD, ShieldIkNode, TRACKING
+from shield_ik_ros.node import HOLD_GUARD, SCALED, ShieldIkNode, TRACKING
 
 
 @pytest.fixture
@@ -71,3 +73,41 @@ def test_nothing_is_published_when_no_valid_setpoint_was_ever_published(node):
     strokes[0] = math.nan
     node._publish(1, strokes, *valid(node)[1:], TRACKING)
     assert node._state == HOLD_GUARD and node.sent == []
+
+
+def test_guard_hold_is_reported_with_its_own_reason_in_diagnostics(node):
+    statuses = []
+    node._pub_diagnostics = type('P', (), {'publish': lambda self, msg: statuses.append(msg)})()
+    node._publish(1, *valid(node), TRACKING)
+    bad = [a.copy() for a in valid(node)]
+    bad[1][6] = math.nan
+    node._publish(2, *bad, TRACKING)
+    assert node._state == HOLD_GUARD
+    node.on_diagnostics_timer()
+    feasibility = [s for s in statuses[-1].status if s.name.endswith('feasibility')][0]
+    assert feasibility.level == DiagnosticStatus.ERROR
+    assert 'output guard refused cylinder 7 velocity nan' in feasibility.message
+    assert {kv.key: kv.value for kv in feasibility.values}['output guard'] == \
+        'output guard refused cylinder 7 velocity nan'
+
+
+def test_scale_speed_moves_the_strokes_no_faster_than_the_speed_limit(node):
+    machine = node._machine
+    start = machine.retracted_position() + [0.5, 0.0, 0.0]
+    node._publish(1, solve(machine, start, np.eye(3)).strokes, np.zeros(node._n),
+                  np.zeros(node._n), TRACKING)
+    held = node.sent[-1][0].copy()
+    # The target is 50 mm ahead and moving at 0.3 m/s, three times the 0.1 m/s limit.
+    ahead = start + [0.05, 0.0, 0.0]
+    target = Target(ahead, np.eye(3), np.array([0.3, 0.0, 0.0]), np.zeros(3), np.zeros(3),
+                    np.zeros(3))
+    sol = solve(machine, ahead, np.eye(3), velocity=target.velocity)
+    assert not sol.feasible
+    node._scaled(2, target, sol)
+    assert node._state == SCALED
+    strokes, velocities, _ = node.sent[-1]
+    period_s = node._timer_period_ns * 1e-9
+    # One tick of the speed limit, along the straight line toward the target's strokes.
+    np.testing.assert_allclose(strokes - held, np.full(node._n, 0.1 * period_s), rtol=1e-6)
+    assert np.max(np.abs(velocities)) <= 0.1
+    assert np.all(strokes < sol.strokes)
