@@ -79,15 +79,34 @@ def test_each_bad_pose_is_rejected_and_setpoints_stay(tracking):
         assert_setpoints_unchanged(probe)
 
 
-def test_non_finite_twist_and_accel_are_rejected(tracking):
-    proc, probe, _ = tracking
-    twist = vector_msg(Twist, (0.01, NAN, 0.0), (0.0, 0.0, 0.0))
-    status = send_bad(probe, probe.twist_pub, twist, 'non_finite')
+def test_non_finite_twist_and_accel_are_rejected_and_the_held_ones_stay(launch):
+    # No extrapolation: the strokes stay at the pose, the rates show which twist is held.
+    proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 30.0,
+                          'max_extrapolation_s': 0.0})
+    stamp = probe.now_ns()
+    twist, accel = ((0.01, 0.0, 0.0), (0.0, 0.0, 0.002)), ((0.001, 0.0, 0.0), (0.0, 0.0, 0.0))
+    expected = solve(MACHINE, POSITION, IDENTITY, twist[0], twist[1], accel[0], accel[1])
+
+    def valid_inputs():
+        probe.twist_pub.publish(vector_msg(Twist, *twist))
+        probe.accel_pub.publish(vector_msg(Accel, *accel))
+        probe.pose_pub.publish(pose_msg(POSITION, IDENTITY, stamp))
+
+    def rates_as_expected(msg):
+        _, velocities, accelerations = arrays(msg)
+        return (np.allclose(velocities, expected.velocities, rtol=0, atol=1e-12)
+                and np.allclose(accelerations, expected.accelerations, rtol=0, atol=1e-12))
+    assert probe.spin_until(lambda: probe.setpoints and rates_as_expected(probe.setpoints[-1]),
+                            every=valid_inputs)
+    status = send_bad(probe, probe.twist_pub,
+                      vector_msg(Twist, (0.01, NAN, 0.0), (0.0, 0.0, 0.0)), 'non_finite')
     assert 'target_twist: non_finite' in values(status)['last rejected']
-    accel = vector_msg(Accel, (0.0, 0.0, 0.0), (INF, 0.0, 0.0))
-    status = send_bad(probe, probe.accel_pub, accel, 'non_finite')
+    status = send_bad(probe, probe.accel_pub,
+                      vector_msg(Accel, (0.0, 0.0, 0.0), (INF, 0.0, 0.0)), 'non_finite')
     assert 'target_accel: non_finite' in values(status)['last rejected']
-    assert_setpoints_unchanged(probe)
+    for msg in probe.spin_for_messages(probe.setpoints, 5):
+        np.testing.assert_allclose(arrays(msg)[0], expected.strokes, atol=1e-9)
+        assert rates_as_expected(msg)
 
 
 def test_rejection_is_logged_with_its_reason(tracking):

@@ -41,17 +41,28 @@ def track(probe, position, velocity=(0.0, 0.0, 0.0)):
 
 def test_stale_guidance_holds_and_reports_error_then_recovers(launch):
     proc, probe = launch({'input_timeout_s': 0.3, 'diagnostics_period_s': 0.1})
-    track(probe, REACHABLE)
-    # Silence: after input_timeout_s the node holds with zero velocity and acceleration.
+    # Tracking with a twist, which keeps coming while the poses stop: a node that went on
+    # extrapolating the stale pose would publish moving strokes and non-zero velocities.
+    advance = (0.01, 0.0, 0.0)
+    track(probe, REACHABLE, velocity=advance)
+    assert np.all(arrays(probe.setpoints[-1])[1] > 0.009)
+
+    def twist_only():
+        probe.twist_pub.publish(vector_msg(Twist, advance, (0.0, 0.0, 0.0)))
+    assert probe.spin_until(lambda: (s := probe.latest_status('feasibility')) is not None
+                            and s.level == DiagnosticStatus.ERROR
+                            and 'guidance stale' in s.message, every=twist_only)
     status = probe.wait_for_status('inputs', lambda s: s.level == DiagnosticStatus.ERROR)
     assert status and 'stale' in status.message
-    feasibility = probe.wait_for_status('feasibility', lambda s: s.level == DiagnosticStatus.ERROR)
-    assert 'guidance stale' in feasibility.message
+    start = len(probe.setpoints)
+    assert probe.spin_until(lambda: len(probe.setpoints) >= start + 10, every=twist_only)
     held = probe.spin_for_messages(probe.setpoints, 10)
-    last_tracking = solve(MACHINE, REACHABLE, IDENTITY).strokes
+    first = arrays(held[0])[0]
+    # Held where tracking stopped: at most 0.3 s of 0.01 m/s beyond the tracked pose.
+    np.testing.assert_allclose(first, solve(MACHINE, REACHABLE, IDENTITY).strokes, atol=4e-3)
     for msg in held:
         strokes, velocities, accelerations = arrays(msg)
-        np.testing.assert_allclose(strokes, last_tracking, atol=1e-9)
+        np.testing.assert_array_equal(strokes, first)
         assert np.all(velocities == 0.0) and np.all(accelerations == 0.0)
     # Recovery by itself when a valid target returns.
     moved = REACHABLE + np.array([0.1, 0.0, 0.0])
