@@ -136,3 +136,21 @@ def test_speed_limit_breach_holds_or_scales_by_policy(launch):
         assert np.max(np.abs(velocities)) <= 0.1
         np.testing.assert_allclose(velocities, k * full.velocities, rtol=1e-4, atol=1e-12)
     assert stamp_ns(scaled[-1]) > stamp_ns(scaled[0])
+
+
+def test_a_twist_stream_that_stops_is_reported_stale_and_counts_as_zero(launch):
+    proc, probe = launch({'input_timeout_s': 0.3, 'diagnostics_period_s': 0.1,
+                          'max_extrapolation_s': 0.0})
+    track(probe, REACHABLE, velocity=(0.01, 0.0, 0.0))
+    assert np.all(arrays(probe.setpoints[-1])[1] > 0.009)
+
+    def pose_only():
+        probe.pose_pub.publish(pose_msg(REACHABLE, IDENTITY, probe.now_ns()))
+    assert probe.spin_until(lambda: (s := probe.latest_status('inputs')) is not None
+                            and s.level == DiagnosticStatus.WARN
+                            and 'target_twist stale' in s.message, every=pose_only)
+    start = len(probe.setpoints)
+    assert probe.spin_until(lambda: len(probe.setpoints) >= start + 5, every=pose_only)
+    for msg in probe.setpoints[start:]:
+        assert np.all(arrays(msg)[1] == 0.0)
+    assert probe.latest_status('feasibility').level == DiagnosticStatus.OK

@@ -711,6 +711,13 @@ class ShieldIkNode(Node):
             level, message = DiagnosticStatus.WARN, (
                 f'{rejected - self._rejected_reported} inputs rejected since the last report; '
                 f'last: {self._last_reject}')
+        elif stale_streams := [topic for topic, held, rx_ns in (
+                ('target_twist', self._twist, None if self._derive_twist else self._twist_rx_ns),
+                ('target_accel', self._accel, self._accel_rx_ns))
+                if held is None and rx_ns is not None]:
+            level, message = DiagnosticStatus.WARN, (
+                ' and '.join(stale_streams) + ' stale (older than input_timeout_s '
+                f'{self._timeout_ns * 1e-9:g}): using zero')
         else:
             level, message = DiagnosticStatus.OK, 'inputs fresh'
         self._rejected_reported = rejected
