@@ -126,3 +126,12 @@ def test_node_with_fake_guidance_reproduces_the_core_paper_run(launch, tmp_path)
     # Group A (top) and B (left) end with the smaller strokes, as the paper reports.
     means = final.group_mean_strokes[0]
     assert means[0] < means[2] and means[1] < means[3]
+
+
+def test_wrongly_typed_parameter_exits_2_naming_it_without_traceback(ros):
+    import subprocess
+    proc = subprocess.run([str(FAKE_GUIDANCE_EXE), '--ros-args', '-p', 'rate_hz:=10'],
+                          capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert proc.returncode == 2
+    assert 'rate_hz' in proc.stderr + proc.stdout
+    assert 'Traceback' not in proc.stderr

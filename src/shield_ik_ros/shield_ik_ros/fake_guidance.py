@@ -18,6 +18,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 import rclpy.logging
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from shield_ik_core import (derivatives_from_samples, extrapolate, load_machine,
@@ -167,7 +168,8 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = FakeGuidance()
-    except (ValueError, CliError) as exc:
+    except (ValueError, CliError, ParameterException) as exc:
+        # ParameterException: e.g. `-p rate_hz:=10`, an integer for a double parameter.
         rclpy.logging.get_logger('fake_guidance').fatal(str(exc))
         rclpy.try_shutdown()
         sys.exit(2)
