@@ -32,11 +32,15 @@ def track(probe, position, velocity=(0.0, 0.0, 0.0)):
     def msg():
         # Freshly stamped each time: a slow discovery must not age it past input_timeout_s.
         return pose_msg(position, IDENTITY, probe.now_ns())
-    expected = solve(MACHINE, position, IDENTITY).strokes
+    expected = solve(MACHINE, position, IDENTITY, velocity=velocity)
     start = len(probe.setpoints)
-    publish_until(probe, msg, lambda: any(np.allclose(arrays(m)[0], expected, atol=1e-3)
-                                          for m in probe.setpoints[start:]), twist=velocity)
-    return probe.setpoints[-1]
+
+    def tracked():
+        # The pose and the twist arrive separately: wait for a setpoint that uses both.
+        return next((m for m in probe.setpoints[start:]
+                     if np.allclose(arrays(m)[0], expected.strokes, atol=1e-3)
+                     and np.allclose(arrays(m)[1], expected.velocities, atol=1e-9)), None)
+    return publish_until(probe, msg, tracked, twist=velocity)
 
 
 def test_stale_guidance_holds_and_reports_error_then_recovers(launch):
@@ -45,7 +49,6 @@ def test_stale_guidance_holds_and_reports_error_then_recovers(launch):
     # extrapolating the stale pose would publish moving strokes and non-zero velocities.
     advance = (0.01, 0.0, 0.0)
     track(probe, REACHABLE, velocity=advance)
-    assert np.all(arrays(probe.setpoints[-1])[1] > 0.009)
 
     def twist_only():
         probe.twist_pub.publish(vector_msg(Twist, advance, (0.0, 0.0, 0.0)))
@@ -141,8 +144,7 @@ def test_speed_limit_breach_holds_or_scales_by_policy(launch):
 def test_a_twist_stream_that_stops_is_reported_stale_and_counts_as_zero(launch):
     proc, probe = launch({'input_timeout_s': 0.3, 'diagnostics_period_s': 0.1,
                           'max_extrapolation_s': 0.0})
-    track(probe, REACHABLE, velocity=(0.01, 0.0, 0.0))
-    assert np.all(arrays(probe.setpoints[-1])[1] > 0.009)
+    assert np.all(arrays(track(probe, REACHABLE, velocity=(0.01, 0.0, 0.0)))[1] > 0.009)
 
     def pose_only():
         probe.pose_pub.publish(pose_msg(REACHABLE, IDENTITY, probe.now_ns()))
