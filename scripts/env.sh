@@ -17,6 +17,8 @@ if [ ! -x "$_shield_ik_venv/bin/python" ]; then
     "$_shield_ik_python" -m venv "$_shield_ik_venv" || _shield_ik_fail "venv failed" || return 1
   fi
 fi
+# Keep colcon from crawling the venv when someone runs a plain `colcon build` at the root.
+touch "$_shield_ik_venv/COLCON_IGNORE"
 # shellcheck disable=SC1091
 . "$_shield_ik_venv/bin/activate"
 
