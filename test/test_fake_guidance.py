@@ -82,16 +82,18 @@ def test_csv_trajectory_without_twist_is_played_with_derived_twist(ros, tmp_path
     listener = GuidanceListener(probe)
     proc = start_guidance(tmp_path, 'fg_csv', trajectory_file=str(path), rate_hz=20.0,
                           time_scale=2.0, exit_at_end=True, wait_for_subscribers=1)
+    def final_pose_received():
+        q = listener.poses[-1].pose.orientation if listener.poses else None
+        return q is not None and np.allclose(matrix_from_quaternion((q.x, q.y, q.z, q.w)),
+                                             traj.rotations[-1], rtol=0, atol=1e-9)
     try:
         assert probe.spin_until(lambda: proc.proc.poll() is not None, timeout=TIMEOUT_S + 10)
         assert proc.proc.returncode == 0, proc.output()
+        # Samples already delivered may still wait in this process's queue.
+        assert probe.spin_until(final_pose_received, timeout=5.0), 'final pose not received'
     finally:
         proc.close()
         probe.close()
-    last = listener.poses[-1]
-    q = last.pose.orientation
-    np.testing.assert_allclose(matrix_from_quaternion((q.x, q.y, q.z, q.w)), traj.rotations[-1],
-                               atol=1e-9)
     # Derived twist (finite differences of the file) is close to the analytic one, times 2.
     mid = len(listener.twists) // 2
     v = np.array([[t.linear.x, t.linear.y, t.linear.z] for t in listener.twists])

@@ -12,6 +12,7 @@ frame. At the end it loops, or keeps publishing the final pose at rest, or exits
 """
 
 import sys
+import time
 
 from geometry_msgs.msg import Accel, PoseStamped, Twist
 import numpy as np
@@ -44,6 +45,10 @@ PARAMETERS = {
     'wait_for_subscribers': (0, 'start the trajectory only once target_pose has this many '
                              'subscribers (e.g. 1: the node)'),
 }
+
+
+#: Seconds spent spinning after the last sample when exit_at_end is set.
+END_LINGER_S = 0.3
 
 
 class FakeGuidance(Node):
@@ -176,6 +181,10 @@ def main(args=None):
     try:
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.1)
+        # At the end, give DDS a moment to deliver the final sample before the writer goes.
+        linger_until = time.monotonic() + END_LINGER_S
+        while rclpy.ok() and node.done and time.monotonic() < linger_until:
+            rclpy.spin_once(node, timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
