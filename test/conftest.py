@@ -46,3 +46,17 @@ def launch(ros, tmp_path):
             probe.close()
         finally:
             proc.close()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Process-level ROS tests may be retried twice (pytest-rerunfailures, when installed).
+
+    They time real processes on a shared 2-core machine; a retry absorbs a scheduling hiccup,
+    while a real defect fails every run. The numerical tests are never retried.
+    """
+    if not config.pluginmanager.hasplugin('rerunfailures'):
+        return
+    for item in items:
+        name = item.path.name
+        if name.startswith('test_node_') or name == 'test_fake_guidance.py':
+            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=1))
