@@ -135,3 +135,16 @@ def stroke_reference(ring_points, shield_points, closed_lengths, position, rotat
         d = np.asarray(position) + np.asarray(rotation) @ b - a
         out.append(float(np.sqrt(d @ d)) - length)
     return np.array(out)
+
+
+def uneven_layout(seed=7, n=9):
+    """An irregular explicit layout: uneven clock angles, different radii, axial offsets.
+
+    Returns ``(ring_points, shield_points, closed_lengths)``, shapes (n, 3), (n, 3), (n,).
+    """
+    rng = np.random.default_rng(seed)
+    beta = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.2, 0.2, n)
+    ring = np.stack([rng.uniform(-0.1, 0.1, n), 2.5 * np.sin(beta), 2.5 * np.cos(beta)], 1)
+    shield = np.stack([rng.uniform(-0.1, 0.1, n), 2.3 * np.sin(beta + 0.05),
+                       2.3 * np.cos(beta + 0.05)], 1)
+    return ring, shield, rng.uniform(2.0, 2.6, n)

@@ -6,6 +6,7 @@ import re
 import numpy as np
 import pytest
 
+from core_reference import uneven_layout
 from shield_ik_core import (ConfigError, default_config_path, default_machine, load_machine,
                             load_parameters, Machine, machine_from_parameters)
 from shield_ik_core.config import MACHINE_PARAMETERS
@@ -388,14 +389,9 @@ shield_ik_node:
 
 
 def test_retracted_position_of_staggered_explicit_layout_has_no_negative_stroke():
-    rng = np.random.default_rng(7)
-    n = 9
-    beta = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.2, 0.2, n)
-    ring = np.stack([rng.uniform(-0.1, 0.1, n), 2.5 * np.sin(beta), 2.5 * np.cos(beta)], 1)
-    shield = np.stack([rng.uniform(-0.1, 0.1, n), 2.3 * np.sin(beta + 0.05),
-                       2.3 * np.cos(beta + 0.05)], 1)
-    smin = rng.uniform(0.0, 0.2, n)
-    m = Machine(ring, shield, rng.uniform(2.0, 2.6, n), smin, 2.0)
+    ring, shield, closed = uneven_layout()
+    smin = np.random.default_rng(8).uniform(0.0, 0.2, len(closed))
+    m = Machine(ring, shield, closed, smin, 2.0)
     p = m.retracted_position()
     from shield_ik_core import strokes
     s = strokes(m, p, np.eye(3))

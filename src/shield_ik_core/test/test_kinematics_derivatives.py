@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from core_reference import (axis_angle_matrix, central_first, central_second, SmoothPath,
-                            stroke_reference)
+                            stroke_reference, uneven_layout)
 from shield_ik_core import (default_machine, Machine, paper_stroke_accelerations, solve,
                             strokes)
 
@@ -23,13 +23,7 @@ H_ACCEL_S = 1e-2
 
 def machines():
     """The paper's machine and an uneven explicit one (different radii, axial offsets)."""
-    rng = np.random.default_rng(7)
-    n = 9
-    beta = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.2, 0.2, n)
-    ring = np.stack([rng.uniform(-0.1, 0.1, n), 2.5 * np.sin(beta), 2.5 * np.cos(beta)], 1)
-    shield = np.stack([rng.uniform(-0.1, 0.1, n), 2.3 * np.sin(beta + 0.05),
-                       2.3 * np.cos(beta + 0.05)], 1)
-    uneven = Machine(ring, shield, rng.uniform(2.0, 2.6, n), 0.0, 2.0)
+    uneven = Machine(*uneven_layout(), 0.0, 2.0)
     return {'paper': default_machine(), 'uneven': uneven}
 
 
