@@ -4,7 +4,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
 import numpy as np
 from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rclpy.parameter import Parameter
 
 from node_harness import arrays, pose_msg, stamp_ns, TIMEOUT_S, values, vector_msg
@@ -83,6 +83,7 @@ def test_invalid_changes_are_refused_with_reason_and_old_value_kept(launch):
         (Parameter('limits.max_speed_m_s', value=-0.5), 'limits.max_speed_m_s'),
         (Parameter('limits.max_sway_angle_deg', value=95.0), 'limits.max_sway_angle_deg'),
         (Parameter('limits.max_condition_number', value=0.5), 'limits.max_condition_number'),
+        (Parameter('limits.max_speed_m_s', value=150.0), 'limits.max_speed_m_s out of range'),
         (Parameter('geometry.cylinder_count', value=30), 'read-only'),
         (Parameter('limits.stroke_max_m', value=3.0), 'read-only'),
         (Parameter('rate_hz', value='fast'), 'type'),
@@ -120,3 +121,21 @@ def test_limit_change_rebuilds_the_machine(launch):
     assert probe.wait_for_status('feasibility', lambda s: s.level == DiagnosticStatus.OK)
     last = probe.spin_for_messages(probe.setpoints, 5)[-1]
     np.testing.assert_allclose(arrays(last)[1], 0.05, atol=1e-9)
+
+
+def test_numeric_parameters_are_declared_with_ranges(launch):
+    proc, probe = launch({'diagnostics_period_s': 0.5})
+    names = ['rate_hz', 'limits.max_speed_m_s', 'geometry.ring_radius_m',
+             'geometry.cylinder_count']
+    descriptors = _call(probe, DescribeParameters, 'describe_parameters',
+                        DescribeParameters.Request(names=names)).descriptors
+    by_name = {d.name: d for d in descriptors}
+    rate = by_name['rate_hz'].floating_point_range[0]
+    assert (rate.from_value, rate.to_value) == (1.0, 2000.0)
+    speed = by_name['limits.max_speed_m_s'].floating_point_range[0]
+    assert (speed.from_value, speed.to_value) == (0.0, 100.0)
+    assert by_name['geometry.ring_radius_m'].read_only
+    assert by_name['geometry.ring_radius_m'].floating_point_range[0].to_value == 100.0
+    count = by_name['geometry.cylinder_count'].integer_range[0]
+    assert (count.from_value, count.to_value) == (3, 1000)
+    assert all(d.description for d in descriptors)

@@ -18,7 +18,8 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Accel, PoseStamped, Twist
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                               SetParametersResult)
 import rclpy
 import rclpy.logging
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
@@ -35,8 +36,8 @@ from shield_ik_core import (ConfigError, extrapolate, MACHINE_PARAMETERS,
 from shield_ik_core.machine import RATE_TOLERANCE, STROKE_TOLERANCE_M
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from .parameters import (ARRAY_MACHINE_PARAMETERS, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
-                         validate_node_parameter)
+from .parameters import (ARRAY_MACHINE_PARAMETERS, MACHINE_PARAMETER_RANGES, NODE_PARAMETERS,
+                         RUNTIME_MACHINE_PARAMETERS, validate_node_parameter)
 
 __all__ = ['ShieldIkNode', 'StartupError', 'main', 'INPUT_QOS', 'SETPOINT_QOS',
            'REJECT_REASONS', 'EXIT_CONFIG_ERROR']
@@ -217,6 +218,13 @@ class ShieldIkNode(Node):
         for name, (default, description) in MACHINE_PARAMETERS.items():
             descriptor = ParameterDescriptor(
                 description=description, read_only=name not in RUNTIME_MACHINE_PARAMETERS)
+            bounds = MACHINE_PARAMETER_RANGES.get(name)
+            if isinstance(default, int) and bounds:
+                descriptor.integer_range = [IntegerRange(
+                    from_value=bounds[0], to_value=bounds[1], step=1)]
+            elif bounds:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
             try:
                 if default is None:
                     self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, descriptor)

@@ -81,6 +81,23 @@ NODE_PARAMETERS = {
 }
 
 
+#: Descriptor ranges (inclusive) of the numeric machine parameters: a coarse first check that
+#: rclpy applies; the core's validation (strict bounds, cross-checks) runs after it.
+MACHINE_PARAMETER_RANGES = {
+    'geometry.cylinder_count': (3, 1000),
+    'geometry.ring_radius_m': (0.0, 100.0),
+    'geometry.shield_radius_m': (0.0, 100.0),
+    'geometry.first_cylinder_angle_deg': (-360.0, 360.0),
+    'geometry.closed_length_m': (0.0, 100.0),
+    'limits.stroke_min_m': (-100.0, 100.0),
+    'limits.stroke_max_m': (-100.0, 100.0),
+    'limits.max_speed_m_s': (0.0, 100.0),
+    'limits.max_accel_m_s2': (0.0, 1000.0),
+    'limits.max_sway_angle_deg': (0.0, 90.0),
+    'limits.max_condition_number': (0.0, 1e12),
+}
+
+
 def validate_node_parameter(name, value):
     """Return None if ``value`` is acceptable for node parameter ``name``, else the reason."""
     spec = NODE_PARAMETERS[name]
@@ -106,8 +123,10 @@ def markdown_table():
     for name, (default, description) in MACHINE_PARAMETERS.items():
         runtime = 'yes' if name in RUNTIME_MACHINE_PARAMETERS else 'read-only'
         shown = 'unset' if default is None else f'`{default!r}`'
-        rows.append(f'| `{name}` | {shown} | {runtime} | validated by the core | '
-                    f'{description} |')
+        bounds = MACHINE_PARAMETER_RANGES.get(name)
+        accepted = 'validated by the core' if bounds is None else \
+            f'[{bounds[0]:g}, {bounds[1]:g}], then validated by the core'
+        rows.append(f'| `{name}` | {shown} | {runtime} | {accepted} | {description} |')
     rows.append('| `groups.<name>` | unset | read-only | 1-based cylinder numbers | members of '
                 'each zone named in `groups.names` |')
     return '\n'.join(rows)
