@@ -24,13 +24,23 @@ touch "$_shield_ik_venv/COLCON_IGNORE"
 
 # Install only when the requirement files changed since the last install.
 _shield_ik_reqs=("$_shield_ik_root/requirements/runtime.txt" "$_shield_ik_root/requirements/dev.txt")
-[ -z "${ROS_DISTRO:-}" ] && _shield_ik_reqs+=("$_shield_ik_root/requirements/ros-pypi.txt")
+_shield_ik_constraints=()
+if [ -z "${ROS_DISTRO:-}" ]; then
+  _shield_ik_reqs+=("$_shield_ik_root/requirements/ros-pypi.txt")
+  # Known versions of everything (tests and CI): a new upstream release cannot break main.
+  # With a sourced ROS the apt packages (numpy, rclpy) are the versions, so none are forced.
+  _shield_ik_reqs+=("$_shield_ik_root/requirements/constraints.txt")
+  _shield_ik_constraints=(-c "$_shield_ik_root/requirements/constraints.txt")
+fi
 _shield_ik_stamp="$_shield_ik_venv/.shield_ik_requirements"
 _shield_ik_want="$(cat "${_shield_ik_reqs[@]}" | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$_shield_ik_stamp" 2>/dev/null)" != "$_shield_ik_want" ]; then
   echo "shield_ik env: installing requirements (log: $_shield_ik_venv/pip.log)"
   _shield_ik_args=()
-  for _f in "${_shield_ik_reqs[@]}"; do _shield_ik_args+=(-r "$_f"); done
+  for _f in "${_shield_ik_reqs[@]}"; do
+    case "$_f" in */constraints.txt) ;; *) _shield_ik_args+=(-r "$_f") ;; esac
+  done
+  _shield_ik_args+=("${_shield_ik_constraints[@]}")
   if python -m pip install --disable-pip-version-check "${_shield_ik_args[@]}" >"$_shield_ik_venv/pip.log" 2>&1; then
     echo "$_shield_ik_want" > "$_shield_ik_stamp"
   else
