@@ -119,7 +119,11 @@ def test_rejection_is_logged_with_its_reason(tracking):
 
 def test_pose_older_than_input_timeout_is_rejected_before_any_target(launch):
     proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 0.5})
-    status = send_bad(probe, probe.pose_pub, pose_msg(POSITION, IDENTITY, 0), 'too_old')
+    status = send_bad(probe, probe.pose_pub,
+                      pose_msg(POSITION, IDENTITY, probe.now_ns() - int(3e9)), 'too_old')
     assert 'target_pose: too_old' in values(status)['last rejected']
+    # An unstamped message (stamp 0, a common driver mistake) has its own reason.
+    status = send_bad(probe, probe.pose_pub, pose_msg(POSITION, IDENTITY, 0), 'zero_stamp')
+    assert 'target_pose: zero_stamp' in values(status)['last rejected']
     probe.spin_for_messages(probe.diagnostics, 2)
     assert probe.setpoints == []

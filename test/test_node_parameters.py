@@ -59,9 +59,11 @@ def test_achieved_rate_is_within_one_percent_and_rate_changes_at_run_time(launch
     start_tracking(probe, default_machine().retracted_position() + [0.5, 0.0, 0.0])
     rate = measured_rate_hz(probe, 3.0)
     assert abs(rate - 100.0) <= 1.0, rate
-    result = set_parameters(probe, [Parameter('rate_hz', value=250.0)])
+    # An integer for a double parameter is taken at run time, as at start-up.
+    result = set_parameters(probe, [Parameter('rate_hz', value=250)])
     assert result[0].successful, result[0].reason
     assert get_parameter(probe, 'rate_hz') == 250.0
+    assert isinstance(get_parameter(probe, 'rate_hz'), float)
     # Let the new timer settle, then measure.
     probe.spin_for_messages(probe.setpoints, 50)
     rate = measured_rate_hz(probe, 3.0)
@@ -87,6 +89,15 @@ def test_invalid_changes_are_refused_with_reason_and_old_value_kept(launch):
         (Parameter('geometry.cylinder_count', value=30), 'read-only'),
         (Parameter('limits.stroke_max_m', value=3.0), 'read-only'),
         (Parameter('rate_hz', value='fast'), 'type'),
+        # Limits that would freeze the machine, and values just beyond a documented bound
+        # (rclpy's own range check lets 1e-6 relative through).
+        (Parameter('limits.max_speed_m_s', value=5e-324), 'stops every cylinder'),
+        (Parameter('limits.max_accel_m_s2', value=1e-6), 'stops every cylinder'),
+        (Parameter('limits.max_speed_m_s', value=10.000001), '[0, 10]'),
+        (Parameter('rate_hz', value=2000.0000001), '2000'),
+        (Parameter('ring_frame_id', value=' '), 'frame name'),
+        (Parameter('ring_frame_id', value='ring\x07'), 'frame name'),
+        (Parameter('ring_frame_id', value='r' * 100_000), '100000 characters'),
     ]
     before = {p.name: get_parameter(probe, p.name) for p, _ in cases}
     for parameter, needle in cases:
@@ -133,7 +144,7 @@ def test_numeric_parameters_are_declared_with_ranges(launch):
     rate = by_name['rate_hz'].floating_point_range[0]
     assert (rate.from_value, rate.to_value) == (1.0, 2000.0)
     speed = by_name['limits.max_speed_m_s'].floating_point_range[0]
-    assert (speed.from_value, speed.to_value) == (0.0, 100.0)
+    assert (speed.from_value, speed.to_value) == (0.0, 10.0)
     assert by_name['geometry.ring_radius_m'].read_only
     assert by_name['geometry.ring_radius_m'].floating_point_range[0].to_value == 100.0
     count = by_name['geometry.cylinder_count'].integer_range[0]

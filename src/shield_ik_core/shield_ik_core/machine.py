@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 __all__ = ['ConfigError', 'Machine', 'clock_angles_deg', 'uniform_points', 'DEFAULT_GROUP_NAMES',
-           'MIN_CYLINDERS', 'STROKE_TOLERANCE_M', 'RATE_TOLERANCE']
+           'MIN_CYLINDERS', 'STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'LimitBounds']
 
 #: Fewest cylinders accepted: the steering Jacobian (advance, pitch, yaw) needs rank 3.
 MIN_CYLINDERS = 3
@@ -24,6 +24,35 @@ STROKE_TOLERANCE_M = 1e-9
 RATE_TOLERANCE = 1e-9
 #: Two hinge points closer than this (m) are the same point.
 DUPLICATE_POINT_TOLERANCE_M = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class LimitBounds:
+    """A machine's stroke, speed and acceleration limits with their rounding tolerances.
+
+    The one place where the tolerances are applied: a value is within a limit when it lies in
+    ``[stroke_lo, stroke_hi]`` or ``|value| <= speed_tol`` / ``accel_tol``; one within the
+    tolerance but beyond the limit is on it (publishers clip it onto ``stroke_min`` ...
+    ``max_accel``). Arrays have shape (n,); a disabled limit is +inf.
+    """
+
+    stroke_min: np.ndarray   # m
+    stroke_max: np.ndarray
+    stroke_lo: np.ndarray    # stroke_min - STROKE_TOLERANCE_M
+    stroke_hi: np.ndarray    # stroke_max + STROKE_TOLERANCE_M
+    max_speed: np.ndarray    # m/s
+    max_accel: np.ndarray    # m/s^2
+    speed_tol: np.ndarray    # max_speed * (1 + RATE_TOLERANCE)
+    accel_tol: np.ndarray    # max_accel * (1 + RATE_TOLERANCE)
+
+    @classmethod
+    def of(cls, stroke_min, stroke_max, max_speed, max_accel):
+        """Bounds from the limits (arrays of shape (n,), +inf where disabled)."""
+        vmax = np.array(max_speed, dtype=float)
+        amax = np.array(max_accel, dtype=float)
+        return cls(stroke_min, stroke_max, stroke_min - STROKE_TOLERANCE_M,
+                   stroke_max + STROKE_TOLERANCE_M, vmax, amax,
+                   vmax * (1.0 + RATE_TOLERANCE), amax * (1.0 + RATE_TOLERANCE))
 
 
 class ConfigError(ValueError):
@@ -296,6 +325,12 @@ class Machine:
     def clock_angles_deg(self):
         """Clock angle of each ring point, degrees from 12 o'clock toward the left (+y)."""
         return np.degrees(np.arctan2(self.ring_points[:, 1], self.ring_points[:, 2])) % 360.0
+
+    @property
+    def limit_bounds(self):
+        """The limits with their rounding tolerances (:class:`LimitBounds`)."""
+        d = self._derived
+        return LimitBounds.of(self.stroke_min, self.stroke_max, d['vmax'], d['amax'])
 
     def retracted_position(self):
         """Shield origin P with zero attitude where every stroke >= stroke_min, one equal (m).

@@ -7,11 +7,14 @@ shield_ik_ros.parameters``).
 
 from dataclasses import dataclass
 import math
+import re
 
 from shield_ik_core import MACHINE_PARAMETERS
 
 __all__ = ['NodeParameter', 'NODE_PARAMETERS', 'RUNTIME_MACHINE_PARAMETERS',
-           'ARRAY_MACHINE_PARAMETERS', 'validate_node_parameter', 'markdown_table']
+           'ARRAY_MACHINE_PARAMETERS', 'MACHINE_PARAMETER_RANGES', 'FLOAT_PARAMETERS',
+           'validate_node_parameter', 'validate_machine_parameter_range', 'coerce_parameter',
+           'markdown_table']
 
 #: Machine limits that can change at run time (the Machine is rebuilt and validated). Geometry
 #: and the stroke range are read-only: changing them under a running machine would move every
@@ -40,7 +43,8 @@ class NodeParameter:
         if self.choices:
             return ' | '.join(repr(c) for c in self.choices)
         if self.low is not None:
-            return f'[{self.low:g}, {self.high:g}]'
+            return f'[{self.low:g}, {self.high:g}]' + \
+                (' (integer)' if isinstance(self.default, int) else '')
         return ''
 
 
@@ -66,12 +70,35 @@ NODE_PARAMETERS = {
         'are time-scaled (v*k, a*k^2) to the limits and the strokes advance toward the '
         "target's at most at the speed limit", choices=('hold', 'scale_speed')),
     'ring_frame_id': NodeParameter(
-        'ring', 'required header.frame_id of target_pose and frame_id of the outputs'),
+        'ring', 'required header.frame_id of target_pose and frame_id of the outputs (a frame '
+        'name: letters, digits, _ and / separators, at most 128 characters)'),
     'diagnostics_period_s': NodeParameter(
         1.0, 'period of the /diagnostics reports, s', 0.05, 60.0),
     'quaternion_tolerance': NodeParameter(
         1e-3, 'largest accepted | |q| - 1 | of target_pose orientations (nearly-unit ones are '
         'normalised)', 1e-9, 0.5),
+    # Bounds no real guidance exceeds (a shield advances at about 0.001 m/s; the defaults leave
+    # room for time-compressed test runs): a target beyond them is a broken driver, refused as
+    # out_of_bounds before it can reach the kinematics (see docs/node.md, bad input).
+    'max_target_distance_m': NodeParameter(
+        50.0, 'target_pose positions farther than this from the ring origin are refused '
+        '(out_of_bounds), m', 0.1, 1000.0),
+    'max_target_speed_m_s': NodeParameter(
+        2.0, 'target_twist |v| above this is refused (out_of_bounds), m/s', 1e-3, 100.0),
+    'max_target_angular_speed_rad_s': NodeParameter(
+        0.5, 'target_twist |omega| above this is refused (out_of_bounds), rad/s', 1e-4, 10.0),
+    'max_target_accel_m_s2': NodeParameter(
+        10.0, 'target_accel |a| above this is refused (out_of_bounds), m/s^2', 1e-3, 1000.0),
+    'max_target_angular_accel_rad_s2': NodeParameter(
+        5.0, 'target_accel |alpha| above this is refused (out_of_bounds), rad/s^2', 1e-4, 100.0),
+    # Test only: a pause injected into the tick between the clock read and the publish, where
+    # a preemption would hit (tests of the stamp grid under load).
+    'debug_tick_pause_s': NodeParameter(
+        0.0, 'test only: sleep this long inside every debug_tick_pause_every-th tick, s',
+        0.0, 1.0, read_only=True),
+    'debug_tick_pause_every': NodeParameter(
+        0, 'test only: tick interval of the injected pause (0: never)', 0, 1_000_000,
+        read_only=True),
     'gc_freeze': NodeParameter(
         True, 'gc.freeze() after start-up so the garbage collector never scans the '
         'start-up objects during ticks', read_only=True),
@@ -81,8 +108,10 @@ NODE_PARAMETERS = {
 }
 
 
-#: Descriptor ranges (inclusive) of the numeric machine parameters: a coarse first check that
-#: rclpy applies; the core's validation (strict bounds, cross-checks) runs after it.
+#: Descriptor ranges (inclusive) of the numeric machine parameters, checked strictly (rclpy's own
+#: range check tolerates 1e-6 relative beyond them); the core's validation (cross-checks) runs
+#: after it. The speed and acceleration limits have physical lower bounds: a limit below them
+#: would freeze the machine (0 still disables the limit, as in the core).
 MACHINE_PARAMETER_RANGES = {
     'geometry.cylinder_count': (3, 1000),
     'geometry.ring_radius_m': (0.0, 100.0),
@@ -91,11 +120,49 @@ MACHINE_PARAMETER_RANGES = {
     'geometry.closed_length_m': (0.0, 100.0),
     'limits.stroke_min_m': (-100.0, 100.0),
     'limits.stroke_max_m': (-100.0, 100.0),
-    'limits.max_speed_m_s': (0.0, 100.0),
-    'limits.max_accel_m_s2': (0.0, 1000.0),
+    'limits.max_speed_m_s': (0.0, 10.0),
+    'limits.max_accel_m_s2': (0.0, 100.0),
     'limits.max_sway_angle_deg': (0.0, 90.0),
     'limits.max_condition_number': (0.0, 1e12),
 }
+
+
+#: Smallest non-zero speed and acceleration limits: below these no cylinder moves measurably
+#: (0.1 mm/s is 6 mm/min, a tenth of the slowest shield advance).
+PHYSICAL_MINIMUM = {'limits.max_speed_m_s': (1e-4, 'm/s'), 'limits.max_accel_m_s2': (1e-4, 'm/s^2')}
+#: Frame ids as tf2 and REP-105 use them: no spaces, no control characters, no leading slash.
+_FRAME_ID = re.compile(r'[A-Za-z0-9_]+(?:/[A-Za-z0-9_]+)*')
+_MAX_FRAME_ID = 128
+#: Parameters of type double (a YAML or command-line integer is accepted for them).
+FLOAT_PARAMETERS = frozenset(
+    [n for n, s in NODE_PARAMETERS.items() if isinstance(s.default, float)]
+    + [n for n, (d, _) in MACHINE_PARAMETERS.items()
+       if isinstance(d, float) and not isinstance(d, bool)])
+
+
+def coerce_parameter(name, value):
+    """An integer given for a double parameter as that float (start-up and run time alike)."""
+    if name in FLOAT_PARAMETERS and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if name in ARRAY_MACHINE_PARAMETERS and isinstance(value, (list, tuple)) \
+            and value and all(isinstance(x, int) and not isinstance(x, bool) for x in value):
+        return [float(x) for x in value]
+    return value
+
+
+def validate_machine_parameter_range(name, value):
+    """None if ``value`` is within the strict range of machine parameter ``name``, else why."""
+    bounds = MACHINE_PARAMETER_RANGES.get(name)
+    if bounds is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None          # not a ranged number: the core's validation names the problem
+    low, high = bounds
+    if not (math.isfinite(value) and low <= value <= high):
+        return f'{name} = {value!r}: expected a number in [{low:g}, {high:g}]'
+    minimum = PHYSICAL_MINIMUM.get(name)
+    if minimum is not None and 0.0 < value < minimum[0]:
+        return (f'{name} = {value!r}: expected 0 (no limit) or at least {minimum[0]:g} '
+                f'{minimum[1]}; a smaller limit stops every cylinder')
+    return None
 
 
 def validate_node_parameter(name, value):
@@ -105,11 +172,18 @@ def validate_node_parameter(name, value):
         if value not in spec.choices:
             return f'{name} = {value!r}: expected one of {spec.constraints()}'
     elif spec.low is not None:
+        if isinstance(spec.default, int) and not isinstance(value, int):
+            return f'{name} = {value!r}: expected an integer in {spec.constraints()}'
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not math.isfinite(value) or not spec.low <= value <= spec.high:
             return f'{name} = {value!r}: expected a number in {spec.constraints()}'
-    elif name == 'ring_frame_id' and not value:
-        return f'{name} = {value!r}: expected a non-empty frame id'
+    elif name == 'ring_frame_id':
+        if not isinstance(value, str) or len(value) > _MAX_FRAME_ID \
+                or not _FRAME_ID.fullmatch(value):
+            shown = value if not isinstance(value, str) or len(value) <= 40 \
+                else value[:40] + f'... ({len(value)} characters)'
+            return (f'{name} = {shown!r}: expected a frame name (letters, digits, _ and / '
+                    f'separators, at most {_MAX_FRAME_ID} characters)')
     return None
 
 
@@ -126,6 +200,8 @@ def markdown_table():
         bounds = MACHINE_PARAMETER_RANGES.get(name)
         accepted = 'validated by the core' if bounds is None else \
             f'[{bounds[0]:g}, {bounds[1]:g}], then validated by the core'
+        if name in PHYSICAL_MINIMUM:
+            accepted += f'; 0 or >= {PHYSICAL_MINIMUM[name][0]:g}'
         rows.append(f'| `{name}` | {shown} | {runtime} | {accepted} | {description} |')
     rows.append('| `groups.<name>` | unset | read-only | 1-based cylinder numbers | members of '
                 'each zone named in `groups.names` |')

@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from .msg_yaml import message_to_dict
-from .node import SETPOINT_QOS
+from .qos import SETPOINT_QOS
 
 __all__ = ['SetpointRecorder', 'main']
 

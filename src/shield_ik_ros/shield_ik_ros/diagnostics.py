@@ -1,0 +1,152 @@
+"""What the node's /diagnostics reports say: level, message and key values. No rclpy.
+
+:class:`DiagnosticsReporter` builds the three reports (inputs, feasibility, timing) from the
+objects that own the facts; the node only turns each :class:`Report` into a DiagnosticStatus.
+"""
+
+from dataclasses import dataclass
+import enum
+
+from .setpoints import TickState
+
+__all__ = ['DiagnosticsReporter', 'Level', 'Report']
+
+
+class Level(enum.IntEnum):
+    """diagnostic_msgs/DiagnosticStatus levels (same numbers)."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+
+
+@dataclass(frozen=True)
+class Report:
+    """One status: its part ('inputs', 'feasibility', 'timing'), level, message, key values."""
+
+    part: str
+    level: Level
+    message: str
+    values: tuple
+
+
+class DiagnosticsReporter:
+    """Builds the reports; remembers what the previous inputs report already counted."""
+
+    def __init__(self):
+        self._rejected_reported = 0
+
+    def inputs(self, inputs, state, now_ns):
+        """The 'inputs' report of a :class:`~shield_ik_ros.inputs.GuidanceInputs`."""
+        s = inputs.settings
+
+        def age(rx_ns):
+            return 'never' if rx_ns is None else f'{(now_ns - rx_ns) * 1e-9:.3f}'
+
+        pose = inputs.pose
+        pose_age = 'never' if pose is None else f'{(now_ns - pose.stamp_ns) * 1e-9:.3f}'
+        rejected = inputs.rejected_total
+        last = inputs.last_rejection
+        values = [('target_pose stamp age s', pose_age),
+                  ('target_pose receive age s', age(pose and pose.receive_ns)),
+                  ('target_twist age s', age(inputs.twist_receive_ns)),
+                  ('target_accel age s', age(inputs.accel_receive_ns)),
+                  ('twist source',
+                   'derived from poses' if s.derive_twist_from_poses else 'target_twist'),
+                  ('twist frame', s.twist_frame)]
+        values += [(f'received {topic}', count) for topic, count in inputs.received.items()]
+        values += [('rejected total', rejected)]
+        values += [(f'rejected {reason}', count) for reason, count in inputs.rejected.items()]
+        values += [('last rejected', str(last) if last else 'none')]
+        stale_streams = [topic for topic, held, rx_ns in (
+            ('target_twist', inputs.twist,
+             None if s.derive_twist_from_poses else inputs.twist_receive_ns),
+            ('target_accel', inputs.accel, inputs.accel_receive_ns))
+            if held is None and rx_ns is not None]
+        if pose is None:
+            level, message = Level.WARN, 'no valid target_pose yet'
+        elif state is TickState.HOLD_STALE:
+            level, message = Level.ERROR, (
+                f'guidance stale: target_pose {pose_age} s old > input_timeout_s '
+                f'{s.input_timeout_s:g}')
+        elif rejected > self._rejected_reported:
+            level, message = Level.WARN, (
+                f'{rejected - self._rejected_reported} inputs rejected since the last report; '
+                f'last: {last}')
+        elif stale_streams:
+            level, message = Level.WARN, (
+                ' and '.join(stale_streams) + ' stale (older than input_timeout_s '
+                f'{s.input_timeout_s:g}): using zero')
+        else:
+            level, message = Level.OK, 'inputs fresh'
+        self._rejected_reported = rejected
+        return Report('inputs', level, message, _strings(values))
+
+    @staticmethod
+    def feasibility(decider):
+        """The 'feasibility' report of a :class:`~shield_ik_ros.setpoints.SetpointDecider`."""
+        state = decider.state
+        policy = decider.settings.unreachable_policy
+        values = [('state', state.text), ('unreachable_policy', policy)]
+        if decider.held is not None:
+            values.append(('held strokes m' if state.is_hold else 'strokes m',
+                           ' '.join(f'{x:.4f}' for x in decider.held)))
+        infeasible = decider.infeasible
+        if state in (TickState.HOLD_UNREACHABLE, TickState.HOLD_GUARD, TickState.SCALED) \
+                and infeasible is not None:
+            violations = infeasible.violations
+            values.append(('violations', decider.violation_text(limit=len(violations))))
+            values.append(('cylinders at fault', ' '.join(
+                sorted({f'{v.cylinder}' for v in violations if v.cylinder is not None},
+                       key=int)) or 'mechanism'))
+            values.append(('limits at fault', ' '.join(sorted({v.limit for v in violations}))))
+        if state is TickState.HOLD_GUARD and infeasible is None:
+            values.append(('output guard', decider.guard_reason))
+        if state is TickState.HOLD_FAULT:
+            values.append(('internal error', decider.fault))
+        if state is TickState.SCALED:
+            values.append(('scale factor', f'{decider.scale:.6g}'))
+        if state in (TickState.HOLD_UNREACHABLE, TickState.HOLD_GUARD, TickState.HOLD_FAULT):
+            level, message = Level.ERROR, state.text + ': ' + decider.violation_text(limit=4)
+        elif state is TickState.HOLD_STALE:
+            level, message = Level.ERROR, state.text
+        elif state is TickState.SCALED:
+            level, message = Level.WARN, (state.text + f' by {decider.scale:.4g}: '
+                                          + decider.violation_text(limit=4))
+        elif state is TickState.WAITING:
+            level, message = Level.WARN, state.text
+        else:
+            level, message = Level.OK, 'all limits hold'
+        return Report('feasibility', level, message, _strings(values))
+
+    @staticmethod
+    def timing(stats, rate_hz):
+        """The 'timing' report of a :class:`~shield_ik_ros.timing.TickStats` window."""
+        w = stats.take_window()
+        values = [('rate_hz', f'{rate_hz:g}')]
+        level, message = Level.OK, 'on time'
+        if w.achieved_rate_hz is not None:
+            values += [('achieved rate Hz', f'{w.achieved_rate_hz:.3f}'),
+                       ('ticks in window', w.ticks),
+                       ('missed ticks in window', w.missed),
+                       ('late ticks in window', w.late),
+                       ('compute p50 us', f'{w.compute_p50_us:.1f}'),
+                       ('compute p99 us', f'{w.compute_p99_us:.1f}'),
+                       ('compute max us', f'{w.compute_max_us:.1f}'),
+                       ('start latency p50 us', f'{w.latency_p50_us:.1f}'),
+                       ('start latency p99 us', f'{w.latency_p99_us:.1f}'),
+                       ('start latency max us', f'{w.latency_max_us:.1f}')]
+            missed_share = w.missed / (w.ticks + w.missed)
+            if missed_share > 0.001 or abs(w.achieved_rate_hz - rate_hz) > 0.01 * rate_hz:
+                level = Level.WARN
+                message = (f'achieved {w.achieved_rate_hz:.2f} Hz of {rate_hz:g} Hz, '
+                           f'{w.missed} ticks missed')
+        values += [('ticks total', stats.ticks_total), ('missed ticks total', stats.missed_total),
+                   ('late ticks total', stats.late_total),
+                   ('gc collections in window', w.gc_collections),
+                   ('gc max pause in window us', f'{w.gc_max_pause_us:.1f}')]
+        return Report('timing', level, message, _strings(values))
+
+
+def _strings(values):
+    return tuple((key, str(value)) for key, value in values)

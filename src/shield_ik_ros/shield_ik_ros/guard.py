@@ -1,0 +1,50 @@
+"""The final output guard: nothing non-finite or beyond a limit is ever published.
+
+Built from the machine's own :class:`~shield_ik_core.machine.LimitBounds` (the one place where the
+rounding tolerances are applied). No rclpy.
+"""
+
+import numpy as np
+
+__all__ = ['OutputGuard']
+
+
+class OutputGuard:
+    """Checks a setpoint (strokes, velocities, accelerations, each shape (n,)) against limits."""
+
+    def __init__(self, machine):
+        self.bounds = b = machine.limit_bounds
+        self._lo, self._hi = b.stroke_lo, b.stroke_hi
+        self._vtol, self._atol = b.speed_tol, b.accel_tol
+        self._smin, self._smax = b.stroke_min, b.stroke_max
+        self._vmax, self._vmin = b.max_speed, -b.max_speed
+        self._amax, self._amin = b.max_accel, -b.max_accel
+
+    def admits(self, strokes, velocities, accelerations):
+        """True if every value is finite and within its limit (NaN fails every comparison)."""
+        return bool(((strokes >= self._lo) & (strokes <= self._hi)
+                     & (np.abs(velocities) <= self._vtol)
+                     & (np.abs(accelerations) <= self._atol)).all())
+
+    def clip_into(self, strokes, velocities, accelerations, out_strokes, out_velocities,
+                  out_accelerations):
+        """Copy an admitted setpoint into the outputs, values within tolerance onto the limit.
+
+        So that no published number lies beyond a limit, not even by 1e-9.
+        """
+        np.clip(strokes, self._smin, self._smax, out=out_strokes)
+        np.clip(velocities, self._vmin, self._vmax, out=out_velocities)
+        np.clip(accelerations, self._amin, self._amax, out=out_accelerations)
+
+    def refusal(self, strokes, velocities, accelerations, limit=8):
+        """Text naming each refused value (the slow path, only after :meth:`admits` failed)."""
+        faults = []
+        for name, values, ok in (
+                ('stroke', strokes, (strokes >= self._lo) & (strokes <= self._hi)),
+                ('velocity', velocities, np.abs(velocities) <= self._vtol),
+                ('acceleration', accelerations, np.abs(accelerations) <= self._atol)):
+            faults += [f'cylinder {i + 1} {name} {values[i]:.6g}' for i in np.flatnonzero(~ok)]
+        text = 'output guard refused ' + '; '.join(faults[:limit])
+        if len(faults) > limit:
+            text += f'; and {len(faults) - limit} more'
+        return text

@@ -1,0 +1,246 @@
+"""The guidance inputs: validation with a rejection reason, the held target, its expiry.
+
+Plain numbers in, no messages: the node converts each message into the arguments of
+:meth:`GuidanceInputs.on_pose`, :meth:`~GuidanceInputs.on_twist` or
+:meth:`~GuidanceInputs.on_accel`. A rejected input changes nothing but the counters; the last
+valid target stays in force (docs/node.md, bad input). No rclpy.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from shield_ik_core import (matrix_from_quaternion, QuaternionError, ring_from_shield, Target,
+                            twist_from_poses)
+
+__all__ = ['GuidanceInputs', 'HeldPose', 'HeldVectors', 'Rejection', 'REJECT_REASONS', 'TOPICS']
+
+#: Why a target input is refused, each counted separately (docs/node.md lists them).
+REJECT_REASONS = ('non_finite', 'out_of_bounds', 'bad_quaternion', 'wrong_frame_id',
+                  'zero_stamp', 'future_stamp', 'older_than_held', 'too_old', 'internal_error')
+TOPICS = ('target_pose', 'target_twist', 'target_accel')
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """One refused input: its topic, the reason (one of REJECT_REASONS) and the values."""
+
+    topic: str
+    reason: str
+    detail: str
+
+    def __str__(self):
+        return f'{self.topic}: {self.reason}: {self.detail}'
+
+
+@dataclass(frozen=True)
+class HeldPose:
+    """The last valid target_pose: stamp (ns), position (3,) m and rotation (3, 3), in {A}."""
+
+    stamp_ns: int
+    position: np.ndarray
+    rotation: np.ndarray
+    receive_ns: int
+
+
+@dataclass(frozen=True)
+class HeldVectors:
+    """The last valid twist (v, omega) or accel (a, alpha), as received, with receive time."""
+
+    linear: np.ndarray
+    angular: np.ndarray
+    receive_ns: int
+
+
+def _numbers(values):
+    return ', '.join(f'{x:.6g}' for x in values)
+
+
+class GuidanceInputs:
+    """Validates and holds target_pose, target_twist and target_accel; assembles the Target.
+
+    ``target`` is the ring-frame :class:`~shield_ik_core.Target` of the held inputs (None before
+    the first valid pose) and ``target_stamp_ns`` its pose's stamp. Call :meth:`expire` when a
+    tick passes ``expiry_ns``: a twist or accel not refreshed within ``input_timeout_s`` counts
+    as zero from then on.
+    """
+
+    def __init__(self, settings):
+        self._settings = settings
+        self.pose = None
+        self.twist = None
+        self.accel = None
+        self.derived_twist = None        # (v, omega) from the last two poses
+        self.twist_receive_ns = None     # of the last valid one, kept after it expires
+        self.accel_receive_ns = None
+        self.target = None
+        self.target_stamp_ns = 0
+        self.expiry_ns = None
+        self.received = dict.fromkeys(TOPICS, 0)
+        self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        self.last_rejection = None
+
+    @property
+    def settings(self):
+        """The NodeSettings in force; assigning new ones re-assembles the target."""
+        return self._settings
+
+    @settings.setter
+    def settings(self, settings):
+        old = self._settings
+        self._settings = settings
+        if (old.twist_in_shield, old.derive_twist_from_poses, old.timeout_ns) != \
+                (settings.twist_in_shield, settings.derive_twist_from_poses, settings.timeout_ns):
+            self._rebuild()
+
+    @property
+    def rejected_total(self):
+        """All rejections so far."""
+        return sum(self.rejected.values())
+
+    # ------------------------------------------------------------------ handlers
+    def on_pose(self, frame_id, stamp_ns, position, quaternion, now_ns):
+        """A target_pose: position (x, y, z) m, quaternion (x, y, z, w), header stamp in ns.
+
+        Returns None if it is held, else the :class:`Rejection`.
+        """
+        self.received['target_pose'] += 1
+        try:
+            return self._on_pose(frame_id, stamp_ns, position, quaternion, now_ns)
+        except Exception as exc:  # noqa: BLE001 - a bug must not take the node down
+            return self._reject('internal_error', 'target_pose', f'{type(exc).__name__}: {exc}')
+
+    def on_twist(self, values, now_ns):
+        """A target_twist (vx, vy, vz, wx, wy, wz) in ``twist_frame``; None or the Rejection."""
+        self.received['target_twist'] += 1
+        try:
+            held = self._vectors(values, 'target_twist', now_ns,
+                                 self._settings.max_target_speed_m_s,
+                                 self._settings.max_target_angular_speed_rad_s, 'm/s', 'rad/s')
+            if isinstance(held, Rejection):
+                return held
+            self.twist, self.twist_receive_ns = held, now_ns
+            self._rebuild()
+            return None
+        except Exception as exc:  # noqa: BLE001
+            return self._reject('internal_error', 'target_twist', f'{type(exc).__name__}: {exc}')
+
+    def on_accel(self, values, now_ns):
+        """A target_accel (ax, ay, az, bx, by, bz) in ``twist_frame``; None or the Rejection."""
+        self.received['target_accel'] += 1
+        try:
+            held = self._vectors(values, 'target_accel', now_ns,
+                                 self._settings.max_target_accel_m_s2,
+                                 self._settings.max_target_angular_accel_rad_s2,
+                                 'm/s^2', 'rad/s^2')
+            if isinstance(held, Rejection):
+                return held
+            self.accel, self.accel_receive_ns = held, now_ns
+            self._rebuild()
+            return None
+        except Exception as exc:  # noqa: BLE001
+            return self._reject('internal_error', 'target_accel', f'{type(exc).__name__}: {exc}')
+
+    def expire(self, now_ns):
+        """Drop a twist or accel older than input_timeout_s; returns the topics dropped."""
+        timeout = self._settings.timeout_ns
+        dropped = []
+        if self.twist is not None and now_ns > self.twist.receive_ns + timeout:
+            self.twist = None
+            dropped.append('target_twist')
+        if self.accel is not None and now_ns > self.accel.receive_ns + timeout:
+            self.accel = None
+            dropped.append('target_accel')
+        self._rebuild()
+        return dropped
+
+    # ------------------------------------------------------------------ internals
+    def _reject(self, reason, topic, detail):
+        self.rejected[reason] += 1
+        self.last_rejection = Rejection(topic, reason, detail)
+        return self.last_rejection
+
+    def _on_pose(self, frame_id, stamp_ns, position, quaternion, now_ns):
+        s = self._settings
+        if frame_id != s.ring_frame_id:
+            shown = frame_id if len(frame_id) <= 40 else frame_id[:40] + '...'
+            return self._reject('wrong_frame_id', 'target_pose',
+                                f'frame_id {shown!r}, expected {s.ring_frame_id!r}')
+        if not all(map(math.isfinite, position)) or not all(map(math.isfinite, quaternion)):
+            return self._reject('non_finite', 'target_pose',
+                                f'position [{_numbers(position)}], '
+                                f'orientation [{_numbers(quaternion)}]')
+        distance = math.hypot(*position)
+        if distance > s.max_target_distance_m:
+            return self._reject('out_of_bounds', 'target_pose',
+                                f'position [{_numbers(position)}] is {distance:.6g} m from the '
+                                f'ring origin (max_target_distance_m {s.max_target_distance_m:g})')
+        try:
+            rotation = matrix_from_quaternion(quaternion, s.quaternion_tolerance)
+        except QuaternionError as exc:
+            return self._reject('bad_quaternion', 'target_pose', str(exc))
+        if stamp_ns == 0:
+            return self._reject('zero_stamp', 'target_pose',
+                                'header.stamp is 0 (the publisher did not stamp the message)')
+        if stamp_ns - now_ns > s.max_future_ns:
+            return self._reject('future_stamp', 'target_pose',
+                                f'stamp {(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the node '
+                                f'clock (max_future_stamp_s {s.max_future_stamp_s:g})')
+        held = self.pose
+        if held is not None and stamp_ns < held.stamp_ns:
+            return self._reject('older_than_held', 'target_pose',
+                                f'stamp {(held.stamp_ns - stamp_ns) * 1e-9:.6f} s older than the '
+                                'held target')
+        if now_ns - stamp_ns > s.timeout_ns:
+            return self._reject('too_old', 'target_pose',
+                                f'stamp {(now_ns - stamp_ns) * 1e-9:.3f} s old (input_timeout_s '
+                                f'{s.input_timeout_s:g})')
+        position = np.array(position, dtype=float)
+        if held is None:
+            self.derived_twist = None
+        elif stamp_ns > held.stamp_ns:
+            self.derived_twist = twist_from_poses(held.position, held.rotation, position,
+                                                  rotation, (stamp_ns - held.stamp_ns) * 1e-9)
+        self.pose = HeldPose(stamp_ns, position, rotation, now_ns)
+        self._rebuild()
+        return None
+
+    def _vectors(self, values, topic, now_ns, max_linear, max_angular, linear_unit,
+                 angular_unit):
+        if not all(map(math.isfinite, values)):
+            return self._reject('non_finite', topic, f'[{_numbers(values)}]')
+        linear, angular = math.hypot(*values[:3]), math.hypot(*values[3:])
+        if linear > max_linear or angular > max_angular:
+            return self._reject('out_of_bounds', topic,
+                                f'[{_numbers(values)}]: |linear| {linear:.6g} {linear_unit} '
+                                f'(max {max_linear:g}), |angular| {angular:.6g} {angular_unit} '
+                                f'(max {max_angular:g})')
+        return HeldVectors(np.array(values[:3], dtype=float), np.array(values[3:], dtype=float),
+                           now_ns)
+
+    def _rebuild(self):
+        """Combine the held pose, twist and accel into one ring-frame Target."""
+        pose = self.pose
+        if pose is None:
+            self.target, self.expiry_ns = None, None
+            return
+        s = self._settings
+        v = w = a = alpha = _ZERO3
+        expiry = []
+        if not s.derive_twist_from_poses and self.twist is not None:
+            v, w = self.twist.linear, self.twist.angular
+            expiry.append(self.twist.receive_ns + s.timeout_ns)
+        if self.accel is not None:
+            a, alpha = self.accel.linear, self.accel.angular
+            expiry.append(self.accel.receive_ns + s.timeout_ns)
+        if s.twist_in_shield:
+            # Body-frame ({B}) vectors expressed in {A} with the held attitude.
+            v, w, a, alpha = (ring_from_shield(pose.rotation, x) for x in (v, w, a, alpha))
+        if s.derive_twist_from_poses and self.derived_twist is not None:
+            # Differences of ring-frame poses: already in {A}, whatever twist_frame says.
+            v, w = self.derived_twist
+        self.expiry_ns = min(expiry) if expiry else None
+        self.target = Target(pose.position, pose.rotation, v, w, a, alpha)
+        self.target_stamp_ns = pose.stamp_ns

@@ -1,0 +1,15 @@
+"""QoS profiles of the node's topics, shared by the node and the tools that talk to it."""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ['INPUT_QOS', 'SETPOINT_QOS']
+
+#: Inputs: best effort accepts publishers of either reliability; guidance is a stream where the
+#: newest sample matters, so a lost one is replaced by the next.
+INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
+                       depth=10, durability=DurabilityPolicy.VOLATILE)
+#: Outputs: reliable (a reliable subscriber matches; best-effort ones match too), keep last 10,
+#: volatile (a late joiner must not act on an old setpoint).
+SETPOINT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST, depth=10,
+                          durability=DurabilityPolicy.VOLATILE)
