@@ -13,6 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         # config/paper_machine.yaml is a symlink to the core's file; setuptools copies its content.
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
