@@ -164,6 +164,10 @@ class GuidanceInputs:
 
     def _on_pose(self, frame_id, stamp_ns, position, quaternion, now_ns):
         s = self._settings
+        if len(position) != 3 or len(quaternion) != 4:
+            # A caller's bug (internal_error), which would otherwise be held and fail every tick.
+            raise ValueError(f'position needs 3 values and orientation 4, got {len(position)} '
+                             f'and {len(quaternion)}')
         if frame_id != s.ring_frame_id:
             shown = frame_id if len(frame_id) <= 40 else frame_id[:40] + '...'
             return self._reject('wrong_frame_id', 'target_pose',
@@ -209,6 +213,8 @@ class GuidanceInputs:
 
     def _vectors(self, values, topic, now_ns, max_linear, max_angular, linear_unit,
                  angular_unit):
+        if len(values) != 6:
+            raise ValueError(f'{topic} needs 6 values, got {len(values)}')
         if not all(map(math.isfinite, values)):
             return self._reject('non_finite', topic, f'[{_numbers(values)}]')
         linear, angular = math.hypot(*values[:3]), math.hypot(*values[3:])
