@@ -7,6 +7,9 @@ Machine" (Applied Sciences, 2022).
 
 from .config import (default_config_path, default_machine, load_machine, load_parameters,
                      machine_from_parameters, MACHINE_PARAMETERS, NODE_NAME)
+from .forward import (chi_square_quantile, chi_square_survival, DOF_NAMES, Fault, forward,
+                      forward_batch, ForwardBatchResult, ForwardEstimator,
+                      ForwardKinematicsError, ForwardResult, ForwardSettings)
 from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ring_from_shield,
                          solve, strokes, Violation)
 from .machine import ConfigError, Machine
@@ -33,4 +36,7 @@ __all__ = [
     'QuaternionError', 'ring_from_shield', 'solve', 'strokes', 'Violation',
     'derivatives_from_samples', 'extrapolate', 'rotation_exp', 'rotation_log', 'Target',
     'twist_from_poses', 'paper_trajectory', 'steering_manoeuvre', 'Trajectory',
+    'chi_square_quantile', 'chi_square_survival', 'DOF_NAMES', 'Fault', 'forward',
+    'forward_batch', 'ForwardBatchResult', 'ForwardEstimator', 'ForwardKinematicsError',
+    'ForwardResult', 'ForwardSettings',
 ]

@@ -7,6 +7,8 @@ Subcommands:
 * ``batch``: a trajectory CSV -> setpoints CSV (derives twist and accel when the file lacks them).
 * ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
 * ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (see workspace.py).
+* ``forward`` / ``forward-batch``: measured strokes -> pose estimate and stroke-sensor fault test
+  (see forward_cli.py).
 
 Errors are one line on stderr and a non-zero exit: 2 for bad arguments or files, 1 when a
 trajectory contains unreachable poses and ``--strict`` is given, 3 for an internal error (a bug:
@@ -23,7 +25,7 @@ import sys
 
 import numpy as np
 
-from . import workspace
+from . import forward_cli, workspace
 from .config import default_config_path, load_machine
 from .kinematics import paper_stroke_accelerations, solve
 from .machine import ConfigError
@@ -106,6 +108,7 @@ def build_parser():
     p.set_defaults(handler=_cmd_paper)
 
     workspace.add_cli_command(sub, _add_config, _finite_float)
+    forward_cli.add_cli_commands(sub, _add_config, _finite_float)
     return parser
 
 
