@@ -15,7 +15,9 @@ class OutputGuard:
     def __init__(self, machine):
         self.bounds = b = machine.limit_bounds
         self._lo, self._hi = b.stroke_lo, b.stroke_hi
-        self._vtol, self._atol = b.speed_tol, b.accel_tol
+        # A disabled limit is +inf, and |inf| <= inf: the largest float instead refuses inf too.
+        self._vtol, self._atol = (np.minimum(tol, np.finfo(float).max)
+                                  for tol in (b.speed_tol, b.accel_tol))
         self._smin, self._smax = b.stroke_min, b.stroke_max
         self._vmax, self._vmin = b.max_speed, -b.max_speed
         self._amax, self._amin = b.max_accel, -b.max_accel
