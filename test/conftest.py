@@ -34,18 +34,23 @@ def launch(ros, tmp_path):
         kwargs.setdefault('params_file', params_for_any_namespace(tmp_path / 'params.yaml'))
         proc = Process(NODE_EXE, tmp_path / f'{namespace}.log', namespace=namespace,
                        params=params, **kwargs)
-        probe = Probe(namespace, reliable_inputs=reliable_inputs)
+        rate_hz = float((params or {}).get('rate_hz', 100.0)) or 100.0
+        probe = Probe(namespace, reliable_inputs=reliable_inputs, rate_hz=rate_hz)
         started.append((proc, probe))
         if wait:
             probe.wait_for_node()
         return proc, probe
 
     yield start
+    faults = []
     for proc, probe in started:
         try:
+            faults += probe.stamp_faults()
             probe.close()
         finally:
             proc.close()
+    # Every node test checks every output stamp: strictly increasing, on the tick grid.
+    assert not faults, '\n'.join(faults[:10])
 
 
 def pytest_collection_modifyitems(config, items):

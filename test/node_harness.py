@@ -100,10 +100,56 @@ class Process:
         self._log.close()
 
 
-class Probe:
-    """The test side: publishers of the inputs and recorders of the outputs of one node."""
+class StampCheck:
+    """Checks every received message's stamp: strictly increasing and on the node's tick grid.
 
-    def __init__(self, namespace, reliable_inputs=True):
+    The grid is origin + k * period (integer ns), so consecutive stamps differ by a whole
+    number of periods (a gap is a missed or a lost message). After a rate change the next
+    difference re-anchors the grid once (:meth:`expect_rate`).
+    """
+
+    def __init__(self, topic, rate_hz):
+        self.topic = topic
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.periods = {self.period_ns}
+        self.reanchors = 0
+        self.last_ns = None
+        self.count = 0
+        self.faults = []
+
+    def expect_rate(self, rate_hz):
+        """The node's rate_hz changes: one difference may start the new grid."""
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.periods.add(self.period_ns)
+        self.reanchors += 1
+
+    def __call__(self, msg):
+        stamp = stamp_ns(msg)
+        self.count += 1
+        last, self.last_ns = self.last_ns, stamp
+        if last is None:
+            return
+        gap = stamp - last
+        if gap <= 0:
+            self.faults.append(f'{self.topic} message {self.count}: stamp {stamp} not after '
+                               f'{last} (difference {gap} ns)')
+        elif not any(gap % p == 0 for p in self.periods):
+            if self.reanchors:
+                self.reanchors -= 1
+            else:
+                self.faults.append(f'{self.topic} message {self.count}: stamp difference '
+                                   f'{gap} ns is not a whole number of periods '
+                                   f'{sorted(self.periods)} ns (off the tick grid)')
+
+
+class Probe:
+    """The test side: publishers of the inputs and recorders of the outputs of one node.
+
+    Every received setpoint and joint state goes through a :class:`StampCheck`; the launch
+    fixture fails the test if any stamp was out of order or off the grid.
+    """
+
+    def __init__(self, namespace, reliable_inputs=True, rate_hz=100.0):
         self.namespace = namespace
         self.node = rclpy.create_node(f'probe_{namespace}', namespace=f'/{namespace}')
         self.executor = SingleThreadedExecutor()
@@ -123,14 +169,34 @@ class Probe:
         self.diagnostics = []      # lists of DiagnosticStatus of this node's reports
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.node.create_subscription(JointTrajectory, 'cylinder_setpoints',
-                                      self.setpoints.append, reliable)
-        self.node.create_subscription(JointTrajectory, 'cylinder_setpoints',
-                                      self.setpoints_best_effort.append, best_effort)
-        self.node.create_subscription(JointState, 'cylinder_joint_states',
-                                      self.joint_states.append, reliable)
+        self.stamp_checks = [StampCheck(topic, rate_hz) for topic in (
+            'cylinder_setpoints', 'cylinder_setpoints (best effort)', 'cylinder_joint_states')]
+        for store, check, msg_type, topic, qos in (
+                (self.setpoints, self.stamp_checks[0], JointTrajectory, 'cylinder_setpoints',
+                 reliable),
+                (self.setpoints_best_effort, self.stamp_checks[1], JointTrajectory,
+                 'cylinder_setpoints', best_effort),
+                (self.joint_states, self.stamp_checks[2], JointState, 'cylinder_joint_states',
+                 reliable)):
+            self.node.create_subscription(msg_type, topic, self._recorder(store, check), qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.fqn = f'/{namespace}/shield_ik_node'
+
+    @staticmethod
+    def _recorder(store, check):
+        def record(msg):
+            check(msg)
+            store.append(msg)
+        return record
+
+    def expect_rate(self, rate_hz):
+        """Tell the stamp checks that the node's rate changes."""
+        for check in self.stamp_checks:
+            check.expect_rate(rate_hz)
+
+    def stamp_faults(self):
+        """Every stamp fault seen on any output so far."""
+        return [f for check in self.stamp_checks for f in check.faults]
 
     def _on_diagnostics(self, msg):
         ours = [s for s in msg.status

@@ -60,6 +60,7 @@ def test_achieved_rate_is_within_one_percent_and_rate_changes_at_run_time(launch
     rate = measured_rate_hz(probe, 3.0)
     assert abs(rate - 100.0) <= 1.0, rate
     # An integer for a double parameter is taken at run time, as at start-up.
+    probe.expect_rate(250.0)     # before the call: its answer is awaited while spinning
     result = set_parameters(probe, [Parameter('rate_hz', value=250)])
     assert result[0].successful, result[0].reason
     assert get_parameter(probe, 'rate_hz') == 250.0

@@ -192,15 +192,15 @@ class GuidanceInputs:
             return self._reject('future_stamp', 'target_pose',
                                 f'stamp {(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the node '
                                 f'clock (max_future_stamp_s {s.max_future_stamp_s:g})')
+        if now_ns - stamp_ns > s.timeout_ns:
+            return self._reject('too_old', 'target_pose',
+                                f'stamp {(now_ns - stamp_ns) * 1e-9:.3f} s old (input_timeout_s '
+                                f'{s.input_timeout_s:g})')
         held = self.pose
         if held is not None and stamp_ns < held.stamp_ns:
             return self._reject('older_than_held', 'target_pose',
                                 f'stamp {(held.stamp_ns - stamp_ns) * 1e-9:.6f} s older than the '
                                 'held target')
-        if now_ns - stamp_ns > s.timeout_ns:
-            return self._reject('too_old', 'target_pose',
-                                f'stamp {(now_ns - stamp_ns) * 1e-9:.3f} s old (input_timeout_s '
-                                f'{s.input_timeout_s:g})')
         position = np.array(position, dtype=float)
         if held is None:
             self.derived_twist = None

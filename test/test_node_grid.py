@@ -1,0 +1,34 @@
+"""Setpoint stamps stay on the tick grid, strictly increasing, when the tick is preempted.
+
+The node sleeps inside every 7th tick (test-only parameter), between its clock read and its
+publish, where a preemption by another process would hit. Every stamp received must still be
+origin + k * period; the ticks the pause swallowed are gaps in k, counted as missed.
+"""
+
+from diagnostic_msgs.msg import DiagnosticStatus
+import numpy as np
+from shield_ik_core import default_machine
+
+from node_harness import pose_msg, stamp_ns, values
+
+RATE_HZ = 250.0
+PERIOD_NS = 4_000_000
+
+
+def test_stamps_stay_on_the_grid_through_injected_pauses(launch):
+    proc, probe = launch({'rate_hz': RATE_HZ, 'input_timeout_s': 60.0,
+                          'diagnostics_period_s': 0.5, 'debug_tick_pause_s': 0.011,
+                          'debug_tick_pause_every': 7})
+    msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
+                   probe.now_ns())
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    received = probe.spin_for_messages(probe.setpoints, 300)
+    stamps = np.array([stamp_ns(m) for m in received])
+    gaps = np.diff(stamps)
+    assert np.all(gaps > 0)
+    assert np.all(gaps % PERIOD_NS == 0), sorted(set((gaps % PERIOD_NS).tolist()))[:5]
+    # The pauses did cost ticks: gaps of more than one period, and the node counts them.
+    assert np.any(gaps > PERIOD_NS)
+    status = probe.wait_for_status('timing', lambda s: int(values(s)['missed ticks total']) > 0)
+    assert status is not None and status.level == DiagnosticStatus.WARN
+    assert not probe.stamp_faults()
