@@ -9,18 +9,24 @@ Measures, in one run on the paper's 27-cylinder machine:
     matrices (Python loop over cylinders, numpy 4x4 products), plus velocities, exact
     accelerations and the same feasibility checks;
 (c) baseline 2: a straightforward vectorised numpy version using ``np.cross``;
-(d) batch throughput: cylinder-states per second for a 10,000-pose trajectory through ``solve``.
+(d) batch throughput: cylinder-states per second for a 10,000-pose trajectory through ``solve``;
+(e) with ``--compare-with DIR``: the same single pose through another version of the library (a
+    source tree, e.g. ``git archive HEAD~3 src/shield_ik_core | tar -x -C /tmp/before``, then
+    ``--compare-with /tmp/before/src/shield_ik_core``), interleaved with (a): a before/after
+    comparison in one run.
 
 Single-pose timings are per call with ``time.perf_counter_ns``; the candidates run in
 interleaved rounds so that noise on the shared machine hits all of them alike. Reported: median
 and 90th percentile, and the ratio of each baseline's median to (a)'s. Every baseline's result is
 checked against ``solve`` before timing.
 
-Usage: ``python bench/bench_core.py [--runs 3] [--out bench/results_core.md] [--quick]``
+Usage: ``python bench/bench_core.py [--runs 3] [--out bench/results_core.md] [--quick]
+[--compare-with DIR]``
 """
 
 import argparse
 import datetime
+import importlib.util
 import math
 import os
 import platform
@@ -34,7 +40,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, '..', 'src', 'shield_ik_core'))
 
 from shield_ik_core import (default_machine, paper_trajectory, quaternion_from_matrix,  # noqa
-                            solve)
+                            solve, Target)
 
 TARGET_SINGLE_US = 20.0
 TARGET_BATCH_STATES_S = 5e6
@@ -156,18 +162,44 @@ def machine_info():
     }
 
 
-def measure(m, pose, quat, batch_args, batch_quat, rounds, calls, batch_runs):
+def motion(pose):
+    """The keyword arguments of ``solve`` for the twist and accel of ``pose``."""
+    return dict(zip(('velocity', 'angular_velocity', 'acceleration', 'angular_acceleration'),
+                    pose[2:]))
+
+
+def load_other_version(path):
+    """The shield_ik_core package in the source tree ``path``, as module shield_ik_core_before."""
+    init = os.path.join(path, 'shield_ik_core', '__init__.py')
+    spec = importlib.util.spec_from_file_location(
+        'shield_ik_core_before', init,
+        submodule_search_locations=[os.path.dirname(init)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def measure(m, pose, quat, batch_args, batch_quat, rounds, calls, batch_runs, before=None):
     """One full measurement: single-pose medians and p90 (us), batch medians (ms)."""
+    kw = motion(pose)
+    target = Target(*pose)
+
     def full_access():
-        s = solve(m, *pose)
+        s = solve(m, target)
         return s.ring_sway_deg, s.shield_sway_deg, s.group_mean_strokes, s.group_mean_velocities
 
     candidates = {
-        A_MATRIX: lambda: solve(m, *pose),
-        A_QUAT: lambda: solve(m, pose[0], quat, *pose[2:]),
+        A_MATRIX: lambda: solve(m, pose[0], pose[1], **kw),
+        A_TARGET: lambda: solve(m, target),
+        A_QUAT: lambda: solve(m, pose[0], quat, **kw),
         A_LAZY: full_access,
         BASE_2: lambda: baseline_numpy_cross(m, *pose),
     }
+    if before is not None:
+        # The other version's own machine object; keywords work with either API.
+        other_solve, other_machine = before.solve, before.default_machine()
+        candidates[BEFORE] = lambda: other_solve(other_machine, pose[0], pose[1], **kw)
     times = interleaved(candidates, rounds, calls)
     # Baseline 1 is ~50x slower: fewer calls per round, same number of rounds.
     times.update(interleaved({BASE_1: lambda: baseline_homogeneous(m, *pose)}, rounds,
@@ -178,9 +210,10 @@ def measure(m, pose, quat, batch_args, batch_quat, rounds, calls, batch_runs):
     for key, bargs in ((BATCH_MATRIX, batch_args), (BATCH_QUAT, (batch_args[0], batch_quat)
                                                      + batch_args[2:])):
         ns, cpu = [], []
+        bkw = motion(bargs)
         for _ in range(batch_runs):
             t0, c0 = time.perf_counter_ns(), time.process_time_ns()
-            solve(m, *bargs)
+            solve(m, bargs[0], bargs[1], **bkw)
             ns.append(time.perf_counter_ns() - t0)
             cpu.append(time.process_time_ns() - c0)
         batch[key] = statistics.median(ns) / 1e6
@@ -189,7 +222,9 @@ def measure(m, pose, quat, batch_args, batch_quat, rounds, calls, batch_runs):
 
 
 A_MATRIX = '(a) solve, rotation matrix'
+A_TARGET = '(a) solve(machine, target), the node\'s form'
 A_QUAT = '(a) solve, quaternion'
+BEFORE = '(e) before: the other version\'s solve, rotation matrix'
 A_LAZY = '(a) solve + lazy fields (sway angles, group means)'
 BASE_1 = '(b) baseline 1: per-cylinder 4x4 homogeneous'
 BASE_2 = '(c) baseline 2: numpy with np.cross'
@@ -213,9 +248,11 @@ def numpy_call_overhead_us():
 
 def table(med, p90, batch, states_per_pose):
     lines = ['| measurement | median | p90 | vs (a) | target |', '|---|---|---|---|---|']
-    for key in (A_MATRIX, A_QUAT, A_LAZY, BASE_1, BASE_2):
+    for key in (A_MATRIX, A_TARGET, A_QUAT, A_LAZY, BASE_1, BASE_2, BEFORE):
+        if key not in med:
+            continue
         target = ''
-        if key in (A_MATRIX, A_QUAT):
+        if key in (A_MATRIX, A_TARGET, A_QUAT):
             target = (f'<= {TARGET_SINGLE_US:g} us: '
                       f'{"met" if med[key] <= TARGET_SINGLE_US else "MISSED"}')
         lines.append(f'| {key} | {med[key]:.1f} us | {p90[key]:.1f} us | '
@@ -236,15 +273,19 @@ def main(argv=None):
     parser.add_argument('--out', help='write the markdown results here')
     parser.add_argument('--runs', type=int, default=1, help='repeat the whole measurement')
     parser.add_argument('--quick', action='store_true', help='fewer repetitions (smoke run)')
+    parser.add_argument('--compare-with', metavar='DIR',
+                        help='source tree holding another version of the shield_ik_core '
+                        'package: time its solve too, interleaved (before/after)')
     args = parser.parse_args(argv)
     info = machine_info()
+    before = load_other_version(args.compare_with) if args.compare_with else None
 
     m = default_machine()
     traj = paper_trajectory(np.array([25.0]), m.retracted_position())   # mid-advance, x = 1.06 m
     pose = (traj.positions[0], traj.rotations[0], traj.velocities[0],
             traj.angular_velocities[0], traj.accelerations[0], traj.angular_accelerations[0])
     quat = quaternion_from_matrix(traj.rotations[0])
-    ref = solve(m, *pose)
+    ref = solve(m, pose[0], pose[1], **motion(pose))
     for fn in (baseline_homogeneous, baseline_numpy_cross):
         got = fn(m, *pose)
         for x, y in zip(got[:4], (ref.strokes, ref.velocities, ref.accelerations,
@@ -253,14 +294,18 @@ def main(argv=None):
         assert math.isclose(got[4], ref.steering_condition, rel_tol=1e-7)
         assert got[5] == ref.feasible
     assert ref.feasible
-    np.testing.assert_allclose(solve(m, pose[0], quat, *pose[2:]).strokes, ref.strokes,
+    np.testing.assert_allclose(solve(m, pose[0], quat, **motion(pose)).strokes, ref.strokes,
                                atol=1e-12)
+    np.testing.assert_array_equal(solve(m, Target(*pose)).accelerations, ref.accelerations)
+    if before is not None:
+        other = before.solve(before.default_machine(), pose[0], pose[1], **motion(pose))
+        np.testing.assert_allclose(other.accelerations, ref.accelerations, rtol=0, atol=1e-15)
 
     # Batch: the whole Eq. 37 run at 10,000 poses through the same entry point.
     run = paper_trajectory(np.linspace(0.0, 50.0, COUNT), m.retracted_position())
     batch_args = (run.positions, run.rotations, run.velocities, run.angular_velocities,
                   run.accelerations, run.angular_accelerations)
-    sol = solve(m, *batch_args)
+    sol = solve(m, batch_args[0], batch_args[1], **motion(batch_args))
     assert sol.strokes.shape == (COUNT, m.cylinder_count) and bool(np.all(sol.feasible))
     batch_quat = quaternion_from_matrix(run.rotations)
 
@@ -268,7 +313,7 @@ def main(argv=None):
     results = []
     for k in range(args.runs):
         results.append(measure(m, pose, quat, batch_args, batch_quat, rounds, calls,
-                               batch_runs))
+                               batch_runs, before))
         print(f'run {k + 1} of {args.runs}:')
         print(table(*results[-1], m.cylinder_count))
     med = {key: statistics.median(r[0][key] for r in results) for key in results[0][0]}

@@ -85,7 +85,8 @@ def test_non_finite_twist_and_accel_are_rejected_and_the_held_ones_stay(launch):
                           'max_extrapolation_s': 0.0})
     stamp = probe.now_ns()
     twist, accel = ((0.01, 0.0, 0.0), (0.0, 0.0, 0.002)), ((0.001, 0.0, 0.0), (0.0, 0.0, 0.0))
-    expected = solve(MACHINE, POSITION, IDENTITY, twist[0], twist[1], accel[0], accel[1])
+    expected = solve(MACHINE, POSITION, IDENTITY, velocity=twist[0], angular_velocity=twist[1],
+                     acceleration=accel[0], angular_acceleration=accel[1])
 
     def valid_inputs():
         probe.twist_pub.publish(vector_msg(Twist, *twist))

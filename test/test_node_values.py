@@ -30,8 +30,7 @@ def expected(target, tick_ns, target_stamp_ns, max_extrapolation_s, machine=MACH
     """The core's solution at the tick: dt = t - stamp clipped to [0, horizon]."""
     dt = min(max((tick_ns - target_stamp_ns) * 1e-9, 0.0), max_extrapolation_s)
     x = extrapolate(target, dt)
-    return solve(machine, x.position, x.rotation, x.velocity, x.angular_velocity,
-                 x.acceleration, x.angular_acceleration)
+    return solve(machine, x)
 
 
 def assert_matches(msg, sol):

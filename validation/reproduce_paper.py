@@ -910,9 +910,10 @@ def main(argv=None):
     form_rel, separation = {}, {}
     for name, c in comparisons.items():
         tr = runs[name][0](c.times)
-        paper_acc = paper_stroke_accelerations(machine, tr.positions, tr.rotations,
-                                               tr.velocities, tr.angular_velocities,
-                                               tr.accelerations, tr.angular_accelerations)
+        paper_acc = paper_stroke_accelerations(
+            machine, tr.positions, tr.rotations, velocity=tr.velocities,
+            angular_velocity=tr.angular_velocities, acceleration=tr.accelerations,
+            angular_acceleration=tr.angular_accelerations)
         exact = c.core['accelerations']
         err = np.abs(paper_acc - exact)
         peak = np.abs(exact).max()

@@ -122,11 +122,13 @@ def _cmd_solve(args, out):
     twist = args.twist or [0.0] * 6
     accel = args.accel or [0.0] * 6
     rotation = matrix_from_quaternion(quat)
-    sol = solve(machine, [x, y, z], rotation, twist[:3], twist[3:], accel[:3], accel[3:])
+    motion = {'velocity': twist[:3], 'angular_velocity': twist[3:], 'acceleration': accel[:3],
+              'angular_acceleration': accel[3:]}
+    sol = solve(machine, [x, y, z], rotation, **motion)
     result = sol.to_dict()
     if args.paper_accel:
         result['paper_accelerations'] = paper_stroke_accelerations(
-            machine, [x, y, z], rotation, twist[:3], twist[3:], accel[:3], accel[3:]).tolist()
+            machine, [x, y, z], rotation, **motion).tolist()
     out.write(json.dumps(_json_safe(result), indent=2, allow_nan=False) + '\n')
     return 0
 
@@ -257,7 +259,8 @@ def _cmd_batch(args, out):
             v, w = twist[:, :3], twist[:, 3:]
     else:
         v, w, a, alpha = twist[:, :3], twist[:, 3:], accel[:, :3], accel[:, 3:]
-    sol = solve(machine, positions, rotations, v, w, a, alpha)
+    sol = solve(machine, positions, rotations, velocity=v, angular_velocity=w, acceleration=a,
+                angular_acceleration=alpha)
     header, data = _setpoint_table(machine, t, sol)
     if args.output:
         _write_csv(args.output, header, data)

@@ -34,16 +34,27 @@ from typing import Optional
 import numpy as np
 
 from .machine import RATE_TOLERANCE, STROKE_TOLERANCE_M
+from .motion import Target
 from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
 
 __all__ = ['STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'ROTATION_TOLERANCE', 'IKSolution',
            'Violation', 'solve', 'paper_stroke_accelerations', 'strokes', 'as_rotation',
-           'ring_from_shield', 'LIMITS']
+           'ring_from_shield', 'LIMITS', 'INPUT_LIMIT', 'MAX_INPUT_MAGNITUDE']
 
 
-#: Limit names used in :class:`Violation`.
+#: Limit names used in :class:`Violation` (besides :data:`INPUT_LIMIT`).
 LIMITS = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shield_sway',
           'condition')
+#: Limit name of a :class:`Violation` for an input that is non-finite or out of range.
+INPUT_LIMIT = 'input'
+#: Largest magnitude of any input component (m, m/s, rad/s, m/s^2, rad/s^2) that ``solve``
+#: computes with: far beyond any real motion, and small enough that no product overflows. A
+#: larger or non-finite component makes the pose infeasible with an :data:`INPUT_LIMIT`
+#: violation; the other results may then be inf or NaN.
+MAX_INPUT_MAGNITUDE = 1e50
+# Input names, in the order of the rows of the batch path's pose array (after the rotation).
+_INPUT_NAMES = ('position', 'velocity', 'angular_velocity', 'acceleration',
+                'angular_acceleration')
 
 # Rows of the per-cylinder result block, shape (..., _ROWS, n): u (3), R B x u (3), cos of the
 # shield sway, q, stroke velocity, stroke acceleration. u_x is the cos of the ring sway.
@@ -58,18 +69,38 @@ ROTATION_TOLERANCE = 1e-6
 _TINY_Q2 = 1e-200
 # The single-pose path takes inputs with sum of squares below this; larger ones (whose
 # products could overflow) and non-finite ones go to the batch path, which handles them.
-_SINGLE_MAX_SQUARES = 1e100
+_SINGLE_MAX_SQUARES = MAX_INPUT_MAGNITUDE ** 2
 
 
 @dataclass(frozen=True)
 class Violation:
-    """One broken limit: which cylinder (1-based, None for the whole mechanism), by how much."""
+    """One broken limit: which cylinder (1-based, None for the whole mechanism), by how much.
+
+    Attributes
+    ----------
+    limit : str
+        One of :data:`LIMITS`, or :data:`INPUT_LIMIT` for an input that is non-finite or
+        larger than :data:`MAX_INPUT_MAGNITUDE`.
+    cylinder : int or None
+        1-based cylinder; None for the mechanism (condition number, inputs).
+    value, bound : float
+        The value and the limit it breaks, in the limit's unit (m, m/s, m/s^2, deg, or
+        dimensionless for the condition number). Below ``-limit``, bound is ``-limit``. For
+        an input: its largest absolute component (NaN if any is NaN) and
+        :data:`MAX_INPUT_MAGNITUDE`.
+    sample : int or None
+        Index of the pose in a batch (flattened); None for a single pose.
+    quantity : str or None
+        For an input violation, which input: 'position', 'orientation', 'velocity',
+        'angular_velocity', 'acceleration' or 'angular_acceleration'.
+    """
 
     limit: str
     cylinder: Optional[int]
     value: float
     bound: float
     sample: Optional[int] = None
+    quantity: Optional[str] = None
 
     @property
     def excess(self):
@@ -83,10 +114,14 @@ class Violation:
         return abs(self.value - self.bound)
 
     def __str__(self):
+        at = '' if self.sample is None else f' at sample {self.sample}'
+        if self.limit == INPUT_LIMIT:
+            what = ('is non-finite' if not math.isfinite(self.value)
+                    else f'is out of range (|x| <= {self.bound:.6g})')
+            return f'mechanism: input {self.quantity} {self.value:.6g} {what}{at}'
         unit = {'speed': 'm/s', 'acceleration': 'm/s^2', 'ring_sway': 'deg',
                 'shield_sway': 'deg', 'condition': ''}.get(self.limit, 'm')
         who = 'mechanism' if self.cylinder is None else f'cylinder {self.cylinder}'
-        at = '' if self.sample is None else f' at sample {self.sample}'
         return (f'{who}: {self.limit} {self.value:.6g} {unit} beyond {self.bound:.6g} {unit} '
                 f'by {self.excess:.3g}{at}').replace('  ', ' ')
 
@@ -115,11 +150,42 @@ def _check_rotation_matrices(o):
                          'not a rotation')
 
 
-def as_rotation(orientation, tolerance=QUATERNION_NORM_TOLERANCE):
-    """Rotation matrix from a matrix (..., 3, 3) or a quaternion (..., 4) in ROS order.
+def _orientation_shape_error(shape):
+    """ValueError for an orientation of the wrong shape, saying what was expected."""
+    hint = ''
+    if shape[-2:] == (4, 4):
+        hint = ('; a 4x4 homogeneous transform is not an orientation: pass T[..., :3, 3] as the '
+                'position and T[..., :3, :3] as the orientation')
+    elif shape[-1:] == (3,):
+        hint = ('; a 3-vector is not an orientation: convert Euler angles with '
+                'matrix_from_euler_zyx, a rotation vector with rotation_exp')
+    return ValueError(f'orientation has shape {shape}: expected a quaternion (x, y, z, w) of '
+                      f'shape (4,) or (..., 4), or a rotation matrix of shape (3, 3) or '
+                      f'(..., 3, 3){hint}')
 
-    A matrix must be a rotation: ValueError when it is not orthonormal (max |R^T R - I| above
-    :data:`ROTATION_TOLERANCE`), is a reflection (det < 0) or has non-finite entries.
+
+def as_rotation(orientation, tolerance=QUATERNION_NORM_TOLERANCE):
+    """Rotation matrix from a quaternion or a rotation matrix.
+
+    Parameters
+    ----------
+    orientation : array-like, shape (..., 4) or (..., 3, 3)
+        ``ring_R_shield`` as a quaternion in ROS order (x, y, z, w), or a rotation matrix.
+    tolerance : float
+        Largest accepted ``| |q| - 1 |`` of a quaternion (normalised within it).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        The rotation matrix (the input itself when it is one).
+
+    Raises
+    ------
+    ValueError
+        For any other shape; for a matrix that is not orthonormal (max |R^T R - I| above
+        :data:`ROTATION_TOLERANCE`), is a reflection (det < 0) or has non-finite entries.
+    QuaternionError
+        For a quaternion that is zero, non-finite or not unit within ``tolerance``.
     """
     o = np.asarray(orientation, dtype=float)
     if o.shape[-1:] == (4,):
@@ -127,23 +193,107 @@ def as_rotation(orientation, tolerance=QUATERNION_NORM_TOLERANCE):
     if o.shape[-2:] == (3, 3):
         _check_rotation_matrices(o)
         return o
-    raise ValueError(f'orientation must be a quaternion (..., 4) or a matrix (..., 3, 3), '
-                     f'got shape {o.shape}')
+    raise _orientation_shape_error(o.shape)
+
+
+def _rotations(o, position_batch, tolerance):
+    """Rotation matrices (..., 3, 3) of the orientations ``o`` for the batch path.
+
+    As :func:`as_rotation`, except that a non-finite orientation is not an error: it becomes a
+    NaN matrix, and the pose is then infeasible (an input violation). An orientation of shape
+    (..., 4, 4) is read as quaternions only when it has no more batch axes than the position,
+    i.e. one quaternion per pose: otherwise it is most likely a homogeneous transform.
+    """
+    if o.shape[-1:] == (4,) and not (o.shape[-2:] == (4, 4) and o.ndim - 1 > len(position_batch)):
+        finite = np.isfinite(o).all(axis=-1)
+        if finite.all():
+            return matrix_from_quaternion(o, tolerance)
+        out = np.full(o.shape[:-1] + (3, 3), np.nan)
+        if finite.any():
+            out[finite] = matrix_from_quaternion(o[finite], tolerance)
+        return out
+    if o.shape[-2:] == (3, 3):
+        finite = np.isfinite(o).all(axis=(-2, -1))
+        _check_rotation_matrices(o if finite.all() else o[finite])
+        return o
+    raise _orientation_shape_error(o.shape)
 
 
 def ring_from_shield(rotation, vector):
-    """Express a shield-frame ({B}) vector in the ring frame: ``R @ vector``, shape (..., 3)."""
+    """Express a shield-frame ({B}) vector in the ring frame.
+
+    Parameters
+    ----------
+    rotation : array-like, shape (..., 3, 3)
+        ``R = ring_R_shield``.
+    vector : array-like, shape (..., 3)
+        Components in {B} (any unit).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        ``R @ vector``: the same vector's components in {A}, same unit.
+    """
     return np.einsum('...ij,...j->...i', np.asarray(rotation, float), np.asarray(vector, float))
 
 
-def _vec(value, batch, name):
-    """``value`` as a float array (..., 3), zeros of shape batch + (3,) when None."""
+_UNITS = {'position': 'm', 'velocity': 'm/s', 'angular_velocity': 'rad/s',
+          'acceleration': 'm/s^2', 'angular_acceleration': 'rad/s^2'}
+
+
+def _vec(value, name):
+    """``value`` as a float array (..., 3); zeros (3,) when None."""
     if value is None:
-        return np.zeros(batch + (3,))
+        return np.zeros(3)
     arr = np.asarray(value, dtype=float)
     if arr.shape[-1:] != (3,):
-        raise ValueError(f'{name} must have shape (..., 3), got {arr.shape}')
+        raise ValueError(f'{name} has shape {arr.shape}: expected (3,) or (..., 3), in '
+                         f'{_UNITS[name]}')
     return arr
+
+
+def _unpack(position, orientation, twist, function):
+    """The arguments of ``function(machine, position, orientation, **twist)`` or of
+    ``function(machine, target)``: (position, orientation, twist tuple)."""
+    if orientation is not None:
+        return position, orientation, twist
+    if not isinstance(position, Target):
+        raise TypeError(f'{function}() needs an orientation after the position, or a Target '
+                        f'in place of both; got a {type(position).__name__} and no '
+                        'orientation')
+    if any(x is not None for x in twist):
+        raise TypeError(f'{function}(machine, target) takes the twist and accel from the '
+                        'Target; give either a Target or velocity=... with a position and '
+                        'an orientation')
+    t = position
+    return (t.position, t.rotation, (t.velocity, t.angular_velocity, t.acceleration,
+                                     t.angular_acceleration))
+
+
+def _prepare(position, orientation, twist, tolerance=QUATERNION_NORM_TOLERANCE):
+    """Checked float arrays for the batch path: position, rotation, v, omega, a, alpha.
+
+    Raises ValueError naming the input, its shape and what was expected when a shape is wrong
+    or the batch shapes do not broadcast to one; non-finite values pass (they give an
+    infeasible pose).
+    """
+    position = np.asarray(position, dtype=float)
+    if position.shape[-1:] != (3,):
+        raise ValueError(f'position has shape {position.shape}: expected (3,) or (..., 3), '
+                         'in m')
+    rotation = _rotations(np.asarray(orientation, dtype=float), position.shape[:-1], tolerance)
+    vectors = [_vec(x, name) for x, name in zip(twist, _INPUT_NAMES[1:])]
+    try:
+        np.broadcast_shapes(position.shape[:-1], rotation.shape[:-2],
+                            *(x.shape[:-1] for x in vectors))
+    except ValueError:
+        given = [('position', position.shape), ('orientation', np.shape(orientation))] + [
+            (name, np.shape(x)) for x, name in zip(twist, _INPUT_NAMES[1:]) if x is not None]
+        raise ValueError('the inputs\' batch shapes do not broadcast to one: '
+                         + ', '.join(f'{name} {shape}' for name, shape in given)
+                         + '; expected one pose per sample of a common batch shape (N,), or '
+                         'a single value for all') from None
+    return (position, rotation, *vectors)
 
 
 def _dot3(x, y):
@@ -151,12 +301,30 @@ def _dot3(x, y):
     return x[..., 0, :] * y[..., 0, :] + x[..., 1, :] * y[..., 1, :] + x[..., 2, :] * y[..., 2, :]
 
 
-def strokes(machine, position, orientation):
-    """Strokes only (Eq. 8), shape (n,) or (N, n) (m)."""
-    rotation = as_rotation(orientation)
-    d = (rotation @ machine._derived['shield_T']
-         + (np.asarray(position, float)[..., :, None] - machine._derived['ring_T']))
-    return np.sqrt(_dot3(d, d) + _TINY_Q2) - machine.closed_lengths
+def strokes(machine, position, orientation=None):
+    """Strokes only (Eq. 8): the cheapest inverse kinematics, for searches over many poses.
+
+    Parameters
+    ----------
+    machine : Machine
+    position : array-like, shape (3,) or (..., 3), or Target
+        P, the shield origin in the ring frame {A} (m); or a :class:`~shield_ik_core.Target`
+        (its twist and accel are not needed) with ``orientation`` omitted.
+    orientation : array-like, shape (4,), (3, 3), (..., 4) or (..., 3, 3)
+        ``ring_R_shield`` as a quaternion (x, y, z, w) or a rotation matrix; batch shapes
+        broadcast as in :func:`solve`.
+
+    Returns
+    -------
+    ndarray, shape (n,) or (..., n)
+        Stroke l_i = |P + R B_i - A_i| - L_i of each cylinder (m); NaN for non-finite input.
+    """
+    position, orientation, _ = _unpack(position, orientation, (), 'strokes')
+    position, rotation = _prepare(position, orientation, ())
+    with np.errstate(over='ignore', invalid='ignore'):      # non-finite in, non-finite out
+        d = (rotation @ machine._derived['shield_T']
+             + (position[..., :, None] - machine._derived['ring_T']))
+        return np.sqrt(_dot3(d, d) + _TINY_Q2) - machine.closed_lengths
 
 
 # --------------------------------------------------------------------------- precomputed tables
@@ -290,6 +458,7 @@ class IKSolution:
     feasible: object
     _rows: np.ndarray = None        # the result block (..., 10, n)
     _shield_axis: object = None     # R x_B, shape (..., 3)
+    _inputs: np.ndarray = None      # the batch path's inputs (24, N) when some are out of range
 
     @property
     def group_names(self):
@@ -373,11 +542,11 @@ class IKSolution:
         }
 
 
-def _result(machine, tables, rows, condition, feasible, shield_axis):
+def _result(machine, tables, rows, condition, feasible, shield_axis, inputs=None):
     """Wrap a result block (..., 10, n) in an :class:`IKSolution` (views, no copies)."""
     return IKSolution(
         machine, rows[..., _LENGTH, :] - tables['closed'], rows[..., _VELOCITY, :],
-        rows[..., _ACCELERATION, :], condition, feasible, rows, shield_axis)
+        rows[..., _ACCELERATION, :], condition, feasible, rows, shield_axis, inputs)
 
 
 # --------------------------------------------------------------------------- condition number
@@ -393,11 +562,13 @@ def _condition_scalar(a, b, c, d, e, f):
     q = (a + b + c) / 3.0
     aq, bq, cq = a - q, b - q, c - q
     p2 = (aq * aq + bq * bq + cq * cq + 2.0 * (d * d + e * e + f * f)) / 6.0
-    if not p2 > 0.0:
+    p = math.sqrt(p2) if p2 > 0.0 else 0.0
+    # p^3 underflows for p2 below ~1e-200 (e.g. every hinge at the origin): then, as for
+    # p2 = 0, the three eigenvalues equal q to within rounding.
+    if not p2 * p > 0.0:
         if p2 != p2:
             return math.nan
         return 1.0 if q > 0.0 else math.inf
-    p = math.sqrt(p2)
     det = aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)
     r = det / (2.0 * p2 * p)
     phi = math.acos(max(-1.0, min(1.0, r))) / 3.0
@@ -412,14 +583,15 @@ def _condition_batch(a, b, c, d, e, f):
     aq, bq, cq = a - q, b - q, c - q
     p2 = (aq * aq + bq * bq + cq * cq + 2.0 * (d * d + e * e + f * f)) / 6.0
     p = np.sqrt(p2)
-    safe = np.where(p2 > 0.0, p2 * p, 1.0)
+    spread = p2 * p > 0.0                   # False also where p^3 underflows (as above)
+    safe = np.where(spread, p2 * p, 1.0)
     det = aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)
     phi = np.arccos(np.clip(det / (2.0 * safe), -1.0, 1.0)) / 3.0
     high = q + 2.0 * p * np.cos(phi)
     low = q + 2.0 * p * np.cos(phi + _THIRD_TURN)
     cond = np.sqrt(high / np.where(low > 0.0, low, 1.0))
     cond = np.where(low > 0.0, cond, np.inf)
-    cond = np.where(p2 > 0.0, cond, np.where(q > 0.0, 1.0, np.inf))
+    cond = np.where(spread, cond, np.where(q > 0.0, 1.0, np.inf))
     return np.where(np.isnan(p2), np.nan, cond)
 
 
@@ -573,20 +745,27 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
         gram *= np.array([1.0, il * il, il * il, il, il, il * il])[:, None]
         condition = _condition_batch(*gram)
         feasible = cyl_ok & _condition_ok(condition, tables['max_condition'])
+        # Inputs out of range (or NaN) make the pose infeasible whatever the limits say.
+        in_range = ((np.abs(pose[9:]) <= MAX_INPUT_MAGNITUDE).all(axis=0)
+                    & np.isfinite(pose[:9]).all(axis=0))
+    inputs = None
+    if not in_range.all():
+        feasible &= in_range
+        inputs = pose
     rows = block_all.transpose(2, 0, 1).reshape(shape + (_ROWS, n))
     condition, feasible = condition.reshape(shape), feasible.reshape(shape)
     if feasible.ndim == 0:
         condition, feasible = float(condition), bool(feasible)
     return _result(machine, tables, rows, condition, feasible,
-                   pose[[0, 3, 6]].T.reshape(shape + (3,)))
+                   pose[[0, 3, 6]].T.reshape(shape + (3,)), inputs)
 
 
 _ZERO3 = (0.0, 0.0, 0.0)
-_TWIST_NAMES = ('velocity', 'angular_velocity', 'acceleration', 'angular_acceleration')
 
 
 def _single_rotation(o, tolerance):
-    """Row-major rotation entries of a single quaternion or matrix, or None for a batch.
+    """Row-major rotation entries of a single quaternion or matrix; None for a batch or for
+    non-finite entries (the batch path reports those as an input violation).
 
     A matrix is checked as in :func:`as_rotation`; ValueError if it is not a rotation.
     """
@@ -594,6 +773,9 @@ def _single_rotation(o, tolerance):
         x, y, z, w = o.tolist()
         norm = math.sqrt(x * x + y * y + z * z + w * w)
         if not abs(norm - 1.0) <= tolerance:     # also NaN: let the checker say what is wrong
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+                    and math.isfinite(w)):
+                return None
             x, y, z, w = check_quaternion(o, tolerance).tolist()
         else:
             x, y, z, w = x / norm, y / norm, z / norm, w / norm
@@ -612,31 +794,54 @@ def _single_rotation(o, tolerance):
         d01 = a * d + b * e + c * f
         x0, x1, x2 = b * f - c * e - g, c * d - a * f - h, a * e - b * d - i
         if not (n0 * n0 + n1 * n1 + d01 * d01 + x0 * x0 + x1 * x1 + x2 * x2) <= 1e-16:
+            if not np.isfinite(o).all():
+                return None
             _check_rotation_matrices(o)
         return rot
     return None
 
 
-def solve(machine, position, orientation, velocity=None, angular_velocity=None,
-          acceleration=None, angular_acceleration=None, *,
+def solve(machine, position, orientation=None, *, velocity=None, angular_velocity=None,
+          acceleration=None, angular_acceleration=None,
           quaternion_tolerance=QUATERNION_NORM_TOLERANCE):
     """Inverse kinematics at one pose or along a trajectory, all in the ring frame {A}.
+
+    Call it as ``solve(machine, position, orientation, velocity=..., ...)`` or
+    ``solve(machine, target)`` with a :class:`~shield_ik_core.Target`. The twist and accel are
+    keyword-only, so that no two 3-vectors can be swapped unnoticed.
 
     Parameters
     ----------
     machine : Machine
-    position : array-like, shape (3,) or (N, 3)
-        P, the shield origin in {A} (m).
-    orientation : array-like, shape (..., 4) or (..., 3, 3)
-        ``ring_R_shield`` as a quaternion (x, y, z, w) or a rotation matrix.
-    velocity, angular_velocity : array-like, shape (..., 3), optional
-        v (m/s) and omega (rad/s) in {A}; zero when omitted.
-    acceleration, angular_acceleration : array-like, shape (..., 3), optional
+    position : array-like, shape (3,) or (..., 3), or Target
+        P, the shield origin in {A} (m). Or a :class:`~shield_ik_core.Target` (position,
+        rotation, twist and accel in {A}), with ``orientation`` and the keywords omitted.
+    orientation : array-like, shape (4,), (3, 3), (..., 4) or (..., 3, 3)
+        ``ring_R_shield`` as a quaternion (x, y, z, w) or a rotation matrix. A 4x4 homogeneous
+        transform or a 3-vector is refused with a ValueError.
+    velocity, angular_velocity : array-like, shape (3,) or (..., 3), optional
+        v (m/s) and omega (rad/s) of {B} relative to {A}, expressed in {A}; zero when omitted.
+        Keyword-only, like the rest.
+    acceleration, angular_acceleration : array-like, shape (3,) or (..., 3), optional
         a (m/s^2) and alpha (rad/s^2) in {A}; zero when omitted.
+    quaternion_tolerance : float
+        Largest accepted ``| |q| - 1 |`` (a quaternion within it is normalised).
 
     Returns
     -------
     IKSolution
+        Arrays of shape (n,) etc. for one pose, (..., n) for a batch. The batch shape is the
+        broadcast of the inputs' batch shapes (e.g. one position with N orientations).
+
+    Raises
+    ------
+    ValueError
+        Only for malformed input: a wrongly shaped argument or batch shapes that do not
+        broadcast (the message names each shape and what was expected), a finite quaternion
+        that is not unit within ``quaternion_tolerance`` (:class:`QuaternionError`) or a
+        finite matrix that is not a rotation.
+    TypeError
+        For a Target together with an orientation or twist keywords, or neither.
 
     Notes
     -----
@@ -649,6 +854,10 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
     which is d/dt of Eq. 20 including the swing of u_i. The paper's Eq. 32/34 form is
     :func:`paper_stroke_accelerations`.
 
+    Never raises for finite or non-finite values of any magnitude: a pose with a NaN or
+    infinite input, or a component above :data:`MAX_INPUT_MAGNITUDE`, is infeasible with an
+    :data:`INPUT_LIMIT` violation naming the input (its other results may be inf or NaN).
+
     Examples
     --------
     >>> from shield_ik_core import default_machine, solve
@@ -658,11 +867,18 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
     (0.5, 0.05, True)
     """
     tables = _tables(machine)
+    if orientation is None and type(position) is Target and velocity is None \
+            and angular_velocity is None and acceleration is None \
+            and angular_acceleration is None:
+        t = position            # the node's per-tick form: inlined, no call to _unpack
+        position, orientation = t.position, t.rotation
+        twist = (t.velocity, t.angular_velocity, t.acceleration, t.angular_acceleration)
+    else:
+        twist = (velocity, angular_velocity, acceleration, angular_acceleration)
+        position, orientation, twist = _unpack(position, orientation, twist, 'solve')
     position = np.asarray(position, dtype=float)
-    o = np.asarray(orientation, dtype=float)
-    twist = (velocity, angular_velocity, acceleration, angular_acceleration)
     if position.shape == (3,):
-        rot = _single_rotation(o, quaternion_tolerance)
+        rot = _single_rotation(np.asarray(orientation, dtype=float), quaternion_tolerance)
         if rot is not None:
             single = []
             for x in twist:
@@ -677,41 +893,79 @@ def solve(machine, position, orientation, velocity=None, angular_velocity=None,
                 sol = _single(machine, tables, position.tolist(), rot, *single)
                 if sol is not None:
                     return sol
-    elif position.shape[-1:] != (3,):
-        raise ValueError(f'position must have shape (..., 3), got {position.shape}')
-    rotation = as_rotation(o, quaternion_tolerance)
-    batch = position.shape[:-1]
-    args = [_vec(x, batch, name) for x, name in zip(twist, _TWIST_NAMES)]
-    return _batch(machine, tables, position, rotation, *args)
+    return _batch(machine, tables, *_prepare(position, orientation, twist, quaternion_tolerance))
 
 
-def paper_stroke_accelerations(machine, position, orientation, velocity=None,
+def paper_stroke_accelerations(machine, position, orientation=None, *, velocity=None,
                                angular_velocity=None, acceleration=None,
                                angular_acceleration=None):
     """The paper's stroke accelerations, Eq. 32 with its Eq. 34 Jacobian rate, for comparison.
 
     Eq. 34 differentiates J as if u_i rotated with the shield (du_i/dt = omega x u_i), which drops
     the cylinder's own swing. It equals the exact form only when that holds, e.g. for pure
-    advance along parallel cylinders. Shapes as in :func:`solve`.
+    advance along parallel cylinders.
+
+    Parameters
+    ----------
+    machine : Machine
+    position : array-like, shape (3,) or (..., 3), or Target
+        P in the ring frame {A} (m), or a :class:`~shield_ik_core.Target` with the other
+        arguments omitted.
+    orientation : array-like, shape (4,), (3, 3), (..., 4) or (..., 3, 3)
+        ``ring_R_shield``, quaternion (x, y, z, w) or rotation matrix.
+    velocity, angular_velocity, acceleration, angular_acceleration : array-like, optional
+        v (m/s), omega (rad/s), a (m/s^2), alpha (rad/s^2) in {A}, shape (3,) or (..., 3);
+        zero when omitted. Keyword-only.
+
+    Returns
+    -------
+    ndarray, shape (n,) or (..., n)
+        ``J' [v; omega] + J [a; alpha]`` per cylinder (m/s^2).
+
+    Raises
+    ------
+    ValueError
+        As :func:`solve`.
     """
-    position = np.asarray(position, dtype=float)
-    rotation = as_rotation(orientation)
-    batch = position.shape[:-1]
-    v, w, a, alpha = (_vec(x, batch, name) for x, name in zip(
-        (velocity, angular_velocity, acceleration, angular_acceleration), _TWIST_NAMES))
+    twist = (velocity, angular_velocity, acceleration, angular_acceleration)
+    position, orientation, twist = _unpack(position, orientation, twist,
+                                           'paper_stroke_accelerations')
+    position, rotation, v, w, a, alpha = _prepare(position, orientation, twist)
     sol = _batch(machine, _tables(machine), position, rotation, v, w, a, alpha)
     u, rxu = sol.jacobian[..., 0:3], sol.jacobian[..., 3:6]      # (..., n, 3)
     v, w, a, alpha = (x[..., None, :] for x in (v, w, a, alpha))
     # Eq. 34: dJ/dt rows [(omega x u)^T, (omega x (r x u))^T]; Eq. 32: J' xdot + J xddot.
-    jdot_xdot = (np.sum(np.cross(w, u) * v, axis=-1)
-                 + np.sum(np.cross(w, rxu) * w, axis=-1))
-    return jdot_xdot + np.sum(u * a, axis=-1) + np.sum(rxu * alpha, axis=-1)
+    with np.errstate(all='ignore'):                 # non-finite in, non-finite out
+        jdot_xdot = (np.sum(np.cross(w, u) * v, axis=-1)
+                     + np.sum(np.cross(w, rxu) * w, axis=-1))
+        return jdot_xdot + np.sum(u * a, axis=-1) + np.sum(rxu * alpha, axis=-1)
+
+
+def _input_violations(sol, single):
+    """One :data:`INPUT_LIMIT` violation per input out of range, per sample."""
+    inputs = sol._inputs
+    out = []
+    rotation_bad = ~np.isfinite(inputs[:9]).all(axis=0)
+    largest = np.abs(inputs[9:]).reshape(5, 3, -1).max(axis=1)    # NaN if any is NaN
+    bad = ~(largest <= MAX_INPUT_MAGNITUDE)                         # (5, N)
+    for k in np.flatnonzero(rotation_bad | bad.any(axis=0)).tolist():
+        sample = None if single else k
+        if rotation_bad[k]:
+            entries = inputs[:9, k]
+            value = float(entries[~np.isfinite(entries)][0])
+            out.append(Violation(INPUT_LIMIT, None, value, MAX_INPUT_MAGNITUDE, sample,
+                                 'orientation'))
+        for j in np.flatnonzero(bad[:, k]).tolist():
+            out.append(Violation(INPUT_LIMIT, None, float(largest[j, k]), MAX_INPUT_MAGNITUDE,
+                                 sample, _INPUT_NAMES[j]))
+    return out
 
 
 def _violations(sol):
     """Build the list of violations from the result block (slow path, only when asked).
 
-    Ordered by sample, then cylinder (the mechanism-wide condition last), then :data:`LIMITS`.
+    Ordered by sample; in each, the input violations first, then by cylinder (the
+    mechanism-wide condition last), then :data:`LIMITS`.
     """
     m = sol.machine
     tables = _tables(m)
@@ -762,5 +1016,9 @@ def _violations(sol):
     bounds[signed] = -bounds[signed]
     cylinders = [None if c == n else c + 1 for c in cs.tolist()]
     samples = [None] * len(ks) if single else ks.tolist()
-    return [Violation(LIMITS[j], c, v, b, k) for j, c, v, b, k in zip(
+    found = [Violation(LIMITS[j], c, v, b, k) for j, c, v, b, k in zip(
         js.tolist(), cylinders, values.tolist(), bounds.tolist(), samples)]
+    if sol._inputs is None:
+        return found
+    # Stable sort: each sample's input violations stay ahead of its limit violations.
+    return sorted(_input_violations(sol, single) + found, key=lambda v: v.sample or 0)

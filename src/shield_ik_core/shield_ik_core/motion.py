@@ -8,6 +8,7 @@ are in the ring frame {A}.
 from dataclasses import dataclass
 
 import math
+import sys
 
 import numpy as np
 
@@ -16,10 +17,27 @@ from .rotations import skew
 __all__ = ['Target', 'rotation_exp', 'rotation_log', 'extrapolate', 'twist_from_poses',
            'derivatives_from_samples']
 
+_FLOAT_MAX = sys.float_info.max
+
 
 @dataclass(frozen=True)
 class Target:
-    """A target motion at one instant: pose, twist and accel of {B} in {A} (SI units)."""
+    """A target motion at one instant: pose, twist and accel of {B} in {A} (SI units).
+
+    Every field is an ndarray, shape (3,) (the rotation (3, 3)), expressed in the ring frame
+    {A}; :func:`~shield_ik_core.solve` takes a Target as it is (``solve(machine, target)``).
+
+    Attributes
+    ----------
+    position : ndarray, shape (3,)
+        P, the shield origin in {A} (m).
+    rotation : ndarray, shape (3, 3)
+        ``R = ring_R_shield`` (a rotation matrix, not a quaternion).
+    velocity, angular_velocity : ndarray, shape (3,)
+        v = dP/dt (m/s) and omega (rad/s) of {B} relative to {A}, in {A}.
+    acceleration, angular_acceleration : ndarray, shape (3,)
+        a (m/s^2) and alpha = d(omega)/dt (rad/s^2), in {A}.
+    """
 
     position: np.ndarray
     rotation: np.ndarray
@@ -30,18 +48,44 @@ class Target:
 
 
 def rotation_exp(rotation_vector):
-    """Rodrigues: rotation matrix of the rotation vector ``theta`` (rad), shape (..., 3)."""
+    """Rodrigues' formula: the rotation matrix of a rotation vector.
+
+    Parameters
+    ----------
+    rotation_vector : array-like, shape (3,) or (..., 3)
+        theta = angle * unit axis (rad), in the frame the rotation acts in.
+
+    Returns
+    -------
+    ndarray, shape (3, 3) or (..., 3, 3)
+        ``Exp([theta]x)``. Never raises: a vector of any finite magnitude gives a rotation
+        (the angle taken modulo 2 pi), a non-finite one a matrix of NaN.
+    """
     th = np.asarray(rotation_vector, dtype=float)
     if th.shape == (3,):
         return _rotation_exp_one(*th.tolist())
-    angle = np.linalg.norm(th, axis=-1)[..., None, None]
-    k = skew(th)
-    small = angle < 1e-8
-    safe = np.where(small, 1.0, angle)
-    # Series for small angles keeps full precision (sin x / x, (1 - cos x) / x^2).
-    a = np.where(small, 1.0 - angle ** 2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - angle ** 2 / 24.0, (1.0 - np.cos(safe)) / safe ** 2)
-    return np.eye(3) + a * k + b * (k @ k)
+    with np.errstate(all='ignore'):             # non-finite vectors: NaN, set below
+        angle = np.linalg.norm(th, axis=-1)[..., None, None]
+        # Beyond ~1e154 the norm overflows: the angle from the vector scaled by its largest
+        # component, and the unit axis in [x] (as in the one-vector path).
+        huge = ~(angle <= _FLOAT_MAX) & np.isfinite(th).all(axis=-1)[..., None, None]
+        if huge.any():
+            scale = np.max(np.abs(th), axis=-1)[..., None]
+            unit = th / np.where(scale > 0.0, scale, 1.0)
+            big = (scale * np.linalg.norm(unit, axis=-1, keepdims=True))[..., None]
+            angle = np.where(huge, big, angle)
+            th = np.where(huge[..., 0], unit / np.linalg.norm(unit, axis=-1, keepdims=True), th)
+        k = skew(th)
+        small = angle < 1e-8
+        safe = np.where(small, 1.0, angle)
+        # Series for small angles keeps full precision (sin x / x, (1 - cos x) / x^2).
+        a = np.where(small, 1.0 - angle ** 2 / 6.0, np.sin(safe) / safe)
+        b = np.where(small, 0.5 - angle ** 2 / 24.0, (1.0 - np.cos(safe)) / safe ** 2)
+        a = np.where(huge, np.sin(safe), a)
+        b = np.where(huge, 1.0 - np.cos(safe), b)
+        out = np.eye(3) + a * k + b * (k @ k)
+    out[~np.isfinite(angle[..., 0, 0])] = np.nan
+    return out
 
 
 def _rotation_exp_one(x, y, z):
@@ -49,9 +93,16 @@ def _rotation_exp_one(x, y, z):
     angle2 = x * x + y * y + z * z
     if angle2 < 1e-16:
         a, b = 1.0 - angle2 / 6.0, 0.5 - angle2 / 24.0
-    else:
+    elif angle2 <= _FLOAT_MAX:
         angle = math.sqrt(angle2)
         a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle2
+    else:
+        # |theta| beyond ~1e154 (its square overflows), or non-finite: the unit axis form.
+        angle = math.hypot(x, y, z)
+        if not angle < math.inf:            # inf or NaN: math.sin would raise; no rotation
+            return np.full((3, 3), math.nan)
+        x, y, z = x / angle, y / angle, z / angle
+        a, b = math.sin(angle), 1.0 - math.cos(angle)
     # I + a [x] + b [x]^2, with [x]^2 = x x^T - |x|^2 I.
     bxy, bxz, byz = b * x * y, b * x * z, b * y * z
     return np.array([[1.0 - b * (y * y + z * z), bxy - a * z, bxz + a * y],
@@ -94,16 +145,47 @@ def extrapolate(target, dt):
     Position: ``P + v dt + a dt^2 / 2``; velocity ``v + a dt``. Attitude: ``Exp(omega dt +
     alpha dt^2 / 2) R`` (second order in dt, exact for constant omega), ``omega + alpha dt``.
     The accelerations are held.
+
+    Parameters
+    ----------
+    target : Target
+        Pose, twist and accel in the ring frame {A} (SI units); fields of shape (3,) (the
+        rotation (3, 3)), or (N, 3) and (N, 3, 3) for N targets.
+    dt : float
+        Time ahead (s), finite.
+
+    Returns
+    -------
+    Target
+        The extrapolated target, in {A}. Never raises and never warns: where the inputs are so
+        large that a result overflows, that field is inf or NaN (the rotation all NaN when its
+        increment is not finite), and :func:`~shield_ik_core.solve` reports the target as
+        infeasible with an input violation.
     """
+    p, v, a = target.position, target.velocity, target.acceleration
+    w, alpha = target.angular_velocity, target.angular_acceleration
     half = 0.5 * dt * dt
-    return Target(
-        position=target.position + target.velocity * dt + target.acceleration * half,
-        rotation=rotation_exp(target.angular_velocity * dt
-                              + target.angular_acceleration * half) @ target.rotation,
-        velocity=target.velocity + target.acceleration * dt,
-        angular_velocity=target.angular_velocity + target.angular_acceleration * dt,
-        acceleration=target.acceleration,
-        angular_acceleration=target.angular_acceleration)
+    if p.shape == v.shape == a.shape == w.shape == alpha.shape == (3,):
+        # One target (the node's tick) in Python floats: cheaper than numpy's per-call cost,
+        # and float arithmetic overflows to inf without a warning.
+        (px, py, pz), (vx, vy, vz), (ax, ay, az) = p.tolist(), v.tolist(), a.tolist()
+        (wx, wy, wz), (bx, by, bz) = w.tolist(), alpha.tolist()
+        increment = _rotation_exp_one(wx * dt + bx * half, wy * dt + by * half,
+                                      wz * dt + bz * half)
+        return Target(
+            position=np.array([px + vx * dt + ax * half, py + vy * dt + ay * half,
+                               pz + vz * dt + az * half]),
+            rotation=increment @ target.rotation,
+            velocity=np.array([vx + ax * dt, vy + ay * dt, vz + az * dt]),
+            angular_velocity=np.array([wx + bx * dt, wy + by * dt, wz + bz * dt]),
+            acceleration=a, angular_acceleration=alpha)
+    with np.errstate(all='ignore'):         # overflow gives inf or NaN, as above
+        return Target(
+            position=p + v * dt + a * half,
+            rotation=rotation_exp(w * dt + alpha * half) @ target.rotation,
+            velocity=v + a * dt,
+            angular_velocity=w + alpha * dt,
+            acceleration=a, angular_acceleration=alpha)
 
 
 def twist_from_poses(position0, rotation0, position1, rotation1, dt):

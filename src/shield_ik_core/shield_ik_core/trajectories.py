@@ -43,8 +43,9 @@ class Trajectory:
     def solve(self, machine):
         """Inverse kinematics at every sample (one vectorised call)."""
         from .kinematics import solve
-        return solve(machine, self.positions, self.rotations, self.velocities,
-                     self.angular_velocities, self.accelerations, self.angular_accelerations)
+        return solve(machine, self.positions, self.rotations, velocity=self.velocities,
+                     angular_velocity=self.angular_velocities, acceleration=self.accelerations,
+                     angular_acceleration=self.angular_accelerations)
 
 
 def from_euler(times, start_position, position, velocity, acceleration, euler, euler_rates,

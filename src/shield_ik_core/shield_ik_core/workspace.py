@@ -205,7 +205,7 @@ class _RayFamily:
         if self.steering_rate:
             rates = np.stack([np.zeros(count), np.cos(self.phi), np.sin(self.phi)], axis=1)
             w += angular_velocity_from_euler_rates(euler, self.steering_rate * rates)
-        sol = solve(self.machine, position, rotations, v, w)
+        sol = solve(self.machine, position, rotations, velocity=v, angular_velocity=w)
         slacks, cylinders = limit_slacks(sol)
         return slacks.min(axis=-1), slacks, cylinders, x
 
@@ -474,7 +474,8 @@ def steering_margin(machine, position, orientation, velocity=None, angular_veloc
     """
     position = np.asarray(position, float)
     rotation = as_rotation(orientation)
-    base = solve(machine, position, rotation, velocity, angular_velocity)
+    base = solve(machine, position, rotation, velocity=velocity,
+                 angular_velocity=angular_velocity)
     slacks, cylinders = limit_slacks(base)
     k = int(np.argmin(slacks))
     euler = np.array(euler_zyx_from_matrix(rotation), float).ravel()

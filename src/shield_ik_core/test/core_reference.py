@@ -38,6 +38,11 @@ def vee(m):
 E_X, E_Y, E_Z = np.eye(3)
 
 
+def motion(v=None, w=None, a=None, alpha=None):
+    """Keyword arguments of ``solve`` for a twist (v, omega) and accel (a, alpha), in order."""
+    return {'velocity': v, 'angular_velocity': w, 'acceleration': a, 'angular_acceleration': alpha}
+
+
 def euler_product_derivatives(e, de, dde):
     """R = Rz(yaw) Ry(pitch) Rx(roll) and its first two time derivatives by the product rule.
 

@@ -40,7 +40,8 @@ def test_solve_prints_json_equal_to_library_result():
                           '--accel', *map(repr, accel), '--paper-accel'])
     assert code == 0, err
     result = json.loads(out)
-    expected = solve(m, pose[:3], rot, twist[:3], twist[3:], accel[:3], accel[3:])
+    expected = solve(m, pose[:3], rot, velocity=twist[:3], angular_velocity=twist[3:],
+                     acceleration=accel[:3], angular_acceleration=accel[3:])
     np.testing.assert_allclose(result['strokes'], expected.strokes, atol=1e-12)
     np.testing.assert_allclose(result['velocities'], expected.velocities, atol=1e-12)
     np.testing.assert_allclose(result['accelerations'], expected.accelerations, atol=1e-12)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from core_reference import rot_x, rot_y, rot_z
-from shield_ik_core import default_machine, Machine, QuaternionError, solve
+from shield_ik_core import (default_machine, Machine, paper_stroke_accelerations, QuaternionError,
+                            solve, strokes, Target)
 from shield_ik_core.kinematics import LIMITS
 
 N = 10
@@ -69,7 +70,7 @@ def test_stroke_limits_tolerate_rounding_at_the_limit():
 @pytest.mark.parametrize('sign', [1.0, -1.0])
 def test_speed_limit_reported_with_signed_value_and_bound(sign):
     m = machine(max_speed={2: 0.04})
-    sol = solve(m, [2.5, 0, 0], np.eye(3), [sign * 0.05, 0, 0])
+    sol = solve(m, [2.5, 0, 0], np.eye(3), velocity=[sign * 0.05, 0, 0])
     (v,) = sol.violations
     assert (v.limit, v.cylinder) == ('speed', 2)
     assert v.value == pytest.approx(sign * 0.05) and v.bound == pytest.approx(sign * 0.04)
@@ -78,7 +79,7 @@ def test_speed_limit_reported_with_signed_value_and_bound(sign):
 
 def test_acceleration_limit_reported_for_the_cylinder_that_exceeds_it():
     m = machine(max_accel={9: 0.01})
-    sol = solve(m, [2.5, 0, 0], np.eye(3), None, None, [0.015, 0, 0])
+    sol = solve(m, [2.5, 0, 0], np.eye(3), acceleration=[0.015, 0, 0])
     (v,) = sol.violations
     assert (v.limit, v.cylinder, v.bound) == ('acceleration', 9, 0.01)
     assert v.value == pytest.approx(0.015)
@@ -178,37 +179,101 @@ def test_nan_input_is_infeasible_not_an_exception(where):
     assert sol.violations
     batch = solve(m, np.tile(m.retracted_position() + [0.5, 0, 0], (3, 1)),
                   np.broadcast_to(np.eye(3), (3, 3, 3)),
-                  [[0.01, 0, 0], [np.nan, 0, 0], [0.01, 0, 0]])
+                  velocity=[[0.01, 0, 0], [np.nan, 0, 0], [0.01, 0, 0]])
     assert batch.feasible.tolist() == [True, False, True]
 
 
-def test_nan_velocity_without_speed_limit_is_reported_as_speed_violation():
+def test_nan_velocity_without_speed_limit_is_reported_as_input_and_speed_violation():
     m = machine(max_speed=None, max_accel=None)
-    sol = solve(m, [2.5, 0, 0], np.eye(3), [np.nan, 0, 0])
+    sol = solve(m, [2.5, 0, 0], np.eye(3), velocity=[np.nan, 0, 0])
     assert sol.feasible is False
-    limits = {v.limit for v in sol.violations}
-    assert limits == {'speed', 'acceleration'}
-    assert all(math.isnan(v.value) and v.bound == math.inf for v in sol.violations)
+    first, *rest = sol.violations
+    assert (first.limit, first.quantity, first.cylinder) == ('input', 'velocity', None)
+    assert math.isnan(first.value) and 'velocity nan is non-finite' in str(first)
+    assert {v.limit for v in rest} == {'speed', 'acceleration'}
+    assert all(math.isnan(v.value) and v.bound == math.inf for v in rest)
 
 
-def test_non_finite_orientation_is_refused():
+@pytest.mark.parametrize('orientation', [[0, 0, np.nan, 1], np.full((3, 3), np.nan),
+                                         [[1, 0, 0], [0, 1, 0], [0, 0, np.inf]]])
+def test_non_finite_orientation_is_infeasible_not_an_exception(orientation):
     m = default_machine()
-    with pytest.raises(QuaternionError, match='non-finite'):
-        solve(m, [3, 0, 0], [0, 0, np.nan, 1])
-    with pytest.raises(ValueError, match='non-finite'):
-        solve(m, [3, 0, 0], np.full((3, 3), np.nan))
-    with pytest.raises(ValueError, match='shape'):
-        solve(m, [3, 0, 0], [0, 0, 1])
-    with pytest.raises(ValueError, match='position'):
+    p = m.retracted_position() + [0.5, 0, 0]
+    sol = solve(m, p, orientation)
+    assert sol.feasible is False
+    assert (sol.violations[0].limit, sol.violations[0].quantity) == ('input', 'orientation')
+    batch = solve(m, np.stack([p, p]), np.stack([np.asarray(orientation, float),
+                                                 np.eye(3) if np.ndim(orientation) == 2
+                                                 else [0.0, 0.0, 0.0, 1.0]]))
+    assert batch.feasible.tolist() == [False, True]
+    assert {(v.sample, v.limit, v.quantity) for v in batch.violations if v.limit == 'input'} \
+        == {(0, 'input', 'orientation')}
+
+
+def test_wrongly_shaped_inputs_are_refused_with_the_shape_and_what_was_expected():
+    m = default_machine()
+    p = m.retracted_position() + [0.5, 0, 0]
+    transform = np.eye(4)
+    transform[:3, 3] = p
+    for orientation, positions in ((transform, p),
+                                   (np.stack([transform] * 5), np.tile(p, (5, 1)))):
+        with pytest.raises(ValueError, match=r'orientation has shape \((5, )?4, 4\): expected a '
+                           r'quaternion .*homogeneous transform is not an orientation'):
+            solve(m, positions, orientation)
+    with pytest.raises(ValueError, match=r'shape \(3,\).*a 3-vector is not an orientation'):
+        solve(m, p, [0, 0, 1])
+    with pytest.raises(ValueError, match=r'position has shape \(2,\): expected \(3,\) or'):
         solve(m, [3, 0], [0, 0, 0, 1])
+    with pytest.raises(ValueError, match=r'angular_velocity has shape \(2,\): expected'):
+        solve(m, p, np.eye(3), angular_velocity=[0, 1])
+    with pytest.raises(ValueError, match=r'do not broadcast.*position \(5, 3\), orientation '
+                       r'\(4, 3, 3\), velocity \(3,\)'):
+        solve(m, np.tile(p, (5, 1)), np.stack([np.eye(3)] * 4), velocity=[0.01, 0, 0])
+    # One quaternion per pose is unambiguous, also as a (4, 4) array.
+    assert solve(m, np.tile(p, (4, 1)), np.tile([0.0, 0.0, 0.0, 1.0], (4, 1))).strokes.shape \
+        == (4, 27)
+
+
+@pytest.mark.parametrize('function', [strokes, paper_stroke_accelerations])
+def test_strokes_and_paper_form_refuse_the_same_shapes(function):
+    m = default_machine()
+    p = m.retracted_position()
+    with pytest.raises(ValueError, match='homogeneous transform'):
+        function(m, p, np.eye(4))
+    with pytest.raises(ValueError, match='3-vector'):
+        function(m, p, [0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match='do not broadcast'):
+        function(m, np.tile(p, (5, 1)), np.stack([np.eye(3)] * 4))
+
+
+def test_twist_and_accel_are_keyword_only_and_a_target_works_alone():
+    m = default_machine()
+    p = m.retracted_position() + [0.5, 0, 0]
+    v, w = np.array([0.02, 0.0, 0.001]), np.array([0.0, 1e-3, -2e-3])
+    with pytest.raises(TypeError, match='positional'):
+        solve(m, p, np.eye(3), v)
+    target = Target(p, np.eye(3), v, w, np.zeros(3), np.array([1e-4, 0, 0]))
+    expected = solve(m, p, np.eye(3), velocity=v, angular_velocity=w,
+                     angular_acceleration=[1e-4, 0, 0])
+    for got in (solve(m, target), solve(m, position=target)):
+        np.testing.assert_array_equal(got.accelerations, expected.accelerations)
+    np.testing.assert_array_equal(strokes(m, target), expected.strokes)
+    np.testing.assert_array_equal(paper_stroke_accelerations(m, target),
+                                  paper_stroke_accelerations(m, p, np.eye(3), velocity=v,
+                                                             angular_velocity=w,
+                                                             angular_acceleration=[1e-4, 0, 0]))
+    with pytest.raises(TypeError, match='takes the twist and accel from the Target'):
+        solve(m, target, velocity=v)
+    with pytest.raises(TypeError, match='needs an orientation'):
+        solve(m, p)
 
 
 def test_solve_normalises_nearly_unit_quaternion_and_refuses_bad_one():
     m = default_machine()
     p = m.retracted_position() + [0.5, 0.01, 0.0]
     q = np.array([0.0, 0.01, 0.02, 1.0])
-    unit = solve(m, p, q / np.linalg.norm(q), [0.01, 0, 0])
-    nearly = solve(m, p, q / np.linalg.norm(q) * (1 + 5e-4), [0.01, 0, 0])
+    unit = solve(m, p, q / np.linalg.norm(q), velocity=[0.01, 0, 0])
+    nearly = solve(m, p, q / np.linalg.norm(q) * (1 + 5e-4), velocity=[0.01, 0, 0])
     np.testing.assert_allclose(nearly.strokes, unit.strokes, rtol=0, atol=1e-15)
     np.testing.assert_allclose(nearly.jacobian, unit.jacobian, rtol=0, atol=1e-15)
     with pytest.raises(QuaternionError, match='norm 1.5 is not 1'):
@@ -221,14 +286,14 @@ def test_solve_normalises_nearly_unit_quaternion_and_refuses_bad_one():
 
 def test_disabled_limits_never_trip():
     m = machine(max_speed=0, max_accel=None, max_sway_angle_deg=0, max_condition_number=0)
-    sol = solve(m, [2.5, 0.3, 0], rot_z(0.2), [5.0, 0, 0], None, [3.0, 0, 0])
+    sol = solve(m, [2.5, 0.3, 0], rot_z(0.2), velocity=[5.0, 0, 0], acceleration=[3.0, 0, 0])
     assert not [v for v in sol.violations if v.limit != 'stroke_max']
 
 
 def test_every_violation_names_a_known_limit_and_to_dict_is_json():
     m = machine(max_sway_angle_deg=1.0, max_condition_number=1.2, stroke_min={1: 1.6},
                 stroke_max={1: 2.0})
-    sol = solve(m, [3.5, 0.1, 0], rot_z(0.05), [0.2, 0, 0], None, [0.1, 0, 0])
+    sol = solve(m, [3.5, 0.1, 0], rot_z(0.05), velocity=[0.2, 0, 0], acceleration=[0.1, 0, 0])
     limits = {v.limit for v in sol.violations}
     assert limits == set(LIMITS)
     text = json.dumps(sol.to_dict())
@@ -248,8 +313,8 @@ def test_batch_feasibility_equals_single_pose_feasibility(overrides):
     a = np.outer(np.linspace(0.031, -0.029, 13), [1.0, 0.0, 0.0])
     rot = np.stack([rot_z(t) for t in np.linspace(-0.03, 0.03, 13)])
     p[5, 1] = np.nan
-    batch = solve(m, p, rot, v, None, a)
-    singles = [solve(m, p[k], rot[k], v[k], None, a[k]) for k in range(13)]
+    batch = solve(m, p, rot, velocity=v, acceleration=a)
+    singles = [solve(m, p[k], rot[k], velocity=v[k], acceleration=a[k]) for k in range(13)]
     assert batch.feasible.tolist() == [s.feasible for s in singles]
     assert 0 < sum(batch.feasible) < 13
     got = sorted((v_.sample, v_.limit, v_.cylinder) for v_ in batch.violations)

@@ -10,8 +10,8 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from core_reference import (axis_angle_matrix, central_first, central_second, SmoothPath,
-                            stroke_reference, uneven_layout)
+from core_reference import (axis_angle_matrix, central_first, central_second, motion,
+                            SmoothPath, stroke_reference, uneven_layout)
 from shield_ik_core import (default_machine, Machine, paper_stroke_accelerations, solve,
                             strokes)
 
@@ -57,7 +57,7 @@ def test_stroke_velocity_matches_finite_difference(seed, name, t):
     path = random_path(m, seed)
     p, rot, v, w, a, alpha = path.twist_accel(t)
     assert np.linalg.norm(v) > 1e-3 and np.linalg.norm(w) > 1e-4   # both parts really move
-    sol = solve(m, p, rot, v, w, a, alpha)
+    sol = solve(m, p, rot, **motion(v, w, a, alpha))
     fd = central_first(stroke_of(m, path), t, H_VELOCITY_S)
     np.testing.assert_allclose(sol.velocities, fd, rtol=0, atol=1e-10)
 
@@ -68,7 +68,7 @@ def test_exact_stroke_acceleration_matches_finite_difference(seed, name, t):
     m = MACHINES[name]
     path = random_path(m, seed)
     p, rot, v, w, a, alpha = path.twist_accel(t)
-    sol = solve(m, p, rot, v, w, a, alpha)
+    sol = solve(m, p, rot, **motion(v, w, a, alpha))
     fd = central_second(stroke_of(m, path), t, H_ACCEL_S)
     np.testing.assert_allclose(sol.accelerations, fd, rtol=0, atol=5e-9)
 
@@ -80,7 +80,7 @@ def test_paper_acceleration_misses_finite_difference_when_cylinders_swing():
     t = 1.3
     p, rot, v, w, a, alpha = path.twist_accel(t)
     fd = central_second(stroke_of(m, path), t, H_ACCEL_S)
-    paper = paper_stroke_accelerations(m, p, rot, v, w, a, alpha)
+    paper = paper_stroke_accelerations(m, p, rot, **motion(v, w, a, alpha))
     assert np.max(np.abs(paper - fd)) > 1e3 * 5e-9
 
 
@@ -110,7 +110,7 @@ def test_stroke_velocity_is_jacobian_times_twist(seed):
     m = MACHINES['uneven']
     path = random_path(m, seed)
     p, rot, v, w, a, alpha = path.twist_accel(0.2)
-    sol = solve(m, p, rot, v, w, a, alpha)
+    sol = solve(m, p, rot, **motion(v, w, a, alpha))
     np.testing.assert_allclose(sol.velocities, sol.jacobian @ np.concatenate([v, w]),
                                rtol=0, atol=1e-14)
 
@@ -136,7 +136,7 @@ def test_batch_velocities_and_accelerations_match_finite_differences(name):
     times = np.linspace(0.0, 4.0, 9)
     samples = [path.twist_accel(t) for t in times]
     p, rot, v, w, a, alpha = (np.array(x) for x in zip(*samples))
-    sol = solve(m, p, rot, v, w, a, alpha)
+    sol = solve(m, p, rot, **motion(v, w, a, alpha))
     stroke = stroke_of(m, path)
     fd_v = np.array([central_first(stroke, t, H_VELOCITY_S) for t in times])
     fd_a = np.array([central_second(stroke, t, H_ACCEL_S) for t in times])

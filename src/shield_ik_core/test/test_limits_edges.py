@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 import pytest
 
-from core_reference import rot_y, rot_z
+from core_reference import motion, rot_y, rot_z
 from shield_ik_core import (default_machine, Machine, matrix_from_quaternion,
                             quaternion_from_matrix, rotation_exp, solve, strokes,
                             twist_from_poses)
@@ -38,10 +38,11 @@ def machine(per_cylinder, **limits):
 def batch_and_singles(m, position, rotation, *twist):
     """Solve the pose alone and in a batch next to a feasible pose (mid-stroke, at rest)."""
     rest = ([2.5, 0.0, 0.0], np.eye(3)) + tuple(np.zeros(3) for _ in twist)
-    assert solve(m, *rest).feasible
+    assert solve(m, rest[0], rest[1], **motion(*rest[2:])).feasible
     stack = [np.stack([np.asarray(x, float), np.asarray(r, float)])
              for x, r in zip((position, rotation) + twist, rest)]
-    return solve(m, *stack), solve(m, position, rotation, *twist)
+    return (solve(m, stack[0], stack[1], **motion(*stack[2:])),
+            solve(m, position, rotation, **motion(*twist)))
 
 
 # (limits of the machine, pose) that break exactly one limit.
@@ -114,7 +115,7 @@ def test_advance_at_the_speed_limit_derived_from_poses_is_feasible():
     p1 = p0 + [0.1 * dt, 0.0, 0.0]                    # 0.1 m/s, the limit
     v, w = twist_from_poses(p0, np.eye(3), p1, np.eye(3), dt)
     assert v[0] > 0.1                                 # rounding puts it above the limit
-    sol = solve(m, p1, np.eye(3), v, w)
+    sol = solve(m, p1, np.eye(3), velocity=v, angular_velocity=w)
     assert sol.feasible, [str(x) for x in sol.violations]
 
 
@@ -168,9 +169,9 @@ def test_degenerate_and_huge_poses_are_infeasible_without_warnings(position):
     m = default_machine()
     with warnings.catch_warnings():
         warnings.simplefilter('error')
-        single = solve(m, position, np.eye(3), [0.01, 0.0, 0.0])
+        single = solve(m, position, np.eye(3), velocity=[0.01, 0.0, 0.0])
         batch = solve(m, np.stack([position, position]), np.stack([np.eye(3)] * 2),
-                      [0.01, 0.0, 0.0])
+                      velocity=[0.01, 0.0, 0.0])
         for sol in (single, batch):
             assert not np.any(sol.feasible)
             assert sol.violations
@@ -194,8 +195,8 @@ def test_non_finite_twist_lazy_fields_give_no_warnings(where, bad):
     twist[where] = np.array([bad, 0.0, 0.0])
     with warnings.catch_warnings():
         warnings.simplefilter('error')
-        for sol in (solve(m, p, np.eye(3), *twist),
-                    solve(m, np.stack([p, p]), np.eye(3), *twist)):
+        for sol in (solve(m, p, np.eye(3), **motion(*twist)),
+                    solve(m, np.stack([p, p]), np.eye(3), **motion(*twist))):
             assert not np.any(sol.feasible)
             sol.group_mean_strokes, sol.group_mean_velocities
             sol.ring_sway_deg, sol.shield_sway_deg
@@ -218,8 +219,12 @@ def test_violation_excess_is_positive_or_inf_never_nan(value, bound, excess):
     assert 'nan' not in f'{v.excess:.3g}'
 
 
-def _reference_violations(sol):
-    """The plain loop over sample, cylinder and limit that _violations replaced."""
+def _reference_violations(sol, inputs=None):
+    """The plain loop over sample, cylinder and limit that _violations replaced.
+
+    ``inputs``: {name: values (..., 3)} of the solve call, in the order of its arguments.
+    """
+    inputs = inputs or {}
     m = sol.machine
     n = m.cylinder_count
     rows = sol._rows.reshape((-1, _ROWS, n))
@@ -241,6 +246,12 @@ def _reference_violations(sol):
     conditions = np.atleast_1d(sol.steering_condition).ravel()
     out = []
     for k in range(rows.shape[0]):
+        for name, values in inputs.items():       # the inputs first: NaN or beyond 1e50
+            largest = max(abs(float(x)) for x in np.reshape(values, (-1, 3))[k])
+            if any(math.isnan(float(x)) for x in np.reshape(values, (-1, 3))[k]):
+                largest = math.nan
+            if not largest <= 1e50:
+                out.append(('input', None, largest, 1e50, None if single else k))
         for i in range(n):
             for limit, row, within, values, bound in checks:
                 if not within[k, row, i]:
@@ -271,17 +282,20 @@ def test_violations_keep_order_and_content_of_the_plain_loop(per_cylinder, sway,
     v, w, a = (rng.normal(0, s, (count, 3)) for s in (0.1, 0.02, 0.03))
     p[3, 1] = math.nan
     v[7, 0] = math.nan
-    batch = solve(m, p, rot, v, w, a)
+    v[9, 2] = 3e50                  # finite, but out of the computed range
+    batch = solve(m, p, rot, velocity=v, angular_velocity=w, acceleration=a)
     assert not batch.feasible.all()
-    got, want = _as_tuples(batch.violations), _reference_violations(batch)
+    got = _as_tuples(batch.violations)
+    want = _reference_violations(batch, {'position': p, 'velocity': v, 'angular_velocity': w,
+                                         'acceleration': a})
     assert len(got) == len(want) > 0
     for g, r in zip(got, want):
         assert g[:2] == r[:2] and g[4] == r[4]
         np.testing.assert_equal(g[2:4], r[2:4])
-    for k in (0, 3, 7, 12):
-        single = solve(m, p[k], rot[k], v[k], w[k], a[k])
+    for k in (0, 3, 7, 9, 12):
+        single = solve(m, p[k], rot[k], velocity=v[k], angular_velocity=w[k], acceleration=a[k])
         got = _as_tuples(single.violations)
-        want = _reference_violations(single)
+        want = _reference_violations(single, {'position': p[k], 'velocity': v[k]})
         assert [g[:2] for g in got] == [r[:2] for r in want]
         np.testing.assert_equal([g[2:4] for g in got], [r[2:4] for r in want])
-        assert {g[0] for g in got} <= set(LIMITS)
+        assert {g[0] for g in got} <= set(LIMITS) | {'input'}

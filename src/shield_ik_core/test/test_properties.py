@@ -4,7 +4,7 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from core_reference import rot_y, rot_z
+from core_reference import motion, rot_y, rot_z
 from shield_ik_core import (default_machine, Machine, matrix_from_euler_zyx, paper_trajectory,
                             quaternion_from_matrix, solve, steering_manoeuvre)
 
@@ -22,7 +22,7 @@ def clock_angles_rad(count):
 @given(advance=st.floats(0.0, 2.15), speed=st.floats(-0.1, 0.1), accel=st.floats(-0.02, 0.02))
 def test_pure_advance_gives_equal_strokes(advance, speed, accel):
     p = PAPER.retracted_position() + [advance, 0.0, 0.0]
-    sol = solve(PAPER, p, [0, 0, 0, 1], [speed, 0, 0], None, [accel, 0, 0])
+    sol = solve(PAPER, p, [0, 0, 0, 1], velocity=[speed, 0, 0], acceleration=[accel, 0, 0])
     np.testing.assert_allclose(sol.strokes, advance, rtol=0, atol=1e-12)
     np.testing.assert_allclose(sol.velocities, speed, rtol=0, atol=1e-15)
     np.testing.assert_allclose(sol.accelerations, accel, rtol=0, atol=1e-15)
@@ -100,7 +100,7 @@ def test_results_are_invariant_under_renumbering(seed):
     rot = matrix_from_euler_zyx(*rng.uniform(-0.03, 0.03, 3))
     p = PAPER.retracted_position() + [rng.uniform(0, 2), *rng.uniform(-0.05, 0.05, 2)]
     twist = rng.uniform(-0.05, 0.05, (4, 3))
-    a, b = solve(PAPER, p, rot, *twist), solve(other, p, rot, *twist)
+    a, b = solve(PAPER, p, rot, **motion(*twist)), solve(other, p, rot, **motion(*twist))
     for name in ('strokes', 'velocities', 'accelerations', 'lengths', 'ring_sway_deg',
                  'shield_sway_deg'):
         np.testing.assert_allclose(getattr(b, name), getattr(a, name)[order], rtol=0,
@@ -128,11 +128,11 @@ def test_batch_results_equal_single_pose_results(make, as_quaternion):
     orientation = quaternion_from_matrix(traj.rotations) if as_quaternion else traj.rotations
     args = (traj.positions, orientation, traj.velocities, traj.angular_velocities,
             traj.accelerations, traj.angular_accelerations)
-    batch = solve(PAPER, *args)
+    batch = solve(PAPER, args[0], args[1], **motion(*args[2:]))
     assert batch.strokes.shape == (17, 27) and batch.jacobian.shape == (17, 27, 6)
     assert batch.feasible.shape == (17,)
     for k in range(len(times)):
-        single = solve(PAPER, *(x[k] for x in args))
+        single = solve(PAPER, *(x[k] for x in args[:2]), **motion(*(x[k] for x in args[2:])))
         for name in FIELDS:
             # The closed-form 3x3 eigenvalues behind the condition number lose ~sqrt(eps) near
             # the uniform layout's double (pitch = yaw) eigenvalue; 1e-7 is still far below
@@ -151,10 +151,10 @@ def test_batch_violations_equal_single_pose_violations_with_sample_index():
     p = np.array([[2.0 + 0.3 * k, 0.01 * k, -0.02 * k] for k in range(n)])
     rot = matrix_from_euler_zyx(np.zeros(n), np.linspace(-0.02, 0.02, n), np.zeros(n))
     v = np.tile([0.04, 0.0, 0.0], (n, 1))
-    batch = solve(m, p, rot, v)
+    batch = solve(m, p, rot, velocity=v)
     expected = []
     for k in range(n):
-        single = solve(m, p[k], rot[k], v[k])
+        single = solve(m, p[k], rot[k], velocity=v[k])
         assert bool(batch.feasible[k]) == single.feasible
         expected += [(v_.limit, v_.cylinder, v_.value, v_.bound, k) for v_ in single.violations]
     got = [(v_.limit, v_.cylinder, v_.value, v_.bound, v_.sample) for v_ in batch.violations]
@@ -190,9 +190,9 @@ def test_batch_path_equals_single_path_on_random_machines(seed, count):
     p = np.column_stack([rng.uniform(2.0, 3.5, count), rng.uniform(-0.05, 0.05, (count, 2))])
     rot = matrix_from_euler_zyx(*rng.uniform(-0.04, 0.04, (3, count)))
     twist = rng.uniform(-0.08, 0.08, (4, count, 3))
-    batch = solve(m, p, rot, *twist)
+    batch = solve(m, p, rot, **motion(*twist))
     for k in range(count):
-        single = solve(m, p[k], rot[k], *twist[:, k])
+        single = solve(m, p[k], rot[k], **motion(*twist[:, k]))
         for name in FIELDS:
             rtol = 1e-7 if name == 'steering_condition' else 1e-11
             np.testing.assert_allclose(getattr(batch, name)[k], getattr(single, name),
@@ -203,9 +203,10 @@ def test_batch_path_equals_single_path_on_random_machines(seed, count):
 def test_batch_keeps_a_multidimensional_sample_shape():
     p = np.broadcast_to(PAPER.retracted_position() + [0.5, 0, 0], (2, 3, 3))
     rot = matrix_from_euler_zyx(0.0, np.linspace(-0.01, 0.01, 6).reshape(2, 3), 0.0)
-    sol = solve(PAPER, p, rot, [0.01, 0, 0])
+    sol = solve(PAPER, p, rot, velocity=[0.01, 0, 0])
     assert sol.strokes.shape == (2, 3, 27) and sol.jacobian.shape == (2, 3, 27, 6)
     assert sol.feasible.shape == (2, 3) and sol.group_mean_strokes.shape == (2, 3, 4)
     np.testing.assert_allclose(sol.accelerations[1, 2],
-                               solve(PAPER, p[1, 2], rot[1, 2], [0.01, 0, 0]).accelerations,
+                               solve(PAPER, p[1, 2], rot[1, 2],
+                                     velocity=[0.01, 0, 0]).accelerations,
                                atol=1e-15)

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from core_reference import motion
 from shield_ik_core import (default_config_path, default_machine, load_parameters, Machine,
                             machine_from_parameters, matrix_from_euler_zyx, solve)
 from shield_ik_core.cli import main
@@ -153,7 +154,8 @@ def test_limit_slacks_agree_with_solve_feasibility():
     positions = np.stack([rng.uniform(2.3, 5.0, count), rng.normal(0, 0.05, count),
                           rng.normal(0, 0.05, count)], axis=1)
     sol = solve(machine, positions, matrix_from_euler_zyx(euler[:, 0], euler[:, 1], euler[:, 2]),
-                rng.normal(0, 0.05, (count, 3)), rng.normal(0, 0.01, (count, 3)))
+                velocity=rng.normal(0, 0.05, (count, 3)),
+                angular_velocity=rng.normal(0, 0.01, (count, 3)))
     slacks, _ = limit_slacks(sol)
     assert 0 < np.count_nonzero(sol.feasible) < count        # both kinds are exercised
     np.testing.assert_array_equal(slacks.min(axis=1) >= 0, sol.feasible)
@@ -241,7 +243,7 @@ def test_workspace_command_rejects_bad_arguments_in_one_line(args, message, caps
 def test_nan_twist_has_negative_infinite_slack_and_no_margin(twist):
     m = default_machine()
     p = m.retracted_position() + [1.0, 0.0, 0.0]
-    sol = solve(m, p, np.eye(3), *twist)
+    sol = solve(m, p, np.eye(3), **motion(*twist))
     assert not sol.feasible
     slacks, _ = limit_slacks(sol)
     assert slacks[LIMIT_NAMES.index('speed')] == -math.inf
@@ -252,10 +254,10 @@ def test_nan_twist_has_negative_infinite_slack_and_no_margin(twist):
 def test_nan_twist_is_infeasible_even_with_the_speed_limit_disabled():
     m = _paper_machine(**{'limits.max_speed_m_s': 0.0, 'limits.max_accel_m_s2': 0.0})
     p = m.retracted_position() + [1.0, 0.0, 0.0]
-    slacks, _ = limit_slacks(solve(m, p, np.eye(3), [math.nan, 0.0, 0.0]))
+    slacks, _ = limit_slacks(solve(m, p, np.eye(3), velocity=[math.nan, 0.0, 0.0]))
     assert slacks[LIMIT_NAMES.index('speed')] == -math.inf
     # A finite twist with the limit disabled: unlimited slack.
-    slacks, _ = limit_slacks(solve(m, p, np.eye(3), [5.0, 0.0, 0.0]))
+    slacks, _ = limit_slacks(solve(m, p, np.eye(3), velocity=[5.0, 0.0, 0.0]))
     assert slacks[LIMIT_NAMES.index('speed')] == math.inf
     assert slacks[LIMIT_NAMES.index('acceleration')] == math.inf
 
