@@ -547,15 +547,15 @@ def _check_strokes(problem, strokes, valid):
     bad = mask & ~np.isfinite(s)
     if bad.any():
         idx = np.argwhere(bad)[0]
-        raise ForwardKinematicsError(f'{_where(idx)} = {s[tuple(idx)]!r}: expected a finite '
-                                     'stroke (m), or mark the cylinder invalid')
+        raise ForwardKinematicsError(f'{_where(idx)} = {float(s[tuple(idx)])!r}: expected a '
+                                     'finite stroke (m), or mark the cylinder invalid')
     with np.errstate(invalid='ignore'):
         bad = mask & ((s < lo) | (s > hi))
     if bad.any():
         idx = np.argwhere(bad)[0]
         i = idx[-1]
         raise ForwardKinematicsError(
-            f'{_where(idx)} = {s[tuple(idx)]!r} m: outside the stroke range '
+            f'{_where(idx)} = {float(s[tuple(idx)])!r} m: outside the stroke range '
             f'[{machine.stroke_min[i]:g}, {machine.stroke_max[i]:g}] m by more than '
             f'stroke_margin_m = {problem.settings.stroke_margin_m:g} m')
     count = mask.sum(axis=-1)
