@@ -1,0 +1,201 @@
+"""NodeSettings and the parameter checks: defaults, derived values, every refusal. No rclpy."""
+
+import dataclasses
+import math
+
+import pytest
+
+from shield_ik_ros.parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter,
+                                      MACHINE_PARAMETER_RANGES, NODE_PARAMETERS,
+                                      PHYSICAL_MINIMUM, validate_machine_parameter_range)
+from shield_ik_ros.settings import NodeSettings, SettingsError
+
+NUMERIC = [name for name, spec in NODE_PARAMETERS.items() if spec.low is not None]
+FLOATS = [name for name in NUMERIC if isinstance(NODE_PARAMETERS[name].default, float)]
+
+
+def test_defaults_are_the_table_defaults_with_their_derived_nanoseconds():
+    s = NodeSettings()
+    for name, spec in NODE_PARAMETERS.items():
+        assert getattr(s, name) == spec.default, name
+        assert type(getattr(s, name)) is type(spec.default), name
+    assert s.period_ns == 10_000_000          # 100 Hz
+    assert s.timeout_ns == 500_000_000
+    assert s.max_future_ns == 500_000_000
+    assert s.twist_in_shield is False and s.scale_speed is False
+
+
+def test_derived_values_follow_the_parameters():
+    s = NodeSettings(rate_hz=3.0, input_timeout_s=0.0015, max_future_stamp_s=1e-9,
+                     twist_frame='shield', unreachable_policy='scale_speed')
+    assert s.period_ns == 333_333_333          # round(1e9 / 3)
+    assert s.timeout_ns == 1_500_000
+    assert s.max_future_ns == 1
+    assert s.twist_in_shield is True and s.scale_speed is True
+    assert NodeSettings(rate_hz=2000.0).period_ns == 500_000
+    assert all(isinstance(getattr(s, f), int) for f in ('period_ns', 'timeout_ns',
+                                                        'max_future_ns'))
+
+
+def test_settings_are_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        NodeSettings().rate_hz = 10.0
+
+
+def test_from_parameters_keeps_defaults_for_missing_names_and_ignores_others():
+    s = NodeSettings.from_parameters({'rate_hz': 250.0, 'limits.max_speed_m_s': 0.2,
+                                      'use_sim_time': False})
+    assert s.rate_hz == 250.0 and s.input_timeout_s == 0.5
+
+
+def _refused(name, value):
+    with pytest.raises(SettingsError) as info:
+        NodeSettings(**{name: value})
+    assert info.value.parameter == name
+    assert str(info.value).startswith(f'{name} = ')
+    return str(info.value)
+
+
+@pytest.mark.parametrize('name', NUMERIC)
+def test_numeric_ranges_are_inclusive_and_strict(name):
+    spec = NODE_PARAMETERS[name]
+    low, high = spec.low, spec.high
+    if isinstance(spec.default, int):
+        below, above = low - 1, high + 1
+    else:
+        # The next float beyond a bound is refused: no tolerance (rclpy's is 1e-6 relative).
+        below, above = math.nextafter(low, -math.inf), math.nextafter(high, math.inf)
+    assert getattr(NodeSettings(**{name: type(spec.default)(low)}), name) == low
+    assert getattr(NodeSettings(**{name: type(spec.default)(high)}), name) == high
+    assert repr(below) in _refused(name, below)
+    assert repr(above) in _refused(name, above)
+    assert spec.constraints() in _refused(name, above)
+
+
+@pytest.mark.parametrize('name', FLOATS)
+@pytest.mark.parametrize('value', [math.nan, math.inf, -math.inf, '1.0', None, [1.0]])
+def test_non_numbers_and_non_finite_numbers_are_refused(name, value):
+    _refused(name, value)
+
+
+def test_rate_upper_bound_is_strict():
+    assert '2000.000001' in _refused('rate_hz', 2000.000001)
+    assert '0.999' in _refused('rate_hz', 0.999)
+
+
+@pytest.mark.parametrize('name', NUMERIC)
+@pytest.mark.parametrize('value', [True, False])
+def test_bools_are_refused_for_numbers(name, value):
+    # bool is an int subclass: neither a float (coerced) nor an integer count.
+    assert repr(value) in _refused(name, value)
+
+
+@pytest.mark.parametrize('name', [n for n in FLOATS  # those whose range holds an integer
+                                  if math.ceil(NODE_PARAMETERS[n].low) <= NODE_PARAMETERS[n].high])
+def test_integers_for_floats_are_coerced_to_float(name):
+    value = math.ceil(NODE_PARAMETERS[name].low)
+    s = NodeSettings(**{name: value})
+    assert getattr(s, name) == value and type(getattr(s, name)) is float
+    changed = NodeSettings().changed({name: value})
+    assert type(getattr(changed, name)) is float
+
+
+def test_integer_parameter_refuses_floats_and_keeps_ints():
+    assert 'expected an integer' in _refused('debug_tick_pause_every', 3.0)
+    assert NodeSettings(debug_tick_pause_every=3).debug_tick_pause_every == 3
+
+
+@pytest.mark.parametrize('name, value', [
+    ('twist_frame', 'body'), ('twist_frame', 'Ring'), ('twist_frame', ''),
+    ('twist_frame', 'ring '), ('unreachable_policy', 'stop'), ('unreachable_policy', None),
+])
+def test_choices_are_exact(name, value):
+    message = _refused(name, value)
+    for choice in NODE_PARAMETERS[name].choices:
+        assert repr(choice) in message
+
+
+@pytest.mark.parametrize('frame_id', ['ring', 'map', 'tbm_1/ring', 'a/b/c', 'R2_d2', 'x' * 128])
+def test_frame_names_accepted(frame_id):
+    assert NodeSettings(ring_frame_id=frame_id).ring_frame_id == frame_id
+
+
+@pytest.mark.parametrize('frame_id', [
+    '', ' ', 'ring ', ' ring', 'ri ng', 'ring\n', 'ri\tng', 'ring\x00', '\x1b[31mring', 'ring\x7f',
+    '/ring', 'ring/', 'a//b', 'r\u00efng', 'ring.frame', 'x' * 129, 'x' * 100_000, None, 7,
+])
+def test_bad_frame_names_refused(frame_id):
+    message = _refused('ring_frame_id', frame_id)
+    assert 'expected a frame name' in message
+    # A huge value is shown shortened, with its length.
+    assert len(message) < 300
+    if frame_id == 'x' * 100_000:
+        assert '(100000 characters)' in message
+
+
+def test_changed_returns_new_settings_and_leaves_the_old_ones():
+    old = NodeSettings()
+    new = old.changed({'rate_hz': 500, 'twist_frame': 'shield', 'limits.max_speed_m_s': 0.2})
+    assert (new.rate_hz, new.period_ns, new.twist_in_shield) == (500.0, 2_000_000, True)
+    assert (old.rate_hz, old.period_ns, old.twist_in_shield) == (100.0, 10_000_000, False)
+    assert new.input_timeout_s == old.input_timeout_s
+
+
+def test_changed_with_one_bad_value_refuses_all_and_keeps_the_old_object():
+    old = NodeSettings(rate_hz=200.0)
+    snapshot = dataclasses.asdict(old)
+    with pytest.raises(SettingsError) as info:
+        old.changed({'input_timeout_s': 2.0, 'ring_frame_id': '/ring'})
+    assert info.value.parameter == 'ring_frame_id'
+    assert dataclasses.asdict(old) == snapshot
+
+
+# ---------------------------------------------------------------- machine parameter ranges
+@pytest.mark.parametrize('name', sorted(MACHINE_PARAMETER_RANGES))
+def test_machine_ranges_are_inclusive_and_strict(name):
+    low, high = MACHINE_PARAMETER_RANGES[name]
+    if isinstance(low, int) and isinstance(high, int) and not isinstance(low, float):
+        below, above = low - 1, high + 1
+    else:
+        below, above = math.nextafter(low, -math.inf), math.nextafter(high, math.inf)
+    assert validate_machine_parameter_range(name, low) is None
+    assert validate_machine_parameter_range(name, high) is None
+    for value in (below, above, math.nan, math.inf, -math.inf):
+        reason = validate_machine_parameter_range(name, value)
+        assert reason is not None and name in reason and repr(value) in reason
+
+
+def test_speed_limit_upper_bound_is_strict():
+    assert validate_machine_parameter_range('limits.max_speed_m_s', 10.0) is None
+    assert '10.000001' in validate_machine_parameter_range('limits.max_speed_m_s', 10.000001)
+    assert validate_machine_parameter_range('limits.max_accel_m_s2', 100.000001) is not None
+
+
+@pytest.mark.parametrize('name', sorted(PHYSICAL_MINIMUM))
+def test_physical_lower_bounds_refuse_tiny_limits_and_accept_zero_as_no_limit(name):
+    minimum, unit = PHYSICAL_MINIMUM[name]
+    assert validate_machine_parameter_range(name, 0.0) is None
+    assert validate_machine_parameter_range(name, 0) is None
+    assert validate_machine_parameter_range(name, minimum) is None
+    for value in (5e-324, 1e-300, 1e-6, math.nextafter(minimum, 0.0)):
+        reason = validate_machine_parameter_range(name, value)
+        assert reason is not None and 'stops every cylinder' in reason and unit in reason
+        assert repr(value) in reason
+
+
+def test_machine_values_that_are_not_ranged_numbers_are_left_to_the_core():
+    for name, value in [('limits.max_speed_m_s', True), ('limits.max_speed_m_s', 'fast'),
+                        ('geometry.layout', 'uniform'), ('groups.names', ['A'])]:
+        assert validate_machine_parameter_range(name, value) is None
+
+
+def test_coerce_parameter_turns_integers_into_floats_only_for_float_parameters():
+    assert type(coerce_parameter('rate_hz', 100)) is float
+    assert type(coerce_parameter('limits.max_speed_m_s', 0)) is float
+    assert coerce_parameter('rate_hz', True) is True
+    assert type(coerce_parameter('debug_tick_pause_every', 3)) is int
+    assert type(coerce_parameter('geometry.cylinder_count', 27)) is int
+    for name in ARRAY_MACHINE_PARAMETERS:
+        assert coerce_parameter(name, [1, 2, 3]) == [1.0, 2.0, 3.0]
+        assert all(type(x) is float for x in coerce_parameter(name, [1, 2, 3]))
+        assert coerce_parameter(name, [1, True]) == [1, True]      # left to the type check
