@@ -15,7 +15,8 @@ from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ri
 from .machine import ConfigError, Machine
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
-from .trajectories import paper_trajectory, steering_manoeuvre, Trajectory
+from .trajectories import paper_trajectory, steering_manoeuvre, Trajectory, trajectory_from_samples
+from .trajectory_csv import load_trajectory_csv, read_trajectory_csv, write_trajectory_csv
 from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
                         check_quaternion, euler_accelerations_from_angular, euler_rate_matrix,
                         euler_rate_matrix_derivative, euler_rates_from_angular_velocity,
@@ -36,6 +37,8 @@ __all__ = [
     'QuaternionError', 'ring_from_shield', 'solve', 'strokes', 'Violation',
     'derivatives_from_samples', 'extrapolate', 'rotation_exp', 'rotation_log', 'Target',
     'twist_from_poses', 'paper_trajectory', 'steering_manoeuvre', 'Trajectory',
+    'trajectory_from_samples', 'load_trajectory_csv', 'read_trajectory_csv',
+    'write_trajectory_csv',
     'chi_square_quantile', 'chi_square_survival', 'DOF_NAMES', 'Fault', 'forward',
     'forward_batch', 'ForwardBatchResult', 'ForwardEstimator', 'ForwardKinematicsError',
     'ForwardResult', 'ForwardSettings',

@@ -6,7 +6,7 @@ Subcommands:
   feasibility and violations.
 * ``batch``: a trajectory CSV -> setpoints CSV (derives twist and accel when the file lacks them).
 * ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
-* ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (see workspace.py).
+* ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (workspace.py).
 * ``forward`` / ``forward-batch``: measured strokes -> pose estimate and stroke-sensor fault test
   (see forward_cli.py).
 
@@ -17,7 +17,6 @@ JSON output is standard JSON: non-finite numbers (NaN, inf) are written as null.
 """
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -25,17 +24,16 @@ import sys
 
 import numpy as np
 
-from . import forward_cli, workspace
+from . import forward_cli
 from .config import default_config_path, load_machine
 from .kinematics import paper_stroke_accelerations, solve
 from .machine import ConfigError
-from .motion import derivatives_from_samples
-from .rotations import matrix_from_quaternion, quaternion_from_matrix, QuaternionError
+from .rotations import matrix_from_quaternion, QuaternionError
 from .trajectories import PAPER_ATTITUDE_DEG, PAPER_DURATION_S, paper_trajectory
+from .trajectory_csv import (ACCEL_COLUMNS, load_trajectory_csv, output_path as _output_path,
+                             POSE_COLUMNS, TWIST_COLUMNS, write_csv, write_trajectory_csv)
+from .workspace import DEFAULT_MAX_ANGLE_DEG, plot_envelope, workspace_envelope
 
-POSE_COLUMNS = ['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw']
-TWIST_COLUMNS = ['vx', 'vy', 'vz', 'wx', 'wy', 'wz']
-ACCEL_COLUMNS = ['ax', 'ay', 'az', 'bx', 'by', 'bz']
 #: Most samples ``paper`` will compute (each holds all cylinders' setpoints in memory).
 MAX_SAMPLES = 1_000_000
 
@@ -107,7 +105,23 @@ def build_parser():
     p.add_argument('--setpoints-csv', metavar='FILE', help='write the setpoints CSV')
     p.set_defaults(handler=_cmd_paper)
 
-    workspace.add_cli_command(sub, _add_config, _finite_float)
+    p = sub.add_parser('workspace', help='reachable pitch/yaw envelope at an advance')
+    _add_config(p)
+    p.add_argument('--advance', type=_finite_float, required=True, metavar='M',
+                   help='mean stroke over all cylinders (m)')
+    p.add_argument('--speed', type=_finite_float, default=0.0, metavar='M_S',
+                   help='advance rate along the shield axis for the speed limit (m/s)')
+    p.add_argument('--steering-rate', type=_finite_float, default=0.0, metavar='DEG_S',
+                   help='attitude rate outward along each direction (deg/s)')
+    p.add_argument('--directions', type=int, default=72, metavar='N',
+                   help='number of directions in the pitch-yaw plane (default 72)')
+    p.add_argument('--max-angle', type=_finite_float, default=DEFAULT_MAX_ANGLE_DEG,
+                   metavar='DEG', help='search bound on the attitude magnitude (deg, default '
+                   f'{DEFAULT_MAX_ANGLE_DEG:g})')
+    p.add_argument('--csv', metavar='FILE', help='write one row per direction')
+    p.add_argument('--plot', metavar='FILE.png', help='write a plot (needs matplotlib)')
+    p.set_defaults(handler=_cmd_workspace)
+
     forward_cli.add_cli_commands(sub, _add_config, _finite_float)
     return parser
 
@@ -144,14 +158,6 @@ def _json_safe(value):
     return value
 
 
-def _output_path(path):
-    """Create the directory of an output file if needed; returns the path."""
-    folder = os.path.dirname(os.fspath(path))
-    if folder:
-        os.makedirs(folder, exist_ok=True)
-    return path
-
-
 def _plot(plot, path, *args):
     """``plot(*args, path)`` (a matplotlib function); no matplotlib is a one-line user error."""
     try:
@@ -159,81 +165,6 @@ def _plot(plot, path, *args):
     except ImportError as exc:
         raise CliError(f'--plot needs matplotlib, which is not installed ({exc})') from None
     plot(*args, _output_path(path))
-
-
-def read_trajectory_csv(path):
-    """Read a trajectory CSV; returns (times, positions, rotations, twist or None, accel or None).
-
-    Raises CliError naming the file, line and column of the first bad value.
-    """
-    try:
-        with open(path, newline='', encoding='utf-8-sig') as f:     # a BOM is not a column
-            rows = list(csv.reader(f))
-    except OSError as exc:
-        raise CliError(f'cannot read {path}: {exc.strerror}') from None
-    if not rows:
-        raise CliError(f'{path}: empty file, expected a header ' + ','.join(POSE_COLUMNS))
-    header = [h.strip() for h in rows[0]]
-    allowed = (POSE_COLUMNS, POSE_COLUMNS + TWIST_COLUMNS,
-               POSE_COLUMNS + TWIST_COLUMNS + ACCEL_COLUMNS)
-    if header not in [list(a) for a in allowed]:
-        raise CliError(f'{path}: header {",".join(header)!r} is not one of '
-                       + ' | '.join(','.join(a) for a in allowed))
-    data = np.empty((len(rows) - 1, len(header)))
-    for k, row in enumerate(rows[1:]):
-        if len(row) != len(header):
-            raise CliError(f'{path}:{k + 2}: {len(row)} values, expected {len(header)}')
-        for j, cell in enumerate(row):
-            try:
-                data[k, j] = float(cell)
-            except ValueError:
-                raise CliError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is not a '
-                               'number') from None
-            if not math.isfinite(data[k, j]):
-                raise CliError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is not finite')
-    if len(data) == 0:
-        raise CliError(f'{path}: no samples after the header')
-    t = data[:, 0]
-    if np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0))
-        raise CliError(f'{path}:{k + 3}: t = {t[k + 1]:g} does not increase (previous {t[k]:g})')
-    try:
-        rotations = matrix_from_quaternion(data[:, 4:8])
-    except QuaternionError as exc:
-        norms = np.linalg.norm(data[:, 4:8], axis=1)
-        k = int(np.argmax(np.abs(norms - 1.0)))
-        raise CliError(f'{path}:{k + 2}: {exc}') from None
-    twist = data[:, 8:14] if len(header) >= 14 else None
-    accel = data[:, 14:20] if len(header) == 20 else None
-    return t, data[:, 1:4], rotations, twist, accel
-
-
-def write_trajectory_csv(path, times, positions, rotations, velocities=None,
-                         angular_velocities=None, accelerations=None, angular_accelerations=None):
-    """Write a trajectory in the batch input format (twist and accel columns when given)."""
-    header = list(POSE_COLUMNS)
-    cols = [np.asarray(times)[:, None], positions, quaternion_from_matrix(rotations)]
-    if velocities is not None:
-        header += TWIST_COLUMNS
-        cols += [velocities, angular_velocities]
-        if accelerations is not None:
-            header += ACCEL_COLUMNS
-            cols += [accelerations, angular_accelerations]
-    _write_csv(path, header, np.hstack(cols))
-
-
-def _write_csv(path_or_file, header, data):
-    own = isinstance(path_or_file, (str, os.PathLike))
-    f = open(_output_path(path_or_file), 'w', newline='', encoding='utf-8') if own \
-        else path_or_file
-    try:
-        w = csv.writer(f)
-        w.writerow(header)
-        for row in data:
-            w.writerow([repr(float(x)) if not isinstance(x, str) else x for x in row])
-    finally:
-        if own:
-            f.close()
 
 
 def _setpoint_table(machine, times, sol):
@@ -247,25 +178,16 @@ def _setpoint_table(machine, times, sol):
 
 def _cmd_batch(args, out):
     machine = _load(args)
-    t, positions, rotations, twist, accel = read_trajectory_csv(args.input)
-    if twist is None or accel is None:
-        v, w, a, alpha = derivatives_from_samples(t, positions, rotations)
-        what = 'twist and accel' if twist is None else 'accel'
+    trajectory, derived = load_trajectory_csv(args.input)
+    t = trajectory.times
+    if derived:
         order = ('second order, one-sided at the ends' if len(t) > 3
                  else 'second order, the end accelerations first order with only 3 samples')
-        print(f'shield-ik: {args.input} has no {what} columns: derived by central finite '
+        print(f'shield-ik: {args.input} has no {derived} columns: derived by central finite '
               f'differences of the poses ({order})', file=sys.stderr)
-        if twist is not None:
-            v, w = twist[:, :3], twist[:, 3:]
-    else:
-        v, w, a, alpha = twist[:, :3], twist[:, 3:], accel[:, :3], accel[:, 3:]
-    sol = solve(machine, positions, rotations, velocity=v, angular_velocity=w, acceleration=a,
-                angular_acceleration=alpha)
+    sol = trajectory.solve(machine)
     header, data = _setpoint_table(machine, t, sol)
-    if args.output:
-        _write_csv(args.output, header, data)
-    else:
-        _write_csv(out, header, data)
+    write_csv(args.output or out, header, data)
     bad = int(np.count_nonzero(~sol.feasible))
     if bad:
         first = sol.violations[0]
@@ -344,10 +266,27 @@ def _cmd_paper(args, out):
                              traj.angular_accelerations)
         out.write(f'wrote {args.trajectory_csv}\n')
     if args.setpoints_csv:
-        _write_csv(args.setpoints_csv, *_setpoint_table(machine, times, sol))
+        write_csv(args.setpoints_csv, *_setpoint_table(machine, times, sol))
         out.write(f'wrote {args.setpoints_csv}\n')
     if args.plot:
         _plot(plot_paper, args.plot, machine, times, sol)
+        out.write(f'wrote {args.plot}\n')
+    return 0
+
+
+def _cmd_workspace(args, out):
+    if not 0 < args.max_angle < 90:
+        raise CliError(f'--max-angle {args.max_angle:g} must be in (0, 90) deg')
+    machine = _load(args)
+    envelope = workspace_envelope(machine, args.advance, args.speed,
+                                  math.radians(args.steering_rate), directions=args.directions,
+                                  max_angle_rad=math.radians(args.max_angle))
+    out.write(envelope.summary() + '\n')
+    if args.csv:
+        write_csv(args.csv, *envelope.rows())
+        out.write(f'wrote {args.csv}\n')
+    if args.plot:
+        _plot(plot_envelope, args.plot, envelope)
         out.write(f'wrote {args.plot}\n')
     return 0
 

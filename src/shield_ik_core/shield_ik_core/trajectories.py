@@ -12,12 +12,12 @@ import math
 import numpy as np
 
 from .config import default_machine
-from .motion import Target
+from .motion import derivatives_from_samples, Target
 from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
-                        matrix_from_euler_zyx)
+                        euler_zyx_from_matrix, matrix_from_euler_zyx)
 
-__all__ = ['Trajectory', 'from_euler', 'paper_trajectory', 'steering_manoeuvre',
-           'PAPER_DURATION_S', 'PAPER_ATTITUDE_DEG']
+__all__ = ['Trajectory', 'from_euler', 'trajectory_from_samples', 'paper_trajectory',
+           'steering_manoeuvre', 'PAPER_DURATION_S', 'PAPER_ATTITUDE_DEG']
 
 #: Duration of the paper's run (Sec. 4.2 (f)).
 PAPER_DURATION_S = 50.0
@@ -136,6 +136,53 @@ def from_euler(times, start_position, position, velocity, acceleration, euler, e
         accelerations=np.asarray(acceleration, float),
         angular_accelerations=angular_acceleration_from_euler(euler, euler_rates, euler_accels),
         euler=euler)
+
+
+def trajectory_from_samples(times, positions, rotations, twist=None, accel=None):
+    """Trajectory of sampled poses, with the missing twist and accel derived from the poses.
+
+    The one rule every tool uses for a file without twist or accel columns (``shield-ik
+    batch``, ``fake_guidance``): what is given is kept; what is missing comes from
+    :func:`~shield_ik_core.derivatives_from_samples`, second-order finite differences of the
+    poses. Accelerations are derived from the poses even when the twist is given, so that they
+    are the same whether or not a file carries its twist.
+
+    Parameters
+    ----------
+    times : array-like, shape (N,)
+        Sample times (s), strictly increasing; N >= 3 when something must be derived.
+    positions : array-like, shape (N, 3)
+        Shield origin in the ring frame {A} (m).
+    rotations : array-like, shape (N, 3, 3)
+        ``ring_R_shield``.
+    twist : array-like, shape (N, 6), optional
+        ``(v, omega)`` in {A} (m/s, rad/s).
+    accel : array-like, shape (N, 6), optional
+        ``(a, alpha)`` in {A} (m/s^2, rad/s^2).
+
+    Returns
+    -------
+    Trajectory
+        ``euler`` from the rotations (:func:`~shield_ik_core.euler_zyx_from_matrix`).
+
+    Raises
+    ------
+    ValueError
+        From :func:`~shield_ik_core.derivatives_from_samples`: fewer than 3 samples, or
+        times that do not increase, when something must be derived.
+    """
+    times = np.asarray(times, float)
+    positions = np.asarray(positions, float)
+    rotations = np.asarray(rotations, float)
+    if twist is None or accel is None:
+        v, w, a, alpha = derivatives_from_samples(times, positions, rotations)
+        if twist is not None:
+            v, w = np.asarray(twist, float)[:, :3], np.asarray(twist, float)[:, 3:]
+    else:
+        twist, accel = np.asarray(twist, float), np.asarray(accel, float)
+        v, w, a, alpha = twist[:, :3], twist[:, 3:], accel[:, :3], accel[:, 3:]
+    return Trajectory(times, positions, rotations, v, w, a, alpha,
+                      euler_zyx_from_matrix(rotations))
 
 
 def paper_trajectory(times, start_position=None,

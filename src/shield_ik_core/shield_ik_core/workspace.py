@@ -496,46 +496,6 @@ def steering_margin(machine, position, orientation, velocity=None, angular_veloc
                           LIMIT_NAMES[k], int(cylinders[k]), feasible)
 
 
-# ---------------------------------------------------------------------- command line
-def add_cli_command(subparsers, add_config, finite_float):
-    """Register ``shield-ik workspace`` (called by :mod:`shield_ik_core.cli`)."""
-    p = subparsers.add_parser('workspace', help='reachable pitch/yaw envelope at an advance')
-    add_config(p)
-    p.add_argument('--advance', type=finite_float, required=True, metavar='M',
-                   help='mean stroke over all cylinders (m)')
-    p.add_argument('--speed', type=finite_float, default=0.0, metavar='M_S',
-                   help='advance rate along the shield axis for the speed limit (m/s)')
-    p.add_argument('--steering-rate', type=finite_float, default=0.0, metavar='DEG_S',
-                   help='attitude rate outward along each direction (deg/s)')
-    p.add_argument('--directions', type=int, default=72, metavar='N',
-                   help='number of directions in the pitch-yaw plane (default 72)')
-    p.add_argument('--max-angle', type=finite_float, default=DEFAULT_MAX_ANGLE_DEG, metavar='DEG',
-                   help='search bound on the attitude magnitude (deg, default '
-                   f'{DEFAULT_MAX_ANGLE_DEG:g})')
-    p.add_argument('--csv', metavar='FILE', help='write one row per direction')
-    p.add_argument('--plot', metavar='FILE.png', help='write a plot (needs matplotlib)')
-    p.set_defaults(handler=_cmd_workspace)
-
-
-def _cmd_workspace(args, out):
-    from .cli import _plot, _write_csv, CliError, load_machine
-    if not 0 < args.max_angle < 90:
-        raise CliError(f'--max-angle {args.max_angle:g} must be in (0, 90) deg')
-    machine = load_machine(args.config)
-    envelope = workspace_envelope(machine, args.advance, args.speed,
-                                  math.radians(args.steering_rate), directions=args.directions,
-                                  max_angle_rad=math.radians(args.max_angle))
-    out.write(envelope.summary() + '\n')
-    if args.csv:
-        header, rows = envelope.rows()
-        _write_csv(args.csv, header, rows)
-        out.write(f'wrote {args.csv}\n')
-    if args.plot:
-        _plot(plot_envelope, args.plot, envelope)
-        out.write(f'wrote {args.plot}\n')
-    return 0
-
-
 def plot_envelope(envelopes, path, title=None):
     """Plot one or more envelopes as seen looking forward (nose up is up, nose left is left)."""
     import matplotlib

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from shield_ik_core import default_machine, matrix_from_euler_zyx, paper_trajectory, solve
-from shield_ik_core.cli import main, write_trajectory_csv
+from shield_ik_core.cli import main
+from shield_ik_core.trajectory_csv import write_trajectory_csv
 
 CORE_SRC = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -1,16 +1,18 @@
 """``fake_guidance``: publishes mutually consistent target_pose, target_twist and target_accel.
 
 The source is the paper's Eq. 37 run (:func:`shield_ik_core.paper_trajectory`, with the core's
-stated attitude assumption) from the machine's retracted pose, or a trajectory CSV in the core
-CLI's format (``t,x,y,z,qx,qy,qz,qw[,vx,vy,vz,wx,wy,wz[,ax,ay,az,bx,by,bz]]``; missing twist and
-accel come from :func:`shield_ik_core.derivatives_from_samples`). Between file samples the last
-sample is extrapolated with :func:`shield_ik_core.extrapolate`.
+stated attitude assumption) from the machine's retracted pose, or a trajectory CSV in the core's
+format (``t,x,y,z,qx,qy,qz,qw[,vx,vy,vz,wx,wy,wz[,ax,ay,az,bx,by,bz]]``), read by
+:func:`shield_ik_core.trajectory_csv.load_trajectory_csv` exactly as ``shield-ik batch`` reads
+it: missing twist and accel are derived from the poses by the same rule. Between file samples the
+last sample is extrapolated with :func:`shield_ik_core.extrapolate`.
 
 ``time_scale`` k plays the trajectory k times faster: trajectory time = k * elapsed time,
 velocities times k, accelerations times k^2. Poses are stamped with the node clock in the ring
 frame. At the end it loops, or keeps publishing the final pose at rest, or exits (exit_at_end).
 """
 
+import dataclasses
 import sys
 import time
 
@@ -22,12 +24,11 @@ import rclpy.logging
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from shield_ik_core import (derivatives_from_samples, extrapolate, load_machine,
-                            paper_trajectory, quaternion_from_matrix, Target)
-from shield_ik_core.cli import CliError, read_trajectory_csv
+from shield_ik_core import extrapolate, load_machine, paper_trajectory, quaternion_from_matrix
 from shield_ik_core.trajectories import PAPER_DURATION_S
+from shield_ik_core.trajectory_csv import load_trajectory_csv
 
-__all__ = ['FakeGuidance', 'main']
+__all__ = ['FakeGuidance', 'load_file', 'main']
 
 PARAMETERS = {
     'rate_hz': (10.0, 'publishing rate (wall clock), Hz'),
@@ -49,6 +50,29 @@ PARAMETERS = {
 
 #: Seconds spent spinning after the last sample when exit_at_end is set.
 END_LINGER_S = 0.3
+
+
+def load_file(path):
+    """The trajectory a CSV file plays: the core's reading, with time starting at 0.
+
+    Parameters
+    ----------
+    path : str
+        Trajectory CSV (see :mod:`shield_ik_core.trajectory_csv`).
+
+    Returns
+    -------
+    Trajectory
+        Samples in the ring frame {A}, ``times`` shifted so that the first is 0 s; missing
+        twist and accel derived as ``shield-ik batch`` derives them.
+
+    Raises
+    ------
+    ValueError
+        :class:`~shield_ik_core.trajectory_csv.TrajectoryFileError` naming the file and line.
+    """
+    trajectory, _ = load_trajectory_csv(path)
+    return dataclasses.replace(trajectory, times=trajectory.times - trajectory.times[0])
 
 
 class FakeGuidance(Node):
@@ -73,12 +97,13 @@ class FakeGuidance(Node):
         self._frame_id = get('ring_frame_id').value
         self._wait_for_subscribers = get('wait_for_subscribers').value
         path = get('trajectory_file').value
+        self._trajectory = None
         if path:
-            self._load_file(path)
+            self._trajectory = load_file(path)
+            self._duration = float(self._trajectory.times[-1])
         else:
             machine = load_machine(get('machine_file').value or None)
             self._start = machine.retracted_position()
-            self._times = None
             self._duration = PAPER_DURATION_S
         if get('duration_s').value > 0:
             self._duration = min(self._duration, get('duration_s').value)
@@ -93,31 +118,13 @@ class FakeGuidance(Node):
             f'playing {path or "Eq. 37"} ({self._duration:g} s) at {rate_hz:g} Hz, '
             f'time_scale {self._scale:g}')
 
-    def _load_file(self, path):
-        times, positions, rotations, twist, accel = read_trajectory_csv(path)
-        if twist is None:
-            v, w, a, alpha = derivatives_from_samples(times, positions, rotations)
-        else:
-            v, w = twist[:, :3], twist[:, 3:]
-            if accel is None:
-                # Differentiate the file's own twist (central differences, as the core does).
-                a, alpha = np.gradient(v, times, axis=0), np.gradient(w, times, axis=0)
-            else:
-                a, alpha = accel[:, :3], accel[:, 3:]
-        self._times = times - times[0]
-        self._samples = (positions, rotations, v, w, a, alpha)
-        self._duration = float(self._times[-1])
-
     def sample(self, tau):
         """Target at trajectory time ``tau`` (s), in trajectory time units (unscaled)."""
-        if self._times is None:
-            traj = paper_trajectory([tau], self._start)
-            return Target(traj.positions[0], traj.rotations[0], traj.velocities[0],
-                          traj.angular_velocities[0], traj.accelerations[0],
-                          traj.angular_accelerations[0])
-        k = max(0, int(np.searchsorted(self._times, tau, side='right')) - 1)
-        p, r, v, w, a, alpha = (x[k] for x in self._samples)
-        return extrapolate(Target(p, r, v, w, a, alpha), tau - self._times[k])
+        if self._trajectory is None:
+            return paper_trajectory([tau], self._start).target(0)
+        times = self._trajectory.times
+        k = max(0, int(np.searchsorted(times, tau, side='right')) - 1)
+        return extrapolate(self._trajectory.target(k), tau - times[k])
 
     def on_timer(self):
         """Publish twist, accel, then the pose, all for the same instant."""
@@ -173,7 +180,7 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = FakeGuidance()
-    except (ValueError, CliError, ParameterException) as exc:
+    except (ValueError, ParameterException) as exc:
         # ParameterException: e.g. `-p rate_hz:=10`, an integer for a double parameter.
         rclpy.logging.get_logger('fake_guidance').fatal(str(exc))
         rclpy.try_shutdown()
