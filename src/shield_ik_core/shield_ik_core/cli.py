@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 
 import numpy as np
@@ -42,7 +43,18 @@ class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
+# Anything float() reads that starts with '-': argparse's own pattern (-1, -.5) misses -1e-4
+# and -3E2 and takes them for options. -inf and -nan count too, so that the value check, not
+# the option parser, refuses them with a message naming the value.
+_NEGATIVE_NUMBER = re.compile(r'^-((\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?|inf(inity)?|nan)$',
+                              re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
     def error(self, message):
         raise CliError(message)
 

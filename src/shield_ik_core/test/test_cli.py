@@ -102,9 +102,8 @@ def _write_rows(path, header, rows):
 
 @pytest.mark.parametrize('header, rows, message', [
     (['t', 'x'], [[0, 1]], "header 't,x' is not one of"),
-    (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], [[0, 3, 0, 0, 0, 0, 0, 1], [0, 3, 0, 0, 0, 0,
-                                                                              0, 1]],
-     ':3: t = 0 does not increase'),
+    (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'],
+     [[0, 3, 0, 0, 0, 0, 0, 1], [0, 3, 0, 0, 0, 0, 0, 1]], ':3: t = 0 does not increase'),
     (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], [[0, 3, 0, 'abc', 0, 0, 0, 1]],
      ":2: column z = 'abc' is not a number"),
     (['t', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw'], [[0, 3, 0, 0, 0, 0, 0, 1], [1, 3, 0]],
@@ -273,3 +272,51 @@ def test_trajectory_csv_with_utf8_byte_order_mark_is_read(tmp_path):
 def _batch_output(src, tmp_path):
     assert run(['batch', str(src), '-o', str(tmp_path / 'o2.csv')])[0] == 0
     return (tmp_path / 'o2.csv').read_text()
+
+
+POSE = ['3.6', '0', '0', '0', '0', '0', '1']
+
+
+@pytest.mark.parametrize('text, value', [('-1e-4', -1e-4), ('-.5', -0.5), ('-3E2', -300.0),
+                                         ('+2', 2.0), ('-1.', -1.0), ('-2.5e+1', -25.0),
+                                         ('-7', -7.0), ('1e-3', 1e-3)])
+def test_solve_accepts_any_float_a_user_types(text, value):
+    # The example: '--twist 0.04 0 0 0 -1e-4 0' failed with "expected 6 arguments".
+    code, out, err = run(['solve', '--pose', *POSE, '--twist', '0.04', '0', '0', '0', text, '0',
+                          '--accel', text, '0', '0', '0', '0', text])
+    assert code == 0, err
+    m = default_machine()
+    expected = solve(m, [3.6, 0, 0], np.eye(3), velocity=[0.04, 0, 0],
+                     angular_velocity=[0, value, 0], acceleration=[value, 0, 0],
+                     angular_acceleration=[0, 0, value])
+    result = json.loads(out)
+    np.testing.assert_allclose(result['velocities'], expected.velocities, rtol=1e-15)
+    np.testing.assert_allclose(result['accelerations'], expected.accelerations, rtol=1e-15)
+
+
+@pytest.mark.parametrize('text', ['-1e-4', '-.5', '-3E2'])
+def test_negative_numbers_work_for_single_value_options_and_the_pose(text):
+    code, out, err = run(['solve', '--pose', '3.6', text, '0', '0', '0', '0', '1'])
+    assert code == 0, err
+    expected = solve(default_machine(), [3.6, float(text), 0], [0, 0, 0, 1])
+    np.testing.assert_allclose(json.loads(out)['strokes'], expected.strokes, rtol=1e-15)
+    code, out, err = run(['workspace', '--advance', '1.0', '--directions', '3', '--speed',
+                          text])
+    assert code == 0, err
+
+
+@pytest.mark.parametrize('text', ['inf', '-inf', 'nan', '-nan', 'Infinity', '-INF', '1e999',
+                                  '-1e999'])
+@pytest.mark.parametrize('where', ['--twist', '--accel'])
+def test_non_finite_numbers_are_refused_naming_the_argument_and_value(text, where):
+    code, out, err = run(['solve', '--pose', *POSE, where, '0', '0', '0', '0', text, '0'])
+    assert code == 2 and out == ''
+    (line,) = err.strip().splitlines()
+    assert line == f"shield-ik: error: argument {where}: {text!r} is not finite"
+
+
+def test_a_negative_number_is_still_not_an_unknown_option_but_a_typo_is():
+    code, _, err = run(['solve', '--pose', *POSE, '-x'])
+    assert code == 2 and 'unrecognized arguments: -x' in err
+    code, _, err = run(['solve', '--pose', *POSE, '--twist', '0', '0', '0', '0', '-1e-4'])
+    assert code == 2 and 'argument --twist: expected 6 arguments' in err
