@@ -533,7 +533,7 @@ def _check_strokes(problem, strokes, valid):
         # One comparison pass for the usual case; NaN fails it and is diagnosed below.
         within = (s >= lo) & (s <= hi)
         if np.count_nonzero(within) == within.size:
-            return s, np.ones(s.shape, dtype=bool)
+            return s, (problem.all_valid if s.ndim == 1 else np.ones(s.shape, dtype=bool))
         mask = np.ones(s.shape, dtype=bool)
     else:
         mask = np.asarray(valid)
@@ -671,6 +671,9 @@ class _Problem:
         margin = settings.stroke_margin_m
         self.stroke_lo = machine.stroke_min - margin
         self.stroke_hi = machine.stroke_max + margin
+        #: The mask of one sample with every cylinder valid (shared, read-only).
+        self.all_valid = np.ones(self.n, dtype=bool)
+        self.all_valid.setflags(write=False)
 
 
 def _left_jacobian(x, y, z):
@@ -728,22 +731,28 @@ def _fit_one(problem, meas, used, prior_p, prior_r, coords, select, max_iteratio
     cylinders used (n,), or None for all.
     """
     machine = problem.machine
-    idx = np.flatnonzero(select).tolist()
+    idx = _selection(select.tobytes())[1]
     used_f = None if used is None else used.astype(float)
     length = problem.length
     x = list(coords)
     steps = 0
     while True:
-        rotation = rotation_exp(x[3:]).dot(prior_r)
-        sol = solve(machine, prior_p + x[:3], rotation)
+        turned = x[3] != 0.0 or x[4] != 0.0 or x[5] != 0.0
+        rotation = rotation_exp(x[3:]).dot(prior_r) if turned else prior_r
+        sol = solve(machine, [prior_p[0] + x[0], prior_p[1] + x[1], prior_p[2] + x[2]],
+                    rotation)
         jt = sol.jacobian.T                # (6, n): rows [u_i, R B_i x u_i] (Eq. 19, 22)
-        # d stroke / d theta = (R B_i x u_i)^T J_l(theta).
-        jc = np.concatenate((jt[:3], _left_jacobian(*x[3:]).T.dot(jt[3:])))
         r = meas - sol.strokes
-        jw = jc if used_f is None else jc * used_f
-        gram = jw.dot(jc.T)
+        # Rows [J^T in the coordinates; r]: d stroke / d theta = (R B_i x u_i)^T J_l(theta).
+        if turned:
+            rows = np.concatenate((jt[:3], _left_jacobian(*x[3:]).T.dot(jt[3:]), r[None]))
+        else:
+            rows = np.concatenate((jt, r[None]))
+        # One product gives the Gram matrix J^T W J, the right-hand side J^T W r and r^T W r.
+        gram_rhs = (rows if used_f is None else rows * used_f).dot(rows.T)
+        g = gram_rhs.tolist()
         # Normal equations of the selected coordinates only; the others keep a zero step.
-        step = _solve_selected(gram.tolist(), jw.dot(r).tolist(), idx)
+        step = _solve_selected(g, [row[6] for row in g], idx)
         steps += 1
         dp0, dp1, dp2, dt0, dt1, dt2 = step
         size = max(math.sqrt(dp0 * dp0 + dp1 * dp1 + dp2 * dp2),
@@ -754,8 +763,9 @@ def _fit_one(problem, meas, used, prior_p, prior_r, coords, select, max_iteratio
             fit.coords = x
             fit.position = prior_p + x[:3]
             fit.rotation = rotation_exp(x[3:]).dot(prior_r)
+            jc = rows[:6]
             fit.residuals = r - np.dot(step, jc)    # first order; remainder below 1e-16 m
-            fit.gram, fit.jc, fit.steps = gram, jc, steps
+            fit.gram, fit.jc, fit.steps = gram_rhs[:6, :6], jc, steps
             fit.used = used
             return fit
         if steps >= max_iterations:
@@ -765,6 +775,13 @@ def _fit_one(problem, meas, used, prior_p, prior_r, coords, select, max_iteratio
                 'machine, or a start pose too far away)')
 
 
+@functools.lru_cache(maxsize=64)
+def _selection(key):
+    """(DOF names, indices) of a selection mask given as bytes."""
+    select = np.frombuffer(key, dtype=bool)
+    return tuple(d for d, s in zip(DOF_NAMES, select) if s), np.flatnonzero(select).tolist()
+
+
 def _solve_selected(gram, rhs, idx):
     """Solve the normal equations of the DOFs ``idx`` by Cholesky in Python floats.
 
@@ -772,6 +789,8 @@ def _solve_selected(gram, rhs, idx):
     zero outside ``idx``; ForwardKinematicsError if the selected Gram matrix is singular.
     """
     k = len(idx)
+    if k == 3:
+        return _solve_three(gram, rhs, idx)
     low = []
     for i in range(k):
         row = gram[idx[i]]
@@ -786,9 +805,7 @@ def _solve_selected(gram, rhs, idx):
         for t in range(i):
             s -= li[t] * li[t]
         if not s > 1e-300:
-            raise ForwardKinematicsError(
-                f'the strokes do not determine {DOF_NAMES[idx[i]]} (singular normal '
-                'equations): fix estimated_dofs or check the valid cylinders')
+            raise _singular(idx[i])
         li.append(math.sqrt(s))
         low.append(li)
     y = []
@@ -808,6 +825,41 @@ def _solve_selected(gram, rhs, idx):
     for i, j in enumerate(idx):
         out[j] = x[i]
     return out
+
+
+def _solve_three(gram, rhs, idx):
+    """:func:`_solve_selected` for three unknowns, unrolled (the paper's layout)."""
+    i, j, k = idx
+    gi, gj, gk = gram[i], gram[j], gram[k]
+    a = gi[i]
+    if not a > 1e-300:
+        raise _singular(i)
+    l00 = math.sqrt(a)
+    l10, l20 = gj[i] / l00, gk[i] / l00
+    a = gj[j] - l10 * l10
+    if not a > 1e-300:
+        raise _singular(j)
+    l11 = math.sqrt(a)
+    l21 = (gk[j] - l20 * l10) / l11
+    a = gk[k] - l20 * l20 - l21 * l21
+    if not a > 1e-300:
+        raise _singular(k)
+    l22 = math.sqrt(a)
+    y0 = rhs[i] / l00
+    y1 = (rhs[j] - l10 * y0) / l11
+    y2 = (rhs[k] - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    out = [0.0] * 6
+    out[i], out[j], out[k] = x0, x1, x2
+    return out
+
+
+def _singular(i):
+    return ForwardKinematicsError(
+        f'the strokes do not determine {DOF_NAMES[i]} (singular normal equations): fix '
+        'estimated_dofs or check the valid cylinders')
 
 
 def _test(problem, fit, used, select, need_w=False):
@@ -837,7 +889,7 @@ def _test(problem, fit, used, select, need_w=False):
 
 def _estimate_one(problem, meas, valid, prior_p, prior_r, coords, select, singular):
     settings = problem.settings
-    used = None if valid.all() else valid
+    used = None if (valid is problem.all_valid or valid.all()) else valid
     fit = _test(problem, _fit_one(problem, meas, used, prior_p, prior_r, coords, select,
                                   settings.max_iterations), used, select)
     steps = fit.steps
@@ -850,7 +902,7 @@ def _estimate_one(problem, meas, valid, prior_p, prior_r, coords, select, singul
         residuals = residuals.copy()
         residuals[~valid] = np.nan
     return ForwardResult(
-        fit.position, fit.rotation, tuple(d for d, s in zip(DOF_NAMES, select) if s), residuals,
+        fit.position, fit.rotation, _selection(select.tobytes())[0], residuals,
         valid if fit.used is None else fit.used, fit.redundancy, fit.statistic, fit.threshold,
         fault, steps, singular, settings.sigma_m, fit.gram, select, problem.prior_variances,
         fit.jc, fit.coords)
