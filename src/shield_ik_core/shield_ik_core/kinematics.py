@@ -645,7 +645,7 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
     o = tables['sum'].dot(y[:half] * y[half:])     # dot and cross products, (10, n)
     q = np.sqrt(o[_LENGTH])                        # q_i = L + l_i (Eq. 8, 10), > 0
     rows = o / q                                   # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
-    # Exact acceleration (DESIGN.md): l'' = (|b|^2 + d . e - l'^2) / q.
+    # Exact acceleration (docs/conventions.md): l'' = (|b|^2 + d . e - l'^2) / q.
     ldot = rows[_VELOCITY]
     rows[_ACCELERATION] -= ldot * ldot / q
     # "lo <= rows <= hi" so that NaN is a violation; count_nonzero is the cheapest all().

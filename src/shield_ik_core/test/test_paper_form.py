@@ -1,4 +1,4 @@
-"""The paper's Eq. 32/34 stroke accelerations against the exact form of DESIGN.md.
+"""The paper's Eq. 32/34 stroke accelerations against the exact form of docs/conventions.md.
 
 Eq. 34 lets u_i rotate with the shield (du_i/dt = omega x u_i). That is right when the cylinders
 do not swing and wrong by the swing term when they do; both halves are asserted.

@@ -14,7 +14,7 @@ L0 = 2.600
 
 
 def clock_angles_rad(count):
-    # DESIGN.md: cylinder i at (i - 1) 360 / n deg from 12 o'clock toward +y.
+    # docs/conventions.md: cylinder i at (i - 1) 360 / n deg from 12 o'clock toward +y.
     return 2 * np.pi * np.arange(count) / count
 
 
