@@ -34,6 +34,10 @@ def launch(ros, tmp_path):
         kwargs.setdefault('params_file', params_for_any_namespace(tmp_path / 'params.yaml'))
         proc = Process(NODE_EXE, tmp_path / f'{namespace}.log', namespace=namespace,
                        params=params, **kwargs)
+        # SHIELD_IK_TICK_MODE=deadline runs every node test with the deadline tick.
+        mode = os.environ.get('SHIELD_IK_TICK_MODE')
+        if mode and 'tick_mode' not in (params or {}):
+            params = {**(params or {}), 'tick_mode': mode}
         rate_hz = float((params or {}).get('rate_hz', 100.0)) or 100.0
         probe = Probe(namespace, reliable_inputs=reliable_inputs, rate_hz=rate_hz)
         started.append((proc, probe))

@@ -6,12 +6,20 @@ messages and plain numbers. What the node decides lives in ROS-free modules it o
 target), :mod:`.setpoints` (each tick's decision), :mod:`.guard` (the output guard),
 :mod:`.timing` (the stamp grid and tick statistics) and :mod:`.diagnostics` (report content).
 Topics, parameters, QoS and semantics: docs/node.md.
+
+Two tick modes (``tick_mode``): 'timer', an rclpy timer whose callbacks share the executor with
+the input subscriptions; 'deadline', a tick thread that sleeps to absolute deadlines, takes the
+inputs itself and publishes, while the executor serves only the parameter services. In
+'deadline' mode the topics belong to a second node, ``shield_ik_node_io``, which no executor
+spins: the tick thread is the only reader of its subscriptions.
 """
 
 import array
+import collections
 import gc
 import signal
 import sys
+import threading
 import time
 
 from builtin_interfaces.msg import Duration
@@ -19,7 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Accel, PoseStamped, Twist
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                               SetParametersResult)
+                                SetParametersResult)
 import rclpy
 import rclpy.logging
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
@@ -38,6 +46,7 @@ from .parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter, FLOAT_PARAM
                          MACHINE_PARAMETER_RANGES, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
                          validate_machine_parameter_range)
 from .qos import INPUT_QOS, SETPOINT_QOS
+from .realtime import lock_memory, set_fifo_priority, sleep_until_realtime_ns
 from .settings import NodeSettings, SettingsError
 from .setpoints import SetpointDecider
 from .timing import TickGrid, TickStats
@@ -85,21 +94,41 @@ class ShieldIkNode(Node):
         self._stats = TickStats()
         self._last_logged_state = self._decider.state
         self._pause_countdown = s.debug_tick_pause_every
+        self._deadline = s.tick_mode == 'deadline'
+        if s.lock_memory:
+            self._warn_if(lock_memory())
 
-        self._pub_setpoints = self.create_publisher(JointTrajectory, 'cylinder_setpoints',
-                                                    SETPOINT_QOS)
-        self._pub_joint_states = self.create_publisher(JointState, 'cylinder_joint_states',
-                                                       SETPOINT_QOS)
-        self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(PoseStamped, 'target_pose', self.on_target_pose, INPUT_QOS)
-        self.create_subscription(Twist, 'target_twist', self.on_target_twist, INPUT_QOS)
-        self.create_subscription(Accel, 'target_accel', self.on_target_accel, INPUT_QOS)
+        # In deadline mode no executor may take the inputs: they live on a node nobody spins.
+        io = self if not self._deadline else rclpy.create_node(
+            f'{NODE_NAME}_io', namespace=self.get_namespace(), context=self.context,
+            start_parameter_services=False)
+        self._io = io
+        self._pub_setpoints = io.create_publisher(JointTrajectory, 'cylinder_setpoints',
+                                                  SETPOINT_QOS)
+        self._pub_joint_states = io.create_publisher(JointState, 'cylinder_joint_states',
+                                                     SETPOINT_QOS)
+        self._pub_diagnostics = io.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._subscriptions_in = [
+            (io.create_subscription(PoseStamped, 'target_pose', self.on_target_pose, INPUT_QOS),
+             self.on_target_pose),
+            (io.create_subscription(Twist, 'target_twist', self.on_target_twist, INPUT_QOS),
+             self.on_target_twist),
+            (io.create_subscription(Accel, 'target_accel', self.on_target_accel, INPUT_QOS),
+             self.on_target_accel)]
 
         self._timer = None
         self._grid = None
-        self._create_tick_timer()
-        self._diagnostics_timer = self.create_timer(s.diagnostics_period_s,
-                                                    self.on_diagnostics_timer)
+        self._changes = collections.deque()    # (settings, machine) for the tick thread
+        self._stop_thread = False
+        self._thread = None
+        self._diagnostics_timer = None
+        self._next_diagnostics_ns = 0
+        if self._deadline:
+            self._start_grid()
+        else:
+            self._create_tick_timer()
+            self._diagnostics_timer = self.create_timer(s.diagnostics_period_s,
+                                                        self.on_diagnostics_timer)
         self.add_pre_set_parameters_callback(self.on_pre_set_parameters)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
@@ -111,8 +140,16 @@ class ShieldIkNode(Node):
             gc.freeze()
         gc.callbacks.append(self._stats.on_gc)
         self._logger.info(
-            f'{self._machine.cylinder_count} cylinders, {s.rate_hz:g} Hz, ring frame '
-            f'{s.ring_frame_id!r}; waiting for target_pose')
+            f'{self._machine.cylinder_count} cylinders, {s.rate_hz:g} Hz ({s.tick_mode} tick), '
+            f'ring frame {s.ring_frame_id!r}; waiting for target_pose')
+        if self._deadline:
+            self._thread = threading.Thread(target=self._deadline_loop, name='shield_ik_tick',
+                                            daemon=True)
+            self._thread.start()
+
+    def _warn_if(self, problem):
+        if problem:
+            self._logger.warning(problem)
 
     # ------------------------------------------------------------------ parameters
     def _overrides(self):
@@ -238,30 +275,45 @@ class ShieldIkNode(Node):
         return SetParametersResult(successful=True)
 
     def on_parameters_set(self, parameters):
-        """Apply accepted changes (after rclpy stored them)."""
+        """Apply accepted changes (after rclpy stored them); the tick thread's at its next tick."""
         names = {p.name for p in parameters}
+        machine = None
         if self._pending_machine is not None and names & set(RUNTIME_MACHINE_PARAMETERS):
             machine, changes = self._pending_machine
             self._pending_machine = None
             self._machine_flat.update(changes)
-            self._machine = machine
-            self._decider.set_machine(machine)
             self._logger.info(f'limits changed: {changes}')
         node_changes = {p.name: p.value for p in parameters if p.name in NODE_PARAMETERS}
-        if node_changes:
-            old = self._settings
-            self._settings = s = old.changed(node_changes)
-            self._inputs.settings = s
-            self._decider.settings = s
-            if s.rate_hz != old.rate_hz:
+        settings = self._settings.changed(node_changes) if node_changes else None
+        if settings is not None or machine is not None:
+            if self._deadline:
+                self._changes.append((settings, machine))     # deque: atomic, no lock
+            else:
+                self._apply(settings, machine)
+
+    def _apply(self, settings, machine):
+        """Put new settings and/or a new machine in force (in the thread that ticks)."""
+        if machine is not None:
+            self._machine = machine
+            self._decider.set_machine(machine)
+        if settings is None:
+            return
+        old, self._settings = self._settings, settings
+        self._inputs.settings = settings
+        self._decider.settings = settings
+        if settings.rate_hz != old.rate_hz:
+            if self._deadline:
+                self._start_grid()
+            else:
                 self._create_tick_timer()
-                self._logger.info(f'rate changed to {s.rate_hz:g} Hz')
-            if s.diagnostics_period_s != old.diagnostics_period_s:
-                self._diagnostics_timer.destroy()
-                self._diagnostics_timer = self.create_timer(s.diagnostics_period_s,
-                                                            self.on_diagnostics_timer)
-            self._setpoints.header.frame_id = s.ring_frame_id
-            self._joint_states.header.frame_id = s.ring_frame_id
+            self._logger.info(f'rate changed to {settings.rate_hz:g} Hz')
+        if settings.diagnostics_period_s != old.diagnostics_period_s \
+                and self._diagnostics_timer is not None:
+            self._diagnostics_timer.destroy()
+            self._diagnostics_timer = self.create_timer(settings.diagnostics_period_s,
+                                                        self.on_diagnostics_timer)
+        self._setpoints.header.frame_id = settings.ring_frame_id
+        self._joint_states.header.frame_id = settings.ring_frame_id
 
     # ------------------------------------------------------------------ set-up helpers
     def _make_messages(self, joint_names, frame_id):
@@ -294,20 +346,24 @@ class ShieldIkNode(Node):
                 self._joint_states.velocity is not self._velocities:
             raise RuntimeError('message buffers are not shared: rosidl setters copied them')
 
-    def _create_tick_timer(self):
-        """The tick timer, and a stamp grid starting now (after the last stamp, if any)."""
-        if self._timer is not None:
-            self._timer.destroy()
+    def _start_grid(self):
+        """A stamp grid starting now (after the last stamp, if any)."""
         period_ns = self._settings.period_ns
-        # rcl schedules the timer's calls at whole periods from its creation: the grid's
-        # origin is read just before it, so each call serves the grid point just before it.
         origin_ns = self._clock.now().nanoseconds
         if self._grid is None:
             self._grid = TickGrid(period_ns, origin_ns)
         else:
             self._grid.restart(period_ns, origin_ns)
         self._stats.reset_window()
-        self._timer = self.create_timer(period_ns * 1e-9, self.on_timer)
+
+    def _create_tick_timer(self):
+        """The tick timer, on a new grid."""
+        if self._timer is not None:
+            self._timer.destroy()
+        # rcl schedules the timer's calls at whole periods from its creation: the grid's
+        # origin is read just before it, so each call serves the grid point just before it.
+        self._start_grid()
+        self._timer = self.create_timer(self._grid.period_ns * 1e-9, self.on_timer)
 
     # ------------------------------------------------------------------ inputs
     def _rejected(self, rejection):
@@ -335,10 +391,16 @@ class ShieldIkNode(Node):
 
     # ------------------------------------------------------------------ the tick
     def on_timer(self):
-        """One tick: grid stamp, decide, publish (lean: no per-tick message allocation)."""
+        """One tick of the 'timer' mode."""
         start = time.perf_counter_ns()
-        # One clock read: the stamp is a grid point, whatever happens after this line.
-        now_ns = self._clock.now().nanoseconds
+        self._tick(start, self._clock.now().nanoseconds)
+
+    def _tick(self, start, now_ns):
+        """One tick: grid stamp, decide, publish (lean: no per-tick message allocation).
+
+        ``now_ns`` is the tick's one clock read: the stamp is a grid point, whatever happens
+        after it. Returns the stamp.
+        """
         grid = self._grid
         stamp_ns, missed = grid.next(now_ns)
         self._stats.tick_started(now_ns, stamp_ns, missed, grid.period_ns)
@@ -354,6 +416,66 @@ class ShieldIkNode(Node):
         if decider.state is not self._last_logged_state:
             self._log_state()
         self._stats.tick_done(time.perf_counter_ns() - start)
+        return stamp_ns
+
+    def _deadline_loop(self):
+        """The 'deadline' tick: sleep to the next grid point, take the inputs, tick, publish.
+
+        Nothing here waits for the executor: inputs are taken without blocking, parameter
+        changes arrive through a deque, diagnostics and garbage collection run in the slack
+        after the publish.
+        """
+        s = self._settings
+        if s.realtime_priority:
+            self._warn_if(set_fifo_priority(s.realtime_priority))
+        # The executor thread is mostly asleep in rcl; when it does run Python, a short switch
+        # interval bounds how long the tick waits for the GIL (default 5 ms).
+        sys.setswitchinterval(1e-4)
+        gc.disable()                   # collected below, in slack time only
+        takes = [(sub.handle, sub.msg_type, sub.raw, callback)
+                 for sub, callback in self._subscriptions_in]
+        while not self._stop_thread:
+            grid = self._grid
+            deadline = grid.origin_ns + (grid.k + 1) * grid.period_ns
+            sleep_until_realtime_ns(deadline)
+            start = time.perf_counter_ns()
+            now_ns = self._clock.now().nanoseconds
+            try:
+                while self._changes:
+                    self._apply(*self._changes.popleft())
+                for handle, msg_type, raw, callback in takes:
+                    for _ in range(INPUT_QOS.depth):
+                        with handle:
+                            taken = handle.take_message(msg_type, raw)
+                        if taken is None:
+                            break
+                        callback(taken[0])
+                stamp_ns = self._tick(start, now_ns)
+                if stamp_ns >= self._next_diagnostics_ns:
+                    self._next_diagnostics_ns = stamp_ns + int(
+                        self._settings.diagnostics_period_s * 1e9)
+                    self.on_diagnostics_timer()
+                self._collect_in_slack(deadline + self._grid.period_ns, self._grid.period_ns)
+            except Exception as exc:  # noqa: BLE001 - the tick thread must not die
+                if self._stop_thread or not self.context.ok():
+                    break
+                self._logger.error(f'tick thread: {type(exc).__name__}: {exc}',
+                                   throttle_duration_sec=1.0)
+
+    @staticmethod
+    def _collect_in_slack(next_deadline_ns, period_ns):
+        """A collection when one is due (young generations first) and half a period is left."""
+        counts = gc.get_count()
+        if counts[0] < 700 or time.time_ns() > next_deadline_ns - (period_ns >> 1):
+            return
+        gc.collect(0 if counts[1] < 10 else (1 if counts[2] < 10 else 2))
+
+    def stop_tick_thread(self):
+        """Stop and join the deadline tick thread (within one period)."""
+        self._stop_thread = True
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
 
     def _inject_pause(self):
         self._pause_countdown -= 1
@@ -400,9 +522,13 @@ class ShieldIkNode(Node):
 
     # ------------------------------------------------------------------ shutdown
     def destroy_node(self):
-        """Also unhook the GC callback (it holds a reference to the statistics)."""
+        """Stop the tick thread, unhook the GC callback, destroy the io node."""
+        self.stop_tick_thread()
         if self._stats.on_gc in gc.callbacks:
             gc.callbacks.remove(self._stats.on_gc)
+        if self._io is not self:
+            self._io.destroy_node()
+        gc.enable()
         return super().destroy_node()
 
     def write_stats(self):
@@ -450,6 +576,7 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.stop_tick_thread()
         node.write_stats()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -91,6 +91,17 @@ NODE_PARAMETERS = {
         10.0, 'target_accel |a| above this is refused (out_of_bounds), m/s^2', 1e-3, 1000.0),
     'max_target_angular_accel_rad_s2': NodeParameter(
         5.0, 'target_accel |alpha| above this is refused (out_of_bounds), rad/s^2', 1e-4, 100.0),
+    'tick_mode': NodeParameter(
+        'timer', "'timer': ticks are rclpy timer callbacks, inputs served by the executor; "
+        "'deadline': a tick thread sleeps to absolute deadlines, takes the inputs itself and "
+        'publishes without waiting for the executor (which then serves only parameters)',
+        choices=('timer', 'deadline'), read_only=True),
+    'realtime_priority': NodeParameter(
+        0, "SCHED_FIFO priority of the tick thread in 'deadline' mode (0: normal scheduling); a "
+        'refused permission is a WARN and the node carries on', 0, 99, read_only=True),
+    'lock_memory': NodeParameter(
+        False, "mlockall() the process at start (no page faults on the tick's path); a refused "
+        'permission is a WARN and the node carries on', read_only=True),
     # Test only: a pause injected into the tick between the clock read and the publish, where
     # a preemption would hit (tests of the stamp grid under load).
     'debug_tick_pause_s': NodeParameter(
@@ -129,7 +140,8 @@ MACHINE_PARAMETER_RANGES = {
 
 #: Smallest non-zero speed and acceleration limits: below these no cylinder moves measurably
 #: (0.1 mm/s is 6 mm/min, a tenth of the slowest shield advance).
-PHYSICAL_MINIMUM = {'limits.max_speed_m_s': (1e-4, 'm/s'), 'limits.max_accel_m_s2': (1e-4, 'm/s^2')}
+PHYSICAL_MINIMUM = {'limits.max_speed_m_s': (1e-4, 'm/s'),
+                    'limits.max_accel_m_s2': (1e-4, 'm/s^2')}
 #: Frame ids as tf2 and REP-105 use them: no spaces, no control characters, no leading slash.
 _FRAME_ID = re.compile(r'[A-Za-z0-9_]+(?:/[A-Za-z0-9_]+)*')
 _MAX_FRAME_ID = 128

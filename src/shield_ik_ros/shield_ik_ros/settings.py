@@ -42,6 +42,9 @@ class NodeSettings:
     max_target_accel_m_s2: float = NODE_PARAMETERS['max_target_accel_m_s2'].default
     max_target_angular_accel_rad_s2: float = \
         NODE_PARAMETERS['max_target_angular_accel_rad_s2'].default
+    tick_mode: str = NODE_PARAMETERS['tick_mode'].default
+    realtime_priority: int = NODE_PARAMETERS['realtime_priority'].default
+    lock_memory: bool = NODE_PARAMETERS['lock_memory'].default
     debug_tick_pause_s: float = NODE_PARAMETERS['debug_tick_pause_s'].default
     debug_tick_pause_every: int = NODE_PARAMETERS['debug_tick_pause_every'].default
     gc_freeze: bool = NODE_PARAMETERS['gc_freeze'].default

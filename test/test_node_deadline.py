@@ -1,0 +1,69 @@
+"""The 'deadline' tick mode: same setpoints, grid stamps, parameters and clean stops as 'timer'.
+
+The whole process-level suite also runs in this mode with ``SHIELD_IK_TICK_MODE=deadline``
+(scripts/test.sh does not by default; see README, Tests). These tests pin the mode down.
+"""
+
+import signal
+
+from geometry_msgs.msg import Twist
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from shield_ik_core import default_machine, extrapolate, solve, Target
+
+from node_harness import arrays, pose_msg, stamp_ns, values, vector_msg
+from test_node_parameters import set_parameters
+
+MACHINE = default_machine()
+POSITION = MACHINE.retracted_position() + np.array([0.5, 0.0, 0.0])
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+
+def test_deadline_tick_publishes_the_exact_extrapolated_solution(launch):
+    proc, probe = launch({'tick_mode': 'deadline', 'rate_hz': 500.0, 'input_timeout_s': 60.0,
+                          'max_extrapolation_s': 60.0})
+    stamp = probe.now_ns()
+    v = np.array([0.02, 0.0, 0.0])
+
+    def publish():
+        probe.twist_pub.publish(vector_msg(Twist, v, (0.0, 0.0, 0.0)))
+        probe.pose_pub.publish(pose_msg(POSITION, IDENTITY, stamp))
+    assert probe.spin_until(lambda: probe.setpoints and np.any(arrays(probe.setpoints[-1])[1]),
+                            every=publish)
+    msg = probe.spin_for_messages(probe.setpoints, 10)[-1]
+    target = Target(POSITION, np.eye(3), v, np.zeros(3), np.zeros(3), np.zeros(3))
+    x = extrapolate(target, (stamp_ns(msg) - stamp) * 1e-9)
+    expected = solve(MACHINE, x.position, x.rotation, velocity=x.velocity)
+    np.testing.assert_allclose(arrays(msg)[0], expected.strokes, atol=1e-9)
+    np.testing.assert_allclose(arrays(msg)[1], expected.velocities, atol=1e-12)
+    status = probe.wait_for_status('feasibility', lambda s: True)
+    assert values(status)['state'] == 'tracking'
+    assert 'deadline tick' in proc.output()
+
+
+def test_deadline_tick_applies_a_rate_change_on_a_new_grid(launch):
+    proc, probe = launch({'tick_mode': 'deadline', 'input_timeout_s': 60.0,
+                          'diagnostics_period_s': 0.2})
+    msg = pose_msg(POSITION, IDENTITY, probe.now_ns())
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    probe.expect_rate(400.0)
+    result = set_parameters(probe, [Parameter('rate_hz', value=400.0)])
+    assert result[0].successful, result[0].reason
+    probe.spin_for_messages(probe.setpoints, 40)
+    gaps = np.diff([stamp_ns(m) for m in probe.spin_for_messages(probe.setpoints, 200)])
+    assert gaps.min() == 2_500_000 and np.all(gaps % 2_500_000 == 0)
+    status = probe.wait_for_status('timing', lambda s: values(s)['rate_hz'] == '400')
+    assert status is not None
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_deadline_tick_stops_on_a_signal_within_two_seconds(launch, sig):
+    proc, probe = launch({'tick_mode': 'deadline', 'rate_hz': 1000.0,
+                          'realtime_priority': 10, 'lock_memory': True})
+    msg = pose_msg(POSITION, IDENTITY, probe.now_ns())
+    assert probe.spin_until(lambda: len(probe.setpoints) > 100,
+                            every=lambda: probe.pose_pub.publish(msg))
+    rc, seconds = proc.stop(sig)
+    assert rc == 0 and seconds <= 2.0, (rc, seconds, proc.output())
+    assert 'Traceback' not in proc.output()
