@@ -292,6 +292,10 @@ class VirtualPrototype:
             The slide joints' qpos (m), qvel (m/s) and qacc (m/s^2).
         closure_error_m : float
             Largest distance between a rod tip and its shield point at the recorded states.
+
+        The shield's own pose at the recorded states (MuJoCo's body position and orientation
+        in the world = ring frame) is kept in ``self.shield_positions`` (K, 3) and
+        ``self.shield_rotations`` (K, 3, 3).
         """
         m, d = self.model, self.data
         dt = m.opt.timestep
@@ -310,6 +314,8 @@ class VirtualPrototype:
 
         keep = np.arange(0, steps + 1, record_every)
         out = np.empty((3, len(keep), self._n))
+        self.shield_positions = np.empty((len(keep), 3))
+        self.shield_rotations = np.empty((len(keep), 3, 3))
         closure = 0.0
         k = 0
         previous = mujoco.get_mjcb_control()
@@ -327,6 +333,8 @@ class VirtualPrototype:
                     out[0, k] = d.qpos[self._slide_qpos]
                     out[1, k] = d.qvel[self._slide_dof]
                     out[2, k] = d.qacc[self._slide_dof]
+                    self.shield_positions[k] = d.xpos[self._shield_body]
+                    self.shield_rotations[k] = d.xmat[self._shield_body].reshape(3, 3)
                     closure = max(closure, self.closure_error())
                     k += 1
                 if j < steps:
