@@ -112,6 +112,7 @@ def validate(machine, times, slides, positions, rotations, seed=1):
         iterations.append(r.iterations)
         stream_err.append(r.position[0] - positions[k, 0])
     out['stream_max_iterations'] = int(max(iterations))
+    out['stream_median_iterations'] = float(np.median(iterations))
     out['stream_rms_x_m'] = float(np.sqrt(np.mean(np.square(stream_err))))
     # 3. A bias on one simulated sensor.
     biased = noisy.copy()
@@ -131,7 +132,8 @@ def validate(machine, times, slides, positions, rotations, seed=1):
 
     def shift(result):
         d = pose_errors(result.positions, result.rotations, est.positions, est.rotations)
-        return float(np.max(np.abs(d[:, 0]))), float(length * np.max(np.abs(d[:, 4:])))
+        return (float(np.median(np.abs(d[:, 0]))),
+                float(length * np.median(np.max(np.abs(d[:, 4:]), axis=1))))
     out['bias_shift_refit'] = shift(fault)
     out['bias_shift_unisolated'] = shift(forward_batch(machine, biased, prior_p, prior_r,
                                                        settings=settings, isolate=False))
@@ -169,8 +171,9 @@ def report(result, closure, duration, times, machine_length):
                  + ' |')
     lines.append(f'| same: false alarms at alpha = 1e-3 | {result["false_alarms"]} of '
                  f'{result["samples"]} |')
-    lines.append(f'| ForwardEstimator on the stream (guidance prior, warm start): iterations, '
-                 f'rms error of x | at most {result["stream_max_iterations"]}, '
+    lines.append(f'| ForwardEstimator on the stream (guidance prior, warm start): Gauss-Newton '
+                 f'steps (median, most, refits included), rms error of x | '
+                 f'{result["stream_median_iterations"]:g}, {result["stream_max_iterations"]}, '
                  f'{1e6 * result["stream_rms_x_m"]:.1f} um |')
     lines.append(f'| +{1000 * BIAS_M:g} mm (10 sigma) on cylinder {BIAS_CYLINDER}: detected, '
                  f'isolated as {BIAS_CYLINDER}, as another | {result["bias_detected"]}, '
@@ -179,7 +182,7 @@ def report(result, closure, duration, times, machine_length):
     lines.append(f'| same: estimated bias | {1000 * result["bias_estimate_mean_m"]:.3f} mm '
                  f'(sd {1000 * result["bias_estimate_sd_m"]:.3f} mm) |')
     (rx, ra), (ux, ua) = result['bias_shift_refit'], result['bias_shift_unisolated']
-    lines.append(f'| same: largest shift of the estimate by the bias (x; pitch, yaw x '
+    lines.append(f'| same: median shift of the estimate by the bias (x; pitch, yaw x '
                  f'{machine_length:.2f} m): after the refit, without isolation | '
                  f'{1e6 * rx:.1f} um, {1e6 * ra:.1f} um; {1e6 * ux:.1f} um, {1e6 * ua:.1f} um |')
     lines.append('')
