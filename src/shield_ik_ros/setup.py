@@ -27,6 +27,7 @@ setup(
             'shield_ik_node = shield_ik_ros.node:main',
             'fake_guidance = shield_ik_ros.fake_guidance:main',
             'record_setpoints = shield_ik_ros.record:main',
+            'fake_hydraulics = shield_ik_ros.fake_hydraulics:main',
         ],
     },
 )

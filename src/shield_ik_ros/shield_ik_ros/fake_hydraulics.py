@@ -1,0 +1,317 @@
+"""``fake_hydraulics``: a simulated displacement-controlled hydraulic layer for shield_ik_node.
+
+Subscribes the node's setpoints, ``cylinder_setpoints`` (trajectory_msgs/JointTrajectory, by
+joint name) or ``commands`` (std_msgs/Float64MultiArray strokes, in cylinder order), moves every
+cylinder with :class:`shield_ik_ros.hydraulics.HydraulicCylinders` and publishes the measured
+strokes and velocities on ``joint_states`` (sensor_msgs/JointState, as a ros2_control
+``joint_state_broadcaster`` does) at ``rate_hz``, from start-up on: the node needs feedback
+before it publishes its first setpoint.
+
+A trajectory point is due at ``header.stamp + time_from_start``, or, with a zero stamp, at its
+arrival + ``time_from_start`` (the joint_trajectory_controller's meaning); the cylinders follow
+the point extrapolated with its velocity and acceleration. Parameters and faults: docs/node.md.
+"""
+
+import math
+import signal
+import sys
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+import rclpy.logging
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from .hydraulics import Fault, FaultKind, HydraulicCylinders, HydraulicsError
+from .qos import SETPOINT_QOS
+
+__all__ = ['FakeHydraulics', 'PARAMETERS', 'main', 'EXIT_CONFIG_ERROR']
+
+NODE_NAME = 'fake_hydraulics'
+#: Exit status for an invalid start-up parameter (as shield_ik_node).
+EXIT_CONFIG_ERROR = 2
+INPUTS = ('trajectory', 'commands')
+
+#: name: (default, description); None = a double array, unset by default.
+PARAMETERS = {
+    'input': ('trajectory', "setpoints to follow: 'trajectory' (cylinder_setpoints, "
+              "JointTrajectory) or 'commands' (Float64MultiArray strokes)"),
+    'rate_hz': (100.0, 'integration and joint_states publishing rate, Hz'),
+    'position_gain_per_s': (10.0, 'k of the first-order position loop (time constant 1/k), 1/s'),
+    'max_speed_m_s': (0.15, 'physical speed limit of every cylinder, m/s (default 1.5x the '
+                      "paper machine's assumed limits.max_speed_m_s)"),
+    'max_extrapolation_s': (0.1, 'a setpoint is extrapolated with its velocity and '
+                            'acceleration for at most this before/after its due time, s'),
+    'cylinder_count': (27, 'number of cylinders (joint names cylinder_01 ...) until the first '
+                       'setpoint names them'),
+    'initial_stroke_m': (0.0, 'initial stroke of every cylinder, m (the paper machine is '
+                         'retracted at limits.stroke_min_m = 0)'),
+    'initial_strokes_m': (None, 'initial stroke of each cylinder, m (overrides '
+                          'initial_stroke_m; its length must be cylinder_count)'),
+    'noise_m': (0.0, 'standard deviation of the Gaussian noise on every stroke reading, m'),
+    'seed': (0, 'seed of the sensor noise'),
+    'fault': ('none', "'none', 'bias' (sensor reads stroke + fault_value), 'stuck' (sensor "
+              "frozen), 'lag' (position gain / fault_value) or 'stall' (cylinder stops)"),
+    'fault_cylinder': (0, 'the faulty cylinder, 1-based; 0 = none'),
+    'fault_value': (0.0, 'bias, m (bias), or time-constant factor >= 1 (lag)'),
+    'fault_start_s': (0.0, 'time after start at which the fault begins, s'),
+}
+_FLOATS = {name for name, (default, _) in PARAMETERS.items() if isinstance(default, float)}
+
+
+class StartupError(ValueError):
+    """An invalid start-up parameter."""
+
+    def __init__(self, parameter, message):
+        self.parameter = parameter
+        super().__init__(f'{parameter}: {message}')
+
+
+def _ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def cylinder_names(count):
+    """``cylinder_01`` ... (the width grows past 99, as the core's machine names them)."""
+    width = max(2, len(str(count)))
+    return [f'cylinder_{i + 1:0{width}d}' for i in range(count)]
+
+
+class FakeHydraulics(Node):
+    """The ROS wiring of :class:`HydraulicCylinders`; see the module docstring."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._logger = self.get_logger()
+        self._clock = self.get_clock()
+        values = self._declare_parameters()
+        self._input = values['input']
+        if self._input not in INPUTS:
+            raise StartupError('input', f'{self._input!r}: expected one of {INPUTS}')
+        rate_hz = values['rate_hz']
+        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 2000.0):
+            raise StartupError('rate_hz', f'{rate_hz!r}: expected a rate in [1, 2000] Hz')
+        count = values['cylinder_count']
+        if not 1 <= count <= 1000:
+            raise StartupError('cylinder_count', f'{count}: expected a count in [1, 1000]')
+        strokes = values['initial_strokes_m']
+        self._explicit_strokes = strokes is not None
+        if strokes is None:
+            strokes = [values['initial_stroke_m']] * count
+        elif len(strokes) != count:
+            raise StartupError('initial_strokes_m', f'{len(strokes)} values: expected '
+                               f'cylinder_count = {count}')
+        try:
+            kind = FaultKind(values['fault'])
+        except ValueError:
+            raise StartupError('fault', f"{values['fault']!r}: expected one of "
+                               f'{tuple(k.value for k in FaultKind)}') from None
+        self._settings = dict(
+            position_gain_per_s=values['position_gain_per_s'],
+            max_speed_m_s=values['max_speed_m_s'], max_step_s=1.0 / rate_hz,
+            max_extrapolation_s=values['max_extrapolation_s'], noise_m=values['noise_m'],
+            seed=values['seed'],
+            fault=Fault(kind, values['fault_cylinder'] - 1, values['fault_value'],
+                        values['fault_start_s']))
+        self._initial_stroke = values['initial_stroke_m']
+        if kind is FaultKind.NONE and values['fault_cylinder'] != 0:
+            self._logger.warning(f"fault_cylinder = {values['fault_cylinder']} has no effect "
+                                 "with fault = 'none'")
+        self._make_cylinders(cylinder_names(count), strokes)
+        self._applied = 0
+        self._rejected = 0
+        self._start_ns = self._clock.now().nanoseconds
+
+        self._pub = self.create_publisher(JointState, 'joint_states', SETPOINT_QOS)
+        if self._input == 'trajectory':
+            self.create_subscription(JointTrajectory, 'cylinder_setpoints',
+                                     self.on_trajectory, SETPOINT_QOS)
+        else:
+            self.create_subscription(Float64MultiArray, 'commands', self.on_commands,
+                                     SETPOINT_QOS)
+        self._timer = self.create_timer(1.0 / rate_hz, self.on_timer)
+        fault = self._settings['fault']
+        fault_text = 'no fault' if kind is FaultKind.NONE else (
+            f'fault {kind.value} on cylinder {fault.cylinder + 1} from {fault.start_s:g} s'
+            + (f' (value {fault.value:g})' if kind in (FaultKind.BIAS, FaultKind.LAG) else ''))
+        self._logger.info(
+            f'{self._cylinders.cylinder_count} cylinders, following {self._input}, '
+            f'{rate_hz:g} Hz, gain {values["position_gain_per_s"]:g}/s, max speed '
+            f'{values["max_speed_m_s"]:g} m/s, {fault_text}')
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_parameters(self):
+        overrides = getattr(self, '_parameter_overrides', {})
+        for name in overrides:
+            if name not in PARAMETERS and name != 'use_sim_time' \
+                    and not name.startswith('qos_overrides.'):
+                raise StartupError(name, f'unknown parameter for {NODE_NAME} (misspelled? see '
+                                   'docs/node.md)')
+        for name, p in list(overrides.items()):
+            # `rate_hz: 200` or `initial_strokes_m: [0, 1]` in YAML are integers: accept them.
+            value = p.value
+            if name in _FLOATS and isinstance(value, int) and not isinstance(value, bool):
+                overrides[name] = Parameter(name, value=float(value))
+            elif name == 'initial_strokes_m' and isinstance(value, (list, tuple)) and value \
+                    and all(isinstance(x, int) and not isinstance(x, bool) for x in value):
+                overrides[name] = Parameter(name, value=[float(x) for x in value])
+        values = {}
+        for name, (default, description) in PARAMETERS.items():
+            descriptor = ParameterDescriptor(description=description, read_only=True)
+            try:
+                if default is None:
+                    self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, descriptor)
+                else:
+                    self.declare_parameter(name, default, descriptor)
+                value = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                value = None
+            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                raise StartupError(name, str(exc)) from None
+            values[name] = list(value) if default is None and value is not None else value
+        return values
+
+    def _make_cylinders(self, names, strokes):
+        try:
+            self._cylinders = HydraulicCylinders(strokes, **self._settings)
+        except HydraulicsError as exc:
+            raise StartupError(exc.parameter, str(exc).split(': ', 1)[1]) from None
+        self._names = list(names)
+        self._index = {name: i for i, name in enumerate(self._names)}
+        self._msg = JointState()
+        self._msg.name = self._names
+
+    # ------------------------------------------------------------------ setpoints
+    def _now_s(self, now_ns=None):
+        now_ns = self._clock.now().nanoseconds if now_ns is None else now_ns
+        return (now_ns - self._start_ns) * 1e-9
+
+    def _refuse(self, reason):
+        self._rejected += 1
+        self._logger.warning(f'setpoint refused: {reason} ({self._rejected} so far)',
+                             throttle_duration_sec=1.0)
+
+    def _adopt(self, names):
+        """The first setpoint names other joints than cylinder_count gave: take its names."""
+        if self._applied or self._explicit_strokes:
+            return False
+        previous = (self._cylinders, self._names, self._index, self._msg)
+        try:
+            self._make_cylinders(names, [self._initial_stroke] * len(names))
+        except StartupError as exc:          # e.g. fault_cylinder beyond the new count
+            self._cylinders, self._names, self._index, self._msg = previous
+            self._logger.error(f'cannot take {len(names)} cylinders from the first setpoint: '
+                               f'{exc}', throttle_duration_sec=1.0)
+            return False
+        self._logger.info(f'{len(names)} cylinders named by the first setpoint '
+                          f'({names[0]} ...)')
+        return True
+
+    def on_trajectory(self, msg):
+        """Take the first point of a JointTrajectory, matched to the cylinders by joint name."""
+        now_ns = self._clock.now().nanoseconds
+        self._cylinders.advance(self._now_s(now_ns))
+        if not msg.points:
+            return self._refuse('no points')
+        names = list(msg.joint_names)
+        if len(set(names)) != len(names):
+            return self._refuse('duplicate joint names')
+        if set(names) != set(self._names) and not (set(names) and self._adopt(names)):
+            missing = sorted(set(self._names) - set(names))
+            extra = sorted(set(names) - set(self._names))
+            return self._refuse(f'joint names do not match the cylinders (missing {missing[:3]}'
+                                f'{"..." if len(missing) > 3 else ""}, unknown {extra[:3]}'
+                                f'{"..." if len(extra) > 3 else ""})')
+        point = msg.points[0]
+        n = len(names)
+        order = [self._index[name] for name in names]
+
+        def ordered(values, what):
+            if len(values) == 0 and what != 'positions':
+                return None
+            if len(values) != n:
+                raise ValueError(f'{len(values)} {what} for {n} joint names')
+            out = np.empty(n)
+            out[order] = values
+            return out
+        try:
+            arrays = [ordered(point.positions, 'positions'),
+                      ordered(point.velocities, 'velocities'),
+                      ordered(point.accelerations, 'accelerations')]
+        except ValueError as exc:
+            return self._refuse(str(exc))
+        stamp_ns = _ns(msg.header.stamp)
+        due_ns = (stamp_ns if stamp_ns != 0 else now_ns) + _ns(point.time_from_start)
+        reason = self._cylinders.set_setpoint(*arrays, due_s=self._now_s(due_ns))
+        if reason:
+            return self._refuse(reason)
+        self._applied += 1
+
+    def on_commands(self, msg):
+        """Take a Float64MultiArray of strokes in cylinder order (no feed-forward)."""
+        self._cylinders.advance(self._now_s())
+        data = list(msg.data)
+        if len(data) != len(self._names) and not (data and self._adopt(cylinder_names(
+                len(data)))):
+            return self._refuse(f'{len(data)} strokes for {len(self._names)} cylinders')
+        reason = self._cylinders.set_setpoint(data)
+        if reason:
+            return self._refuse(reason)
+        self._applied += 1
+
+    # ------------------------------------------------------------------ output
+    def on_timer(self):
+        """Integrate to now and publish the sensor readings."""
+        now = self._clock.now()
+        self._cylinders.advance(self._now_s(now.nanoseconds))
+        positions, velocities = self._cylinders.measure()
+        msg = self._msg
+        msg.header.stamp = now.to_msg()
+        msg.position = positions.tolist()
+        msg.velocity = velocities.tolist()
+        self._pub.publish(msg)
+
+
+class _StopRequest:
+    requested = False
+
+
+def _interrupt(signum, frame):
+    _StopRequest.requested = True
+
+
+def main(args=None):
+    """Run until SIGINT/SIGTERM; exit status 2 for an invalid parameter."""
+    # As shield_ik_node: SIGINT and SIGTERM end the spin loop within 0.1 s, then a clean exit.
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = FakeHydraulics()
+    except StartupError as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter {exc}')
+        rclpy.try_shutdown()
+        sys.exit(EXIT_CONFIG_ERROR)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not _StopRequest.requested and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        node.get_logger().info('stopping')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
