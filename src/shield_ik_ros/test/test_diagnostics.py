@@ -1,0 +1,286 @@
+"""The /diagnostics report contents: texts, levels and key values in each state. No rclpy."""
+
+import numpy as np
+import pytest
+from shield_ik_core import Target
+
+import shield_ik_ros.setpoints as setpoints
+from logic_harness import feasible_position, IDENTITY, make_decider, MS, N, SEC, T0
+from shield_ik_ros.diagnostics import DiagnosticsReporter, Level, Report
+from shield_ik_ros.inputs import GuidanceInputs, REJECT_REASONS, TOPICS
+from shield_ik_ros.settings import NodeSettings
+from shield_ik_ros.setpoints import TickState
+from shield_ik_ros.timing import TickStats
+
+P0 = feasible_position()
+PERIOD = 10 * MS
+TWIST = (0.01, 0.0, 0.0, 0.0, 0.0, 1e-4)
+
+
+def keys(report):
+    return dict(report.values)
+
+
+def check_report(report, part):
+    assert isinstance(report, Report) and report.part == part
+    assert isinstance(report.level, Level)
+    assert all(isinstance(k, str) and isinstance(v, str) for k, v in report.values)
+    assert len(keys(report)) == len(report.values)       # no key twice
+
+
+def test_levels_are_the_diagnostic_status_bytes():
+    assert (Level.OK, Level.WARN, Level.ERROR) == (0, 1, 2)
+
+
+# ---------------------------------------------------------------- inputs
+def test_inputs_no_pose_yet_is_warn_with_never_ages():
+    r = DiagnosticsReporter().inputs(GuidanceInputs(NodeSettings()), TickState.WAITING, T0)
+    check_report(r, 'inputs')
+    assert (r.level, r.message) == (Level.WARN, 'no valid target_pose yet')
+    v = keys(r)
+    for key in ('target_pose stamp age s', 'target_pose receive age s', 'target_twist age s',
+                'target_accel age s'):
+        assert v[key] == 'never'
+    assert v['twist source'] == 'target_twist' and v['twist frame'] == 'ring'
+    assert v['rejected total'] == '0' and v['last rejected'] == 'none'
+    assert all(v[f'rejected {reason}'] == '0' for reason in REJECT_REASONS)
+    assert all(v[f'received {topic}'] == '0' for topic in TOPICS)
+
+
+def test_inputs_fresh_is_ok_with_the_ages():
+    inputs = GuidanceInputs(NodeSettings())
+    inputs.on_pose('ring', T0, P0, IDENTITY, T0 + 2 * MS)
+    inputs.on_twist(TWIST, T0 + 5 * MS)
+    r = DiagnosticsReporter().inputs(inputs, TickState.TRACKING, T0 + 250 * MS)
+    check_report(r, 'inputs')
+    assert (r.level, r.message) == (Level.OK, 'inputs fresh')
+    v = keys(r)
+    assert v['target_pose stamp age s'] == '0.250'
+    assert v['target_pose receive age s'] == '0.248'
+    assert v['target_twist age s'] == '0.245' and v['target_accel age s'] == 'never'
+    assert v['received target_pose'] == '1' and v['received target_twist'] == '1'
+
+
+def test_inputs_stale_guidance_is_error():
+    inputs = GuidanceInputs(NodeSettings())
+    inputs.on_pose('ring', T0, P0, IDENTITY, T0)
+    r = DiagnosticsReporter().inputs(inputs, TickState.HOLD_STALE, T0 + 600 * MS)
+    assert r.level is Level.ERROR
+    assert r.message == 'guidance stale: target_pose 0.600 s old > input_timeout_s 0.5'
+
+
+def test_inputs_rejections_warn_once_then_ok():
+    inputs = GuidanceInputs(NodeSettings())
+    reporter = DiagnosticsReporter()
+    inputs.on_pose('ring', T0, P0, IDENTITY, T0)
+    assert reporter.inputs(inputs, TickState.TRACKING, T0).level is Level.OK
+    inputs.on_pose('map', T0, P0, IDENTITY, T0)
+    inputs.on_pose('ring', 0, P0, IDENTITY, T0)
+    r = reporter.inputs(inputs, TickState.TRACKING, T0 + MS)
+    assert r.level is Level.WARN
+    assert r.message == ('2 inputs rejected since the last report; last: target_pose: '
+                         'zero_stamp: header.stamp is 0 (the publisher did not stamp the message)')
+    v = keys(r)
+    assert (v['rejected total'], v['rejected wrong_frame_id'], v['rejected zero_stamp']) == \
+        ('2', '1', '1')
+    assert v['last rejected'].startswith('target_pose: zero_stamp: ')
+    again = reporter.inputs(inputs, TickState.TRACKING, T0 + 2 * MS)
+    assert (again.level, again.message) == (Level.OK, 'inputs fresh')
+    assert keys(again)['rejected total'] == '2'     # still counted, no longer a warning
+    inputs.on_twist((float('nan'),) * 6, T0 + 3 * MS)
+    r = reporter.inputs(inputs, TickState.TRACKING, T0 + 4 * MS)
+    assert r.level is Level.WARN and r.message.startswith('1 inputs rejected')
+    assert 'target_twist: non_finite' in r.message
+
+
+def test_inputs_stale_beats_rejections_and_no_pose_beats_everything():
+    inputs = GuidanceInputs(NodeSettings())
+    inputs.on_pose('ring', 0, P0, IDENTITY, T0)
+    reporter = DiagnosticsReporter()
+    assert reporter.inputs(inputs, TickState.WAITING, T0).message == 'no valid target_pose yet'
+    inputs.on_pose('ring', T0, P0, IDENTITY, T0)
+    inputs.on_pose('map', T0, P0, IDENTITY, T0)
+    assert reporter.inputs(inputs, TickState.HOLD_STALE, T0 + SEC).level is Level.ERROR
+
+
+@pytest.mark.parametrize('streams, text', [
+    (('twist',), 'target_twist stale'), (('accel',), 'target_accel stale'),
+    (('twist', 'accel'), 'target_twist and target_accel stale')])
+def test_inputs_stopped_twist_or_accel_stream_is_warn(streams, text):
+    inputs = GuidanceInputs(NodeSettings())
+    inputs.on_pose('ring', T0, P0, IDENTITY, T0)
+    for stream in streams:
+        getattr(inputs, f'on_{stream}')(TWIST, T0)
+    reporter = DiagnosticsReporter()
+    assert reporter.inputs(inputs, TickState.TRACKING, T0 + 100 * MS).level is Level.OK
+    inputs.on_pose('ring', T0 + 600 * MS, P0, IDENTITY, T0 + 600 * MS)
+    inputs.expire(T0 + 600 * MS)
+    r = reporter.inputs(inputs, TickState.TRACKING, T0 + 600 * MS)
+    assert r.level is Level.WARN
+    assert r.message == f'{text} (older than input_timeout_s 0.5): using zero'
+    assert keys(r)['target_twist age s'] == ('0.600' if 'twist' in streams else 'never')
+
+
+def test_inputs_stale_twist_is_not_reported_when_twists_are_derived_from_poses():
+    inputs = GuidanceInputs(NodeSettings(derive_twist_from_poses=True))
+    inputs.on_pose('ring', T0, P0, IDENTITY, T0)
+    inputs.on_twist(TWIST, T0)
+    inputs.on_pose('ring', T0 + 600 * MS, P0, IDENTITY, T0 + 600 * MS)
+    inputs.expire(T0 + 600 * MS)
+    r = DiagnosticsReporter().inputs(inputs, TickState.TRACKING, T0 + 600 * MS)
+    assert (r.level, r.message) == (Level.OK, 'inputs fresh')
+    assert keys(r)['twist source'] == 'derived from poses'
+
+
+# ---------------------------------------------------------------- feasibility
+def target(advance=0.5, v=(0.0, 0.0, 0.0), lateral=0.0):
+    z = np.zeros(3)
+    return Target(np.array(feasible_position(advance, lateral)), np.eye(3), np.array(v, float),
+                  z, z, z)
+
+
+def tracking(settings=None):
+    d = make_decider(settings)
+    assert d.tick(T0, target(), T0, PERIOD) and d.state is TickState.TRACKING
+    return d
+
+
+def feasibility(decider):
+    r = DiagnosticsReporter.feasibility(decider)
+    check_report(r, 'feasibility')
+    return r, keys(r)
+
+
+def test_feasibility_waiting_is_warn():
+    r, v = feasibility(make_decider())
+    assert (r.level, r.message) == (Level.WARN, TickState.WAITING.text)
+    assert v == {'state': TickState.WAITING.text, 'unreachable_policy': 'hold'}
+
+
+def test_feasibility_tracking_is_ok_with_the_strokes():
+    d = tracking()
+    r, v = feasibility(d)
+    assert (r.level, r.message) == (Level.OK, 'all limits hold')
+    assert v['state'] == 'tracking'
+    assert v['strokes m'] == ' '.join(f'{x:.4f}' for x in d.strokes)
+    assert v['strokes m'].split() == ['0.5000'] * N
+    assert 'violations' not in v and 'held strokes m' not in v
+
+
+def test_feasibility_unreachable_is_error_naming_cylinders_and_limits():
+    d = tracking()
+    d.tick(T0 + PERIOD, target(advance=3.0), T0 + PERIOD, PERIOD)
+    r, v = feasibility(d)
+    assert r.level is Level.ERROR
+    assert r.message.startswith(TickState.HOLD_UNREACHABLE.text + ': cylinder 1: stroke_max 3 m '
+                                'beyond 2.15 m by 0.85; cylinder 2:')
+    assert r.message.endswith(f'; and {N - 4} more')
+    assert v['held strokes m'].split() == ['0.5000'] * N
+    assert v['cylinders at fault'] == ' '.join(str(i) for i in range(1, N + 1))
+    assert v['limits at fault'] == 'stroke_max'
+    assert v['violations'].count('stroke_max') == N and 'more' not in v['violations']
+    d.tick(T0 + 2 * PERIOD, target(lateral=0.3), T0 + 2 * PERIOD, PERIOD)
+    r, v = feasibility(d)
+    assert v['limits at fault'] == 'ring_sway shield_sway'
+
+
+def test_feasibility_stale_is_error():
+    d = tracking()
+    d.tick(T0 + SEC, target(), T0, PERIOD)
+    r, v = feasibility(d)
+    assert (r.level, r.message) == (Level.ERROR, TickState.HOLD_STALE.text)
+    assert 'held strokes m' in v and 'violations' not in v
+
+
+def test_feasibility_scaled_is_warn_with_the_factor():
+    d = tracking(NodeSettings(unreachable_policy='scale_speed'))
+    d.tick(T0 + PERIOD, target(advance=0.55, v=(0.3, 0.0, 0.0)), T0 + PERIOD, PERIOD)
+    assert d.state is TickState.SCALED
+    r, v = feasibility(d)
+    assert r.level is Level.WARN
+    assert r.message.startswith(TickState.SCALED.text + ' by 0.3333: cylinder 1: speed 0.3 m/s')
+    assert v['scale factor'] == f'{d.scale:.6g}' and v['unreachable_policy'] == 'scale_speed'
+    assert v['limits at fault'] == 'speed'
+    assert 'strokes m' in v
+
+
+def test_feasibility_guard_is_error_with_the_refusal(monkeypatch):
+    d = tracking()
+    monkeypatch.setattr(setpoints, 'solve', lambda *a, **k: type('S', (), dict(
+        feasible=True, violations=[], strokes=np.full(N, np.inf), velocities=np.zeros(N),
+        accelerations=np.zeros(N)))())
+    d.tick(T0 + PERIOD, target(), T0 + PERIOD, PERIOD)
+    assert d.state is TickState.HOLD_GUARD
+    r, v = feasibility(d)
+    assert r.level is Level.ERROR
+    assert r.message.startswith(TickState.HOLD_GUARD.text + ': output guard refused cylinder 1 '
+                                'stroke inf; cylinder 2 stroke inf')
+    assert v['output guard'] == d.guard_reason and v['output guard'].endswith('and 19 more')
+    assert 'violations' not in v
+
+
+def test_feasibility_fault_is_error_with_the_exception(monkeypatch):
+    d = tracking()
+
+    def boom(*args, **kwargs):
+        raise ValueError('math domain error')
+
+    monkeypatch.setattr(setpoints, 'extrapolate', boom)
+    d.tick(T0 + PERIOD, target(), T0 + PERIOD, PERIOD)
+    r, v = feasibility(d)
+    assert (r.level, r.message) == (
+        Level.ERROR, TickState.HOLD_FAULT.text + ': ValueError: math domain error')
+    assert v['internal error'] == 'ValueError: math domain error'
+    assert 'held strokes m' in v
+
+
+def test_feasibility_covers_every_state():
+    tested = {TickState.WAITING, TickState.TRACKING, TickState.HOLD_UNREACHABLE,
+              TickState.HOLD_STALE, TickState.SCALED, TickState.HOLD_GUARD, TickState.HOLD_FAULT}
+    assert tested == set(TickState)
+
+
+# ---------------------------------------------------------------- timing
+def stats_with(rate_hz, ticks, missed_every=0):
+    stats = TickStats()
+    period = int(round(SEC / rate_hz))
+    for i in range(ticks):
+        missed = 1 if missed_every and i % missed_every == 0 and i else 0
+        stats.tick_started(T0 + i * period, T0 + i * period - 50_000, missed, PERIOD)
+        stats.tick_done(120_000)
+    return stats
+
+
+def test_timing_on_time_is_ok_with_the_figures():
+    stats = stats_with(100.0, 101)
+    r = DiagnosticsReporter.timing(stats, 100.0)
+    check_report(r, 'timing')
+    assert (r.level, r.message) == (Level.OK, 'on time')
+    v = keys(r)
+    assert v['rate_hz'] == '100' and v['achieved rate Hz'] == '100.000'
+    assert (v['ticks in window'], v['missed ticks in window'], v['late ticks in window']) == \
+        ('101', '0', '0')
+    assert v['compute p50 us'] == '120.0' and v['start latency max us'] == '50.0'
+    assert (v['ticks total'], v['missed ticks total']) == ('101', '0')
+    assert 'gc collections in window' in v and 'gc max pause in window us' in v
+
+
+def test_timing_missed_ticks_are_warn():
+    stats = stats_with(100.0, 101, missed_every=50)     # 2 missed of 103 grid points
+    r = DiagnosticsReporter.timing(stats, 100.0)
+    assert (r.level, r.message) == (Level.WARN, 'achieved 100.00 Hz of 100 Hz, 2 ticks missed')
+    # The next window is a new one: on time again.
+    stats2 = stats_with(100.0, 101)
+    assert DiagnosticsReporter.timing(stats2, 100.0).level is Level.OK
+
+
+def test_timing_rate_off_by_more_than_one_percent_is_warn():
+    r = DiagnosticsReporter.timing(stats_with(98.9, 200), 100.0)
+    assert r.level is Level.WARN and r.message.startswith('achieved 98.90 Hz of 100 Hz')
+    assert DiagnosticsReporter.timing(stats_with(99.1, 200), 100.0).level is Level.OK
+
+
+def test_timing_with_fewer_than_two_ticks_has_no_figures():
+    r = DiagnosticsReporter.timing(stats_with(100.0, 1), 100.0)
+    assert (r.level, r.message) == (Level.OK, 'on time')
+    assert 'achieved rate Hz' not in keys(r) and keys(r)['ticks total'] == '1'
