@@ -23,8 +23,6 @@ import numpy as np
 from .forward import DETECTORS, DOF_NAMES, forward, forward_batch, ForwardSettings
 
 PRIOR_COLUMNS = ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw']
-# Negative numbers in scientific notation (-1e-4) are values, not options.
-_NEGATIVE_NUMBER = re.compile(r'^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$')
 
 
 def add_cli_commands(subparsers, add_config, finite_float):
@@ -49,7 +47,6 @@ def add_cli_commands(subparsers, add_config, finite_float):
 
 
 def _add_common(p, finite_float):
-    p._negative_number_matcher = _NEGATIVE_NUMBER
     p.add_argument('--prior-pose', nargs=7, type=finite_float,
                    metavar=('X', 'Y', 'Z', 'QX', 'QY', 'QZ', 'QW'),
                    help='prior pose for the DOFs the strokes do not observe (ring frame, m); '
@@ -145,8 +142,9 @@ OUTPUT_COLUMNS = (['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw', 'estimated_dofs', 'det
 
 
 def _cmd_forward_batch(args, out):
-    from .cli import _output_path, CliError, load_machine
+    from .cli import CliError, load_machine
     from .forward import ForwardKinematicsError
+    from .trajectory_csv import output_path
     machine = load_machine(args.config)
     times, strokes, priors = _read_strokes_csv(args.input, machine.cylinder_count)
     valid = np.isfinite(strokes)
@@ -164,7 +162,7 @@ def _cmd_forward_batch(args, out):
         raise CliError(f'{args.input}: {text}') from None
     sd = np.sqrt(np.maximum(np.diagonal(result.covariances, axis1=1, axis2=2), 0.0))
     header = (['t'] if times is not None else []) + OUTPUT_COLUMNS
-    stream = open(_output_path(args.output), 'w', newline='', encoding='utf-8') \
+    stream = open(output_path(args.output), 'w', newline='', encoding='utf-8') \
         if args.output else out
     try:
         w = csv.writer(stream)
