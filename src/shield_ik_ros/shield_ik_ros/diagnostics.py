@@ -125,6 +125,9 @@ class DiagnosticsReporter:
         w = stats.take_window()
         values = [('rate_hz', f'{rate_hz:g}')]
         level, message = Level.OK, 'on time'
+        if w.achieved_rate_hz is None and stats.ticks_total:
+            # Ticked before but (nearly) not in this window: the tick has stopped or starved.
+            level, message = Level.ERROR, f'{w.ticks} ticks since the last report'
         if w.achieved_rate_hz is not None:
             values += [('achieved rate Hz', f'{w.achieved_rate_hz:.3f}'),
                        ('ticks in window', w.ticks),

@@ -202,8 +202,8 @@ class GuidanceInputs:
                                 f'stamp {(held.stamp_ns - stamp_ns) * 1e-9:.6f} s older than the '
                                 'held target')
         position = np.array(position, dtype=float)
-        if held is None:
-            self.derived_twist = None
+        if held is None or not s.derive_twist_from_poses:
+            self.derived_twist = None     # only derived while asked for: a pose costs less
         elif stamp_ns > held.stamp_ns:
             self.derived_twist = twist_from_poses(held.position, held.rotation, position,
                                                   rotation, (stamp_ns - held.stamp_ns) * 1e-9)

@@ -196,6 +196,10 @@ def validate_node_parameter(name, value):
                 else value[:40] + f'... ({len(value)} characters)'
             return (f'{name} = {shown!r}: expected a frame name (letters, digits, _ and / '
                     f'separators, at most {_MAX_FRAME_ID} characters)')
+    elif isinstance(spec.default, bool) and not isinstance(value, bool):
+        return f'{name} = {value!r}: expected true or false'
+    elif isinstance(spec.default, str) and not isinstance(value, str):
+        return f'{name} = {value!r}: expected a string'
     return None
 
 

@@ -280,7 +280,17 @@ def test_timing_rate_off_by_more_than_one_percent_is_warn():
     assert DiagnosticsReporter.timing(stats_with(99.1, 200), 100.0).level is Level.OK
 
 
-def test_timing_with_fewer_than_two_ticks_has_no_figures():
-    r = DiagnosticsReporter.timing(stats_with(100.0, 1), 100.0)
+def test_timing_before_the_first_tick_is_ok_without_figures():
+    r = DiagnosticsReporter.timing(TickStats(), 100.0)
     assert (r.level, r.message) == (Level.OK, 'on time')
+    assert 'achieved rate Hz' not in keys(r) and keys(r)['ticks total'] == '0'
+
+
+def test_timing_with_fewer_than_two_ticks_after_ticking_is_an_error():
+    stats = stats_with(100.0, 1)
+    r = DiagnosticsReporter.timing(stats, 100.0)
+    assert (r.level, r.message) == (Level.ERROR, '1 ticks since the last report')
     assert 'achieved rate Hz' not in keys(r) and keys(r)['ticks total'] == '1'
+    # A window with no tick at all, after ticking: the tick has stopped.
+    r = DiagnosticsReporter.timing(stats, 100.0)
+    assert (r.level, r.message) == (Level.ERROR, '0 ticks since the last report')

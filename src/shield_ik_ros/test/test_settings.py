@@ -199,3 +199,14 @@ def test_coerce_parameter_turns_integers_into_floats_only_for_float_parameters()
         assert coerce_parameter(name, [1, 2, 3]) == [1.0, 2.0, 3.0]
         assert all(type(x) is float for x in coerce_parameter(name, [1, 2, 3]))
         assert coerce_parameter(name, [1, True]) == [1, True]      # left to the type check
+
+
+@pytest.mark.parametrize('name, value, needle', [
+    ('derive_twist_from_poses', 'yes', 'expected true or false'),
+    ('gc_freeze', 1, 'expected true or false'),
+    ('stats_file', 5, 'expected a string'),
+])
+def test_flags_and_strings_of_the_wrong_type_are_refused(name, value, needle):
+    with pytest.raises(SettingsError) as info:
+        NodeSettings(**{name: value})
+    assert info.value.parameter == name and needle in str(info.value)
