@@ -118,6 +118,23 @@ def chi_square_survival(x, dof):
 
     The regularised upper incomplete gamma Q(dof / 2, x / 2): series or continued fraction
     (Numerical Recipes' gser / gcf), relative accuracy about 1e-14.
+
+    Parameters
+    ----------
+    x : float
+        The statistic (dimensionless); P = 1 for x <= 0.
+    dof : int
+        Degrees of freedom, >= 1.
+
+    Returns
+    -------
+    float
+        The upper tail probability, in [0, 1].
+
+    Raises
+    ------
+    ForwardKinematicsError
+        For ``dof`` not an integer >= 1.
     """
     return _chi_square_tails(float(x), _check_dof(dof))[1]
 
@@ -162,6 +179,23 @@ def chi_square_quantile(probability, dof):
     Wilson-Hilferty's normal approximation as the start, then Newton steps on the log of the
     smaller tail probability (the regularised incomplete gamma), to about 1e-13 relative.
     Cached: a node asks for the same few thresholds again and again.
+
+    Parameters
+    ----------
+    probability : float
+        P(X <= x), in (0, 1).
+    dof : int
+        Degrees of freedom, >= 1.
+
+    Returns
+    -------
+    float
+        The quantile x (dimensionless), > 0.
+
+    Raises
+    ------
+    ForwardKinematicsError
+        For a probability outside (0, 1) or ``dof`` not an integer >= 1.
     """
     probability = float(probability)
     if not 0.0 < probability < 1.0:
