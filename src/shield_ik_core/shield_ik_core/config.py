@@ -46,12 +46,31 @@ MACHINE_PARAMETERS = {
 
 
 def default_config_path():
-    """Path of the embedded default file: the paper's machine (Table 1)."""
+    """Path of the embedded default file: the paper's machine (Table 1).
+
+    Returns
+    -------
+    str
+        ``.../shield_ik_core/config/paper_machine.yaml`` (a ROS 2 parameters file).
+    """
     return str(importlib.resources.files('shield_ik_core') / 'config' / 'paper_machine.yaml')
 
 
 def flatten(tree, prefix=''):
-    """Nested YAML mapping -> dict of dotted names, as ROS 2 sees parameters."""
+    """Nested YAML mapping -> dict of dotted names, as ROS 2 sees parameters.
+
+    Parameters
+    ----------
+    tree : dict
+        ``{'geometry': {'cylinder_count': 27}, ...}``.
+    prefix : str
+        Prepended to every name (used by the recursion).
+
+    Returns
+    -------
+    dict
+        ``{'geometry.cylinder_count': 27, ...}``.
+    """
     flat = {}
     for key, value in tree.items():
         name = f'{prefix}{key}'
@@ -67,6 +86,24 @@ def load_parameters(path, node_name=NODE_NAME):
 
     Sections ``/**``, ``/<node_name>`` and ``<node_name>`` are merged in that order, a later
     one overriding a parameter of an earlier one, as ROS 2 does.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The parameters file.
+    node_name : str
+        The node whose section is read (default ``shield_ik_node``).
+
+    Returns
+    -------
+    dict
+        Dotted parameter names -> values as in the file (SI units, angles in deg where the name
+        ends in ``_deg``).
+
+    Raises
+    ------
+    ConfigError
+        Unreadable file, invalid YAML, or no ``<node_name>: ros__parameters:`` section.
     """
     import yaml  # only needed for files
 
@@ -163,10 +200,26 @@ def _single_limit(params, name):
 
 
 def machine_from_parameters(params):
-    """Build a :class:`Machine` from flat ROS-style parameters; raises :class:`ConfigError`.
+    """Build a :class:`Machine` from flat ROS-style parameters.
 
     Unknown names under ``geometry.`` and ``limits.``, groups not in ``groups.names`` and
     explicit-layout point lists given with the uniform layout are refused.
+
+    Parameters
+    ----------
+    params : dict
+        Dotted names -> values (:data:`MACHINE_PARAMETERS` gives the names, defaults and units);
+        missing ones take their defaults.
+
+    Returns
+    -------
+    Machine
+        Ring points in {A}, shield points in {B} (m), closed lengths, limits and groups.
+
+    Raises
+    ------
+    ConfigError
+        Naming the parameter, its value and what was expected.
     """
     names = _get(params, 'groups.names')
     if not isinstance(names, (list, tuple)) or not all(isinstance(g, str) and g for g in names):
@@ -212,10 +265,31 @@ def machine_from_parameters(params):
 
 
 def load_machine(path=None):
-    """Machine from a parameters file; the embedded default (the paper's machine) if None."""
+    """Machine from a parameters file; the embedded default (the paper's machine) if None.
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        ROS 2 parameters YAML; None for :func:`default_config_path`.
+
+    Returns
+    -------
+    Machine
+
+    Raises
+    ------
+    ConfigError
+        As :func:`load_parameters` and :func:`machine_from_parameters`.
+    """
     return machine_from_parameters(load_parameters(path or default_config_path()))
 
 
 def default_machine():
-    """The paper's machine (Table 1) with the stated assumptions of the default file."""
+    """The paper's machine (Table 1) with the stated assumptions of the default file.
+
+    Returns
+    -------
+    Machine
+        27 cylinders on a 2.990 m circle; a new object at every call (read from the file).
+    """
     return load_machine(None)

@@ -75,6 +75,19 @@ def clock_angles_deg(cylinder_count, first_cylinder_angle_deg=0.0, numbering='co
 
     ``numbering`` is as seen looking in the advance direction: 'counterclockwise' runs from
     12 o'clock toward 9 o'clock (the +y side), 'clockwise' toward 3 o'clock.
+
+    Parameters
+    ----------
+    cylinder_count : int
+        n, spaced evenly.
+    first_cylinder_angle_deg : float
+        Clock angle of cylinder 1 (deg).
+    numbering : {'counterclockwise', 'clockwise'}
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Angles in [0, 360) deg, in cylinder order.
     """
     sign = {'counterclockwise': 1.0, 'clockwise': -1.0}[numbering]
     return (first_cylinder_angle_deg
@@ -82,7 +95,20 @@ def clock_angles_deg(cylinder_count, first_cylinder_angle_deg=0.0, numbering='co
 
 
 def uniform_points(radius, angles_deg):
-    """Points ``(0, R sin beta, R cos beta)`` on a circle in the plane x = 0 (Eq. 4), (n, 3)."""
+    """Points on a circle in the plane x = 0 (Eq. 4), at the given clock angles.
+
+    Parameters
+    ----------
+    radius : float
+        R0 (m).
+    angles_deg : array-like, shape (n,)
+        Clock angles beta from 12 o'clock (+z) toward the left (+y) (deg).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``(0, R0 sin beta, R0 cos beta)`` (m), in the frame of the circle ({A} or {B}).
+    """
     beta = np.radians(angles_deg)
     return np.stack([np.zeros_like(beta), radius * np.sin(beta), radius * np.cos(beta)], axis=1)
 
@@ -323,7 +349,24 @@ class Machine:
 
     @property
     def clock_angles_deg(self):
-        """Clock angle of each ring point, degrees from 12 o'clock toward the left (+y)."""
+        """Clock angle of each cylinder in degrees from 12 o'clock toward the left (+y).
+
+        ``numbering`` is as seen looking in the advance direction: 'counterclockwise' runs from
+        12 o'clock toward 9 o'clock (the +y side), 'clockwise' toward 3 o'clock.
+
+        Parameters
+        ----------
+        cylinder_count : int
+            n, spaced evenly.
+        first_cylinder_angle_deg : float
+            Clock angle of cylinder 1 (deg).
+        numbering : {'counterclockwise', 'clockwise'}
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Angles in [0, 360) deg, in cylinder order.
+        """
         return np.degrees(np.arctan2(self.ring_points[:, 1], self.ring_points[:, 2])) % 360.0
 
     @property

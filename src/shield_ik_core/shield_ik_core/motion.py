@@ -111,9 +111,19 @@ def _rotation_exp_one(x, y, z):
 
 
 def rotation_log(rotation):
-    """Rotation vector (rad) of a rotation matrix, shape (..., 3, 3) -> (..., 3); angle <= pi.
+    """Rotation vector of a rotation matrix, the inverse of :func:`rotation_exp`.
 
     At an angle of pi the sign of the vector is arbitrary (both are the same rotation).
+
+    Parameters
+    ----------
+    rotation : array-like, shape (..., 3, 3)
+        A rotation matrix.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        theta = angle * unit axis (rad), with angle in [0, pi].
     """
     m = np.asarray(rotation, dtype=float)
     cos = (np.trace(m, axis1=-2, axis2=-1) - 1.0) / 2.0
@@ -189,9 +199,30 @@ def extrapolate(target, dt):
 
 
 def twist_from_poses(position0, rotation0, position1, rotation1, dt):
-    """Backward difference of two poses ``dt`` apart: ``(v, omega)`` in {A} at the second pose.
+    """Backward difference of two poses ``dt`` apart: the twist in {A} at the second pose.
 
     ``omega = Log(R1 R0^T) / dt`` is the constant ring-frame angular velocity taking R0 to R1.
+
+    Parameters
+    ----------
+    position0, position1 : array-like, shape (3,) or (..., 3)
+        Shield origin in the ring frame {A} at the two instants (m).
+    rotation0, rotation1 : array-like, shape (3, 3) or (..., 3, 3)
+        ``ring_R_shield`` at the two instants.
+    dt : float
+        Time between them (s), > 0.
+
+    Returns
+    -------
+    v : ndarray, shape (..., 3)
+        (P1 - P0) / dt (m/s), in {A}.
+    omega : ndarray, shape (..., 3)
+        Angular velocity (rad/s), in {A}.
+
+    Raises
+    ------
+    ValueError
+        If ``dt`` is not positive.
     """
     if not dt > 0:
         raise ValueError(f'poses must be at increasing times, got dt = {dt!r} s')
@@ -212,7 +243,25 @@ def derivatives_from_samples(times, positions, rotations):
     ``omega = phi' + phi x phi' / 2 + ...``. Everything is second-order accurate for uniform
     sampling; with only 3 samples the end accelerations are first order.
 
-    Returns ``(v, omega, a, alpha)``, each shape (N, 3).
+    Parameters
+    ----------
+    times : array-like, shape (N,)
+        Sample times (s), strictly increasing, N >= 3.
+    positions : array-like, shape (N, 3)
+        Shield origin in the ring frame {A} (m).
+    rotations : array-like, shape (N, 3, 3)
+        ``ring_R_shield``.
+
+    Returns
+    -------
+    v, omega, a, alpha : ndarray, shape (N, 3)
+        Velocity (m/s), angular velocity (rad/s), acceleration (m/s^2) and angular acceleration
+        (rad/s^2), all in {A}.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 samples, or times that do not increase.
     """
     t = np.asarray(times, dtype=float)
     p = np.asarray(positions, dtype=float)

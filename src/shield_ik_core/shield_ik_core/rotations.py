@@ -58,6 +58,11 @@ def check_quaternion(quaternion, tolerance=QUATERNION_NORM_TOLERANCE):
     tolerance : float
         Largest accepted ``| |q| - 1 |``.
 
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        ``q / |q|``, in the same order (x, y, z, w).
+
     Raises
     ------
     QuaternionError
@@ -96,7 +101,25 @@ def _digits(value, digits):
 
 
 def matrix_from_quaternion(quaternion, tolerance=QUATERNION_NORM_TOLERANCE):
-    """Rotation matrix from a quaternion ``(x, y, z, w)``, shape (..., 4) -> (..., 3, 3)."""
+    """Rotation matrix of a quaternion in ROS order.
+
+    Parameters
+    ----------
+    quaternion : array-like, shape (..., 4)
+        ``(x, y, z, w)`` of ``ring_R_shield`` (or of any active rotation).
+    tolerance : float
+        Largest accepted ``| |q| - 1 |``; within it the quaternion is normalised.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        The rotation matrix R, so that a vector v of {B} is ``R @ v`` in {A}.
+
+    Raises
+    ------
+    QuaternionError
+        As :func:`check_quaternion`.
+    """
     x, y, z, w = np.moveaxis(check_quaternion(quaternion, tolerance), -1, 0)
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
@@ -110,9 +133,24 @@ def matrix_from_quaternion(quaternion, tolerance=QUATERNION_NORM_TOLERANCE):
 
 
 def quaternion_from_matrix(rotation):
-    """Unit quaternion ``(x, y, z, w)`` with ``w >= 0`` from a rotation matrix, shape (..., 3, 3).
+    """Unit quaternion ``(x, y, z, w)`` with ``w >= 0`` of a rotation matrix.
 
     Uses the numerically stable branch (largest diagonal term) per matrix.
+
+    Parameters
+    ----------
+    rotation : array-like, shape (..., 3, 3)
+        A rotation matrix (not checked).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        ROS order ``(x, y, z, w)``, unit norm, ``w >= 0`` (q and -q are the same rotation).
+
+    Raises
+    ------
+    ValueError
+        For a shape other than (..., 3, 3).
     """
     m = np.asarray(rotation, dtype=float)
     if m.shape[-2:] != (3, 3):
@@ -141,7 +179,18 @@ def quaternion_from_matrix(rotation):
 
 
 def matrix_from_euler_zyx(roll, pitch, yaw):
-    """``R = Rz(yaw) Ry(pitch) Rx(roll)`` (Eq. 2); angles in rad, any broadcastable shape."""
+    """The paper's Z-Y-X rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (Eq. 2).
+
+    Parameters
+    ----------
+    roll, pitch, yaw : array-like, broadcastable shapes
+        Angles (rad). Positive pitch turns the nose down, positive yaw turns it left.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        ``ring_R_shield``, with ``...`` the broadcast shape of the angles.
+    """
     roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float)
                                              for a in (roll, pitch, yaw)))
     cr, sr = np.cos(roll), np.sin(roll)
@@ -156,10 +205,20 @@ def matrix_from_euler_zyx(roll, pitch, yaw):
 
 
 def euler_zyx_from_matrix(rotation):
-    """``(roll, pitch, yaw)`` in rad from ``R = Rz(yaw) Ry(pitch) Rx(roll)``, shape (..., 3).
+    """Z-Y-X angles of a rotation matrix, the inverse of :func:`matrix_from_euler_zyx`.
 
     Pitch is in [-pi/2, pi/2]. At gimbal lock (cos(pitch) = 0) roll is set to 0 and the whole
     rotation about z is given to yaw.
+
+    Parameters
+    ----------
+    rotation : array-like, shape (..., 3, 3)
+        ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        ``(roll, pitch, yaw)`` (rad).
     """
     m = np.asarray(rotation, dtype=float)
     pitch = np.arcsin(np.clip(-m[..., 2, 0], -1.0, 1.0))
@@ -181,9 +240,19 @@ def _split_angles(euler):
 
 
 def euler_rate_matrix(euler):
-    """T0 of Eq. 29: ``omega = T0 @ (roll_rate, pitch_rate, yaw_rate)``; shape (..., 3, 3).
+    """T0 of Eq. 29: ``omega = T0 @ (roll_rate, pitch_rate, yaw_rate)``.
 
     Only pitch and yaw enter; T0 exists everywhere but is singular at cos(pitch) = 0.
+
+    Parameters
+    ----------
+    euler : array-like, shape (..., 3)
+        Z-Y-X angles (roll, pitch, yaw) (rad); only pitch and yaw enter.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        T0, mapping Euler-angle rates (rad/s) to the ring-frame angular velocity omega (rad/s).
     """
     _, pitch, yaw = _split_angles(euler)
     cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
@@ -204,7 +273,17 @@ def _check_gimbal(pitch):
 
 
 def inverse_euler_rate_matrix(euler):
-    """T0^-1 of Eq. 31: ``(roll_rate, pitch_rate, yaw_rate) = T0^-1 @ omega``; shape (..., 3, 3).
+    """T0^-1 of Eq. 31: ``(roll_rate, pitch_rate, yaw_rate) = T0^-1 @ omega``.
+
+    Parameters
+    ----------
+    euler : array-like, shape (..., 3)
+        Z-Y-X angles (roll, pitch, yaw) (rad); only pitch and yaw enter.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        T0^-1, mapping the ring-frame omega (rad/s) to Euler-angle rates (rad/s).
 
     Raises
     ------
@@ -223,7 +302,20 @@ def inverse_euler_rate_matrix(euler):
 
 
 def euler_rate_matrix_derivative(euler, euler_rates):
-    """dT0/dt of Eq. 36, shape (..., 3, 3), from angles and their rates (roll, pitch, yaw)."""
+    """dT0/dt of Eq. 36, from the angles and their rates.
+
+    Parameters
+    ----------
+    euler : array-like, shape (..., 3)
+        Z-Y-X angles (roll, pitch, yaw) (rad); only pitch and yaw enter.
+    euler_rates : array-like, shape (..., 3)
+        Their time derivatives (roll_rate, pitch_rate, yaw_rate) (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        dT0/dt (1/s).
+    """
     _, pitch, yaw = _split_angles(euler)
     _, dpitch, dyaw = _split_angles(euler_rates)
     cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
@@ -235,21 +327,64 @@ def euler_rate_matrix_derivative(euler, euler_rates):
 
 
 def angular_velocity_from_euler_rates(euler, euler_rates):
-    """Eq. 28: ring-frame ``omega`` (rad/s) from Z-Y-X angles and their rates, shape (..., 3)."""
+    """Eq. 28: the ring-frame angular velocity from Z-Y-X angles and their rates.
+
+    Parameters
+    ----------
+    euler : array-like, shape (..., 3)
+        Z-Y-X angles (roll, pitch, yaw) (rad); only pitch and yaw enter.
+    euler_rates : array-like, shape (..., 3)
+        Their time derivatives (roll_rate, pitch_rate, yaw_rate) (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        omega = T0 @ rates (rad/s), in {A}. Not the vector of Euler rates itself.
+    """
     return np.einsum('...ij,...j->...i', euler_rate_matrix(euler), np.asarray(euler_rates, float))
 
 
 def euler_rates_from_angular_velocity(euler, omega):
-    """Eq. 30: ``(roll_rate, pitch_rate, yaw_rate)`` from ring-frame ``omega``.
+    """Eq. 30: Z-Y-X angle rates from the ring-frame angular velocity.
 
-    Raises GimbalLockError at cos(pitch) = 0.
+    Parameters
+    ----------
+    euler : array-like, shape (..., 3)
+        Z-Y-X angles (roll, pitch, yaw) (rad); only pitch and yaw enter.
+    omega : array-like, shape (..., 3)
+        Angular velocity of {B} relative to {A}, in {A} (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        ``(roll_rate, pitch_rate, yaw_rate)`` = T0^-1 @ omega (rad/s).
+
+    Raises
+    ------
+    GimbalLockError
+        At cos(pitch) = 0.
     """
     return np.einsum('...ij,...j->...i', inverse_euler_rate_matrix(euler),
                      np.asarray(omega, float))
 
 
 def angular_acceleration_from_euler(euler, euler_rates, euler_accelerations):
-    """Eq. 35: ring-frame ``alpha = dT0/dt @ rates + T0 @ accelerations`` (rad/s^2)."""
+    """Eq. 35: ring-frame ``alpha = dT0/dt @ rates + T0 @ accelerations``.
+
+    Parameters
+    ----------
+    euler : array-like, shape (..., 3)
+        Z-Y-X angles (roll, pitch, yaw) (rad); only pitch and yaw enter.
+    euler_rates : array-like, shape (..., 3)
+        Their time derivatives (roll_rate, pitch_rate, yaw_rate) (rad/s).
+    euler_accelerations : array-like, shape (..., 3)
+        Second derivatives of (roll, pitch, yaw) (rad/s^2).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        alpha = d(omega)/dt in {A} (rad/s^2).
+    """
     rates = np.asarray(euler_rates, float)
     return (np.einsum('...ij,...j->...i', euler_rate_matrix_derivative(euler, rates), rates)
             + np.einsum('...ij,...j->...i', euler_rate_matrix(euler),
@@ -257,7 +392,27 @@ def angular_acceleration_from_euler(euler, euler_rates, euler_accelerations):
 
 
 def euler_accelerations_from_angular(euler, euler_rates, alpha):
-    """Eq. 35 solved for the Euler accelerations: ``T0^-1 (alpha - dT0/dt @ rates)``."""
+    """Eq. 35 solved for the Euler accelerations: ``T0^-1 (alpha - dT0/dt @ rates)``.
+
+    Parameters
+    ----------
+    euler : array-like, shape (..., 3)
+        Z-Y-X angles (roll, pitch, yaw) (rad); only pitch and yaw enter.
+    euler_rates : array-like, shape (..., 3)
+        Their time derivatives (roll_rate, pitch_rate, yaw_rate) (rad/s).
+    alpha : array-like, shape (..., 3)
+        Angular acceleration in {A} (rad/s^2).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Second derivatives of (roll, pitch, yaw) (rad/s^2).
+
+    Raises
+    ------
+    GimbalLockError
+        At cos(pitch) = 0.
+    """
     rates = np.asarray(euler_rates, float)
     rhs = np.asarray(alpha, float) - np.einsum(
         '...ij,...j->...i', euler_rate_matrix_derivative(euler, rates), rates)
@@ -265,7 +420,18 @@ def euler_accelerations_from_angular(euler, euler_rates, alpha):
 
 
 def skew(vector):
-    """The cross-product matrix ``[w]x`` of Eq. 26, shape (..., 3) -> (..., 3, 3)."""
+    """The cross-product matrix ``[w]x`` of Eq. 26: ``skew(w) @ v = w x v``.
+
+    Parameters
+    ----------
+    vector : array-like, shape (..., 3)
+        w, any unit.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        The skew-symmetric matrix of each vector.
+    """
     w = np.asarray(vector, dtype=float)
     # Filled in place: cheaper than stacking nine arrays (rotation_exp runs every node tick).
     m = np.zeros(w.shape[:-1] + (3, 3))

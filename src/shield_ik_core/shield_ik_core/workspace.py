@@ -126,10 +126,17 @@ def axial_positions(machine, rotations, lateral_m, mean_stroke_m, guess=None, to
     ----------
     machine : Machine
     rotations : array-like, shape (N, 3, 3)
+        ``ring_R_shield`` of each pose.
     lateral_m : array-like, shape (2,) or (N, 2)
         (y, z) of the shield origin in {A} (m), held fixed.
     mean_stroke_m : float
+        Target mean stroke over all cylinders (m).
     guess : array-like, shape (N,), optional
+        Starting x (m); default the retracted x plus the mean stroke.
+    tolerance_m : float
+        Stop when every |mean stroke - mean_stroke_m| is below this (m).
+    max_iterations : int
+        Most secant steps.
 
     Returns
     -------
@@ -467,6 +474,8 @@ def steering_margin(machine, position, orientation, velocity=None, angular_veloc
         Quaternion (x, y, z, w) or rotation matrix, ring frame.
     velocity, angular_velocity : array-like, shape (3,), optional
         Twist in {A} (zero when omitted), for the speed and acceleration limits.
+    directions, max_angle_rad, scan_steps, tolerance_rad : int, float, int, float
+        Search as in :func:`workspace_envelope`.
 
     Returns
     -------
@@ -497,7 +506,18 @@ def steering_margin(machine, position, orientation, velocity=None, angular_veloc
 
 
 def plot_envelope(envelopes, path, title=None):
-    """Plot one or more envelopes as seen looking forward (nose up is up, nose left is left)."""
+    """Plot one or more envelopes as seen looking forward (nose up is up, nose left is left).
+
+    Parameters
+    ----------
+    envelopes : Envelope or list of Envelope
+        From :func:`workspace_envelope`; one closed curve each, with markers for the limit
+        that stops each ray.
+    path : str or os.PathLike
+        Output PNG (needs matplotlib).
+    title : str, optional
+        Figure title.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
