@@ -1,6 +1,6 @@
 """The MuJoCo virtual prototype agrees with shield_ik_core, and a wrong model does not.
 
-Short runs (two simulated seconds each); the full 50 s / 60 s runs live in
+Short runs (0.5 to 2 simulated seconds each); the full 50 s / 60 s runs live in
 ``validation/reproduce_paper.py``.
 """
 
@@ -23,8 +23,14 @@ from validation.reproduce_paper import (_bias, bias_verdict, ordering_verdict,  
 from validation.virtual_prototype import (ModelSettings, run_comparison,  # noqa: E402
                                           VirtualPrototype)
 
-#: Agreement bounds asserted here (measured: strokes ~1e-10, velocities ~1e-9, accelerations
-#: ~5e-6 of their peaks), far below the paper's 0.1 % and far above run-to-run noise.
+#: Agreement bounds asserted here, relative to each cylinder's peak over the window. These
+#: windows (0.5-2 s started mid-run, dt 2 ms) measure up to about 5e-10 in strokes, 2e-6 in
+#: velocities and 1.1e-4 in accelerations; the velocity and acceleration maxima are the
+#: start-up transient of the first 0.2 s (the assembly lacks the closure sag that the stroke
+#: accelerations at the window's start need; after it, accelerations agree to 1e-6 - 3e-6).
+#: The velocity and acceleration bounds are 5-10x above those maxima, the stroke bound far more;
+#: the acceleration bound is the paper's 0.1 %. The full runs (docs/validation.md, dt 1 ms, from
+#: the start) agree more closely.
 STROKE_REL_BOUND = 1e-6
 VELOCITY_REL_BOUND = 1e-5
 ACCEL_REL_BOUND = 1e-3

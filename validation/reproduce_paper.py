@@ -343,6 +343,50 @@ def _bias_analysis(comparison, study):
             'evidence': evidence, 'text': ' '.join(text)}
 
 
+#: Start-up window (s) over which the assembly transient of the prototype is measured.
+TRANSIENT_WINDOW_S = 0.2
+
+
+def _start_transient_text(machine, runs, comparisons, test_window=('steering', 2e-3, 2.0, 6.0)):
+    """The start-up transient, stated from the data: each run's target acceleration and stroke
+    accelerations at its first sample, and the acceleration difference during and after the
+    first 0.2 s, for the reference runs and for a window like the test's."""
+    def vector(x):
+        return '(' + ', '.join(f'{v + 0.0:.2g}' for v in x) + ')'      # + 0.0: no '-0'
+
+    starts = []
+    for name, (trajectory, _) in runs.items():
+        first = trajectory(np.array([0.0]))
+        starts.append(f'{name} a = {vector(first.accelerations[0])} m/s^2, alpha = '
+                      f'{vector(first.angular_accelerations[0])} rad/s^2')
+    run, dt, duration, start = test_window
+    window = run_comparison(machine, run, dt, duration, start_s=start)
+    label = (f'the window {run} {start:g}-{start + duration:g} s (dt {1e3 * dt:g} ms, as in '
+             'the test)')
+    cases = list(comparisons.items()) + [(label, window)]
+
+    def first_stroke_acceleration(c):
+        acc = np.abs(c.core['accelerations'])
+        return f'{acc[0].max() / acc.max():.1e}'
+
+    def early_and_late(c):
+        diff = c.differences['accelerations'].over_time_abs
+        peak = np.abs(c.core['accelerations']).max()
+        early = c.times - c.times[0] <= TRANSIENT_WINDOW_S
+        return (f'{diff[early].max() / peak:.1e} in the first {TRANSIENT_WINDOW_S:g} s, '
+                f'{diff[~early].max() / peak:.1e} after')
+
+    return ('The assembly gives a consistent initial position and velocity but not the small '
+            'closure sag that the softness needs under load, so a run shows a start-up transient '
+            'in `qacc` that decays with the solref time constant, in proportion to the stroke '
+            'accelerations at its first sample. Target acceleration at the first sample: '
+            + '; '.join(starts) + '. Largest stroke acceleration at the first sample, relative '
+            'to the peak: ' + ', '.join(f'{name} {first_stroke_acceleration(c)}'
+                                        for name, c in cases)
+            + '. Largest acceleration difference over cylinders, relative to the peak: '
+            + '; '.join(f'{name} {early_and_late(c)}' for name, c in cases) + '.')
+
+
 def _workspace_text(machine, radius, envelopes):
     """Summary of the workspace envelopes in numbers (``envelopes`` as built in :func:`main`)."""
 
@@ -516,11 +560,7 @@ def main(argv=None):
     bias = _bias_analysis(paper_cmp, study)
     head(bias['text'])
     head('')
-    head('The assembly gives a consistent initial position and velocity but not the small '
-         'closure sag that the softness needs under load, so a run started where the target '
-         'accelerates shows a start-up transient in `qacc` that decays with the solref time '
-         'constant (up to about 1e-4 of the peak for 10 s windows started mid-manoeuvre, as '
-         'in the test). Both reference runs start with zero target acceleration.')
+    head(_start_transient_text(machine, runs, comparisons))
     head('')
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), constrained_layout=True)
     for ax, (name, c) in zip(axes, comparisons.items()):
