@@ -7,6 +7,8 @@ objects that own the facts; the node only turns each :class:`Report` into a Diag
 from dataclasses import dataclass
 import enum
 
+import numpy as np
+
 from .setpoints import TickState
 
 __all__ = ['DiagnosticsReporter', 'Level', 'Report']
@@ -118,6 +120,69 @@ class DiagnosticsReporter:
         else:
             level, message = Level.OK, 'all limits hold'
         return Report('feasibility', level, message, _strings(values))
+
+    @staticmethod
+    def sensors(feedback, estimate, settings, now_ns):
+        """The 'stroke sensors' report: the measured strokes and the pose estimated from them.
+
+        ``feedback`` is a :class:`~shield_ik_ros.feedback.StrokeFeedback`, ``estimate`` a
+        :class:`~shield_ik_ros.feedback.PoseFromStrokes` (or None when estimation is off).
+        """
+        age = feedback.age_s(now_ns)
+        values = [('joint_states age s', 'never' if age is None else f'{age:.3f}'),
+                  ('received joint_states', feedback.received),
+                  ('rejected total', feedback.rejected_total)]
+        values += [(f'rejected {reason}', count) for reason, count in feedback.rejected.items()]
+        values += [('last rejected', feedback.last_rejection or 'none')]
+        result = estimate.result if estimate is not None else None
+        fault = result.fault if result is not None else None
+        if result is not None:
+            p, q = result.position, result.quaternion
+            values += [('estimated position m', ' '.join(f'{x:.5f}' for x in p)),
+                       ('estimated quaternion xyzw', ' '.join(f'{x:.6f}' for x in q)),
+                       ('estimated dofs', ' '.join(result.estimated_dofs)),
+                       ('test statistic', f'{result.statistic:.3g}'),
+                       ('test threshold', f'{result.threshold:.3g}'),
+                       ('largest residual m', f'{np.nanmax(np.abs(result.residuals)):.3g}')]
+        if estimate is not None and estimate.disagreement is not None:
+            dp, da = estimate.disagreement
+            values += [('guidance disagreement m', f'{dp:.5f}'),
+                       ('guidance disagreement deg', f'{da:.4f}')]
+        if estimate is not None and estimate.error:
+            values += [('estimate error', estimate.error)]
+        if age is None:
+            return Report('stroke sensors', Level.OK, 'no joint_states received yet',
+                          _strings(values))
+        if age > settings.feedback_timeout_s:
+            return Report('stroke sensors', Level.WARN,
+                          f'joint_states stale: {age:.3f} s old > feedback_timeout_s '
+                          f'{settings.feedback_timeout_s:g}', _strings(values))
+        if fault is not None and not fault.isolated:
+            return Report('stroke sensors', Level.ERROR,
+                          f'inconsistent stroke measurements, fault not isolated: {fault.reason}',
+                          _strings(values + [('fault', fault.reason)]))
+        if fault is not None:
+            values += [('fault cylinder', fault.cylinder), ('fault bias m', f'{fault.bias_m:.6f}'),
+                       ('fault', fault.reason)]
+            return Report('stroke sensors', Level.WARN,
+                          f'stroke sensor of cylinder {fault.cylinder} isolated as faulty: '
+                          f'bias {fault.bias_m * 1e3:+.3f} mm; estimate from the other '
+                          f'{int(np.sum(result.used))}', _strings(values))
+        if estimate is not None and estimate.error:
+            return Report('stroke sensors', Level.WARN,
+                          f'no pose estimate: {estimate.error}', _strings(values))
+        if estimate is not None and estimate.disagreement is not None:
+            dp, da = estimate.disagreement
+            if dp > settings.estimate_disagreement_warn_m or \
+                    da > settings.estimate_disagreement_warn_deg:
+                return Report('stroke sensors', Level.WARN,
+                              f'guidance and strokes disagree: {dp * 1e3:.2f} mm, {da:.4f} deg '
+                              f'in the observed DOFs (warn at '
+                              f'{settings.estimate_disagreement_warn_m * 1e3:g} mm, '
+                              f'{settings.estimate_disagreement_warn_deg:g} deg)',
+                              _strings(values))
+        return Report('stroke sensors', Level.OK, 'stroke measurements consistent',
+                      _strings(values))
 
     @staticmethod
     def timing(stats, rate_hz):

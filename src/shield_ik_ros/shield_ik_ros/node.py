@@ -24,7 +24,7 @@ import time
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Accel, PoseStamped, Twist
+from geometry_msgs.msg import Accel, PoseStamped, PoseWithCovarianceStamped, Twist
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -41,6 +41,7 @@ from shield_ik_core import ConfigError, MACHINE_PARAMETERS, machine_from_paramet
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .diagnostics import DiagnosticsReporter, Level
+from .feedback import PoseFromStrokes, StrokeFeedback
 from .inputs import GuidanceInputs
 from .parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter, FLOAT_PARAMETERS,
                          MACHINE_PARAMETER_RANGES, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
@@ -91,6 +92,9 @@ class ShieldIkNode(Node):
         self._decider = SetpointDecider(self._machine, s, self._positions_view,
                                         self._velocities_view, self._accelerations_view)
         self._reporter = DiagnosticsReporter()
+        self._feedback = StrokeFeedback(self._machine, s.feedback_stroke_margin_m)
+        self._estimate = PoseFromStrokes(self._machine, s.sensor_sigma_m, s.sensor_alpha) \
+            if s.estimate_pose else None
         self._stats = TickStats()
         self._last_logged_state = self._decider.state
         self._pause_countdown = s.debug_tick_pause_every
@@ -115,6 +119,14 @@ class ShieldIkNode(Node):
              self.on_target_twist),
             (io.create_subscription(Accel, 'target_accel', self.on_target_accel, INPUT_QOS),
              self.on_target_accel)]
+
+        # Feedback runs in the executor (both modes), off the tick's path: the tick reads only
+        # the latest Measurement, one atomic reference.
+        self.create_subscription(JointState, 'joint_states', self.on_joint_states, INPUT_QOS)
+        self._pub_estimate = self.create_publisher(PoseWithCovarianceStamped, 'estimated_pose',
+                                                   SETPOINT_QOS)
+        self._estimate_msg = PoseWithCovarianceStamped()
+        self._estimate_msg.header.frame_id = s.ring_frame_id
 
         self._timer = None
         self._grid = None
@@ -389,6 +401,34 @@ class ShieldIkNode(Node):
         self._rejected(self._inputs.on_accel((a.x, a.y, a.z, b.x, b.y, b.z),
                                              self._clock.now().nanoseconds))
 
+    def on_joint_states(self, msg):
+        """Measured strokes: validated, held; the pose estimated from them and published."""
+        now_ns = self._clock.now().nanoseconds
+        feedback = self._feedback
+        problem = feedback.on_joint_state(msg.name, msg.position, msg.velocity,
+                                          _ns(msg.header.stamp), now_ns)
+        if problem is not None:
+            self._logger.warning(f'rejected {problem}', throttle_duration_sec=1.0)
+            return
+        if self._estimate is None:
+            return
+        result = self._estimate.update(feedback.latest.strokes, self._inputs.pose)
+        if result is None:
+            self._logger.warning(f'no pose estimate: {self._estimate.error}',
+                                 throttle_duration_sec=1.0)
+            return
+        out = self._estimate_msg
+        out.header.stamp = msg.header.stamp if feedback.latest.stamp_ns else \
+            self._clock.now().to_msg()
+        out.header.frame_id = self._settings.ring_frame_id
+        pose = out.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = (float(x) for x in result.position)
+        q = result.quaternion
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = (float(x) for x in q)
+        out.pose.covariance = result.covariance.reshape(36).tolist()
+        self._pub_estimate.publish(out)
+
     # ------------------------------------------------------------------ the tick
     def on_timer(self):
         """One tick of the 'timer' mode."""
@@ -508,7 +548,9 @@ class ShieldIkNode(Node):
         reporter = self._reporter
         reports = (reporter.inputs(self._inputs, self._decider.state, now.nanoseconds),
                    reporter.feasibility(self._decider),
-                   reporter.timing(self._stats, self._settings.rate_hz))
+                   reporter.timing(self._stats, self._settings.rate_hz),
+                   reporter.sensors(self._feedback, self._estimate, self._settings,
+                                    now.nanoseconds))
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
         name, fqn = self.get_name(), self.get_fully_qualified_name()

@@ -91,6 +91,27 @@ NODE_PARAMETERS = {
         10.0, 'target_accel |a| above this is refused (out_of_bounds), m/s^2', 1e-3, 1000.0),
     'max_target_angular_accel_rad_s2': NodeParameter(
         5.0, 'target_accel |alpha| above this is refused (out_of_bounds), rad/s^2', 1e-4, 100.0),
+    'feedback_timeout_s': NodeParameter(
+        0.5, 'joint_states older than this (receive time) are stale: no estimate, WARN, s',
+        0.001, 60.0),
+    'feedback_stroke_margin_m': NodeParameter(
+        0.05, 'a measured stroke more than this outside [stroke_min, stroke_max] is refused '
+        '(out_of_range), m', 0.0, 1.0),
+    'estimate_pose': NodeParameter(
+        True, 'estimate the shield pose from the measured strokes (forward kinematics, '
+        'stroke-sensor fault test) and publish estimated_pose', read_only=True),
+    'sensor_sigma_m': NodeParameter(
+        1e-4, 'stroke sensor noise, one sigma, for the pose covariance and the fault test, m',
+        1e-7, 0.1),
+    'sensor_alpha': NodeParameter(
+        1e-3, 'false-alarm probability of the stroke-sensor fault test per measurement',
+        1e-9, 0.5),
+    'estimate_disagreement_warn_m': NodeParameter(
+        0.01, 'WARN when guidance and the strokes disagree by more than this in an observed '
+        'position DOF, m', 1e-6, 10.0),
+    'estimate_disagreement_warn_deg': NodeParameter(
+        0.1, 'WARN when guidance and the strokes disagree by more than this in an observed '
+        'angle DOF, deg', 1e-6, 45.0),
     'tick_mode': NodeParameter(
         'timer', "'timer': ticks are rclpy timer callbacks, inputs served by the executor; "
         "'deadline': a tick thread sleeps to absolute deadlines, takes the inputs itself and "

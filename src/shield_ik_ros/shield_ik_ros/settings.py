@@ -42,6 +42,15 @@ class NodeSettings:
     max_target_accel_m_s2: float = NODE_PARAMETERS['max_target_accel_m_s2'].default
     max_target_angular_accel_rad_s2: float = \
         NODE_PARAMETERS['max_target_angular_accel_rad_s2'].default
+    feedback_timeout_s: float = NODE_PARAMETERS['feedback_timeout_s'].default
+    feedback_stroke_margin_m: float = NODE_PARAMETERS['feedback_stroke_margin_m'].default
+    estimate_pose: bool = NODE_PARAMETERS['estimate_pose'].default
+    sensor_sigma_m: float = NODE_PARAMETERS['sensor_sigma_m'].default
+    sensor_alpha: float = NODE_PARAMETERS['sensor_alpha'].default
+    estimate_disagreement_warn_m: float = \
+        NODE_PARAMETERS['estimate_disagreement_warn_m'].default
+    estimate_disagreement_warn_deg: float = \
+        NODE_PARAMETERS['estimate_disagreement_warn_deg'].default
     tick_mode: str = NODE_PARAMETERS['tick_mode'].default
     realtime_priority: int = NODE_PARAMETERS['realtime_priority'].default
     lock_memory: bool = NODE_PARAMETERS['lock_memory'].default

@@ -1,0 +1,173 @@
+"""Measured strokes from ``joint_states``, and the shield pose estimated from them. No rclpy.
+
+:class:`StrokeFeedback` matches a JointState's names to the machine's cylinders (other joints are
+ignored), validates it with a rejection reason, and holds the latest valid measurement.
+:class:`PoseFromStrokes` runs the core's forward kinematics and sensor-fault test
+(:class:`shield_ik_core.ForwardEstimator`) on each valid measurement, with the guidance pose as
+the prior for the degrees of freedom the strokes do not observe, and compares the two.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from shield_ik_core import (ForwardEstimator, ForwardKinematicsError, ForwardSettings,
+                            rotation_log)
+
+__all__ = ['FEEDBACK_REJECT_REASONS', 'Measurement', 'PoseFromStrokes', 'StrokeFeedback']
+
+#: Why a joint_states message is refused, each counted separately.
+FEEDBACK_REJECT_REASONS = ('missing_cylinder', 'malformed', 'non_finite', 'out_of_range',
+                           'older_than_held', 'internal_error')
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One valid measurement: strokes (n,) m, velocities (n,) m/s or None, stamp, receive time."""
+
+    strokes: np.ndarray
+    velocities: object
+    stamp_ns: int
+    receive_ns: int
+
+
+class StrokeFeedback:
+    """Validates and holds the measured strokes of the machine's cylinders.
+
+    Parameters
+    ----------
+    machine : shield_ik_core.Machine
+        Joint names (``cylinder_names``) and the stroke range.
+    margin_m : float
+        A measured stroke more than this outside [stroke_min, stroke_max] is refused.
+    """
+
+    def __init__(self, machine, margin_m):
+        self._names = machine.cylinder_names
+        self._lo = machine.limit_bounds.stroke_min - margin_m
+        self._hi = machine.limit_bounds.stroke_max + margin_m
+        self.margin_m = margin_m
+        self._index_cache = (None, None)
+        self.latest = None
+        self.received = 0
+        self.rejected = dict.fromkeys(FEEDBACK_REJECT_REASONS, 0)
+        self.last_rejection = None
+
+    @property
+    def rejected_total(self):
+        """All rejections so far."""
+        return sum(self.rejected.values())
+
+    def age_s(self, now_ns):
+        """Seconds since the latest valid measurement arrived (None if none)."""
+        return None if self.latest is None else (now_ns - self.latest.receive_ns) * 1e-9
+
+    def on_joint_state(self, names, positions, velocities, stamp_ns, now_ns):
+        """A JointState (names, positions, velocities as sequences); None or the reason text."""
+        self.received += 1
+        try:
+            return self._on_joint_state(names, positions, velocities, stamp_ns, now_ns)
+        except Exception as exc:  # noqa: BLE001 - a bad message must not take the node down
+            return self._reject('internal_error', f'{type(exc).__name__}: {exc}')
+
+    def _reject(self, reason, detail):
+        self.rejected[reason] += 1
+        self.last_rejection = f'joint_states: {reason}: {detail}'
+        return self.last_rejection
+
+    def _index(self, names):
+        key = tuple(names)
+        cached_key, index = self._index_cache
+        if key != cached_key:
+            where = {name: i for i, name in enumerate(key)}
+            missing = [n for n in self._names if n not in where]
+            index = missing if missing else np.array([where[n] for n in self._names])
+            self._index_cache = (key, index)
+        return index
+
+    def _on_joint_state(self, names, positions, velocities, stamp_ns, now_ns):
+        if len(positions) != len(names):
+            return self._reject('malformed', f'{len(names)} names but {len(positions)} '
+                                'positions')
+        index = self._index(names)
+        if isinstance(index, list):
+            shown = ', '.join(index[:5]) + (f' and {len(index) - 5} more' if len(index) > 5
+                                            else '')
+            return self._reject('missing_cylinder', f'no {shown}')
+        strokes = np.asarray(positions, dtype=float)[index]
+        if not np.all(np.isfinite(strokes)):
+            bad = np.flatnonzero(~np.isfinite(strokes))
+            return self._reject('non_finite', 'strokes of ' + ', '.join(
+                self._names[i] for i in bad[:5]))
+        outside = np.flatnonzero((strokes < self._lo) | (strokes > self._hi))
+        if len(outside):
+            i = outside[0]
+            return self._reject('out_of_range', f'{self._names[i]} {strokes[i]:.6g} m is more '
+                                f'than {self.margin_m:g} m outside the stroke range')
+        held = self.latest
+        if held is not None and stamp_ns and stamp_ns < held.stamp_ns:
+            return self._reject('older_than_held', f'stamp {(held.stamp_ns - stamp_ns) * 1e-9:.6f}'
+                                ' s older than the held measurement')
+        v = None
+        if len(velocities) == len(names):
+            v = np.asarray(velocities, dtype=float)[index]
+            if not np.all(np.isfinite(v)):
+                v = None        # velocities are optional: ignore non-finite ones
+        self.latest = Measurement(strokes, v, stamp_ns, now_ns)
+        return None
+
+
+class PoseFromStrokes:
+    """Forward kinematics and the stroke-sensor test on each valid measurement.
+
+    Parameters
+    ----------
+    machine : shield_ik_core.Machine
+    sigma_m, alpha : float
+        Stroke sensor noise (m, one sigma) and false-alarm probability of the fault test.
+    """
+
+    def __init__(self, machine, sigma_m, alpha):
+        self._machine = machine
+        self._estimator = ForwardEstimator(machine, ForwardSettings(sigma_m=sigma_m,
+                                                                    alpha=alpha))
+        self.result = None
+        self.error = None
+        self.disagreement = None      # (position m, angle deg) in the observed DOFs
+        self.estimates = 0
+        self.failures = 0
+
+    def update(self, strokes, guidance_pose=None):
+        """Estimate from ``strokes`` (n,); the guidance HeldPose (or None) is the prior.
+
+        Returns the :class:`shield_ik_core.ForwardResult`, or None after a failure (kept in
+        :attr:`error`; the previous estimate stays).
+        """
+        prior_p = prior_r = None
+        if guidance_pose is not None:
+            prior_p, prior_r = guidance_pose.position, guidance_pose.rotation
+        try:
+            result = self._estimator.update(strokes, prior_position=prior_p,
+                                            prior_orientation=prior_r)
+        except (ForwardKinematicsError, ValueError, ArithmeticError) as exc:
+            self.failures += 1
+            self.error = str(exc)
+            return None
+        self.estimates += 1
+        self.error = None
+        self.result = result
+        self.disagreement = None if guidance_pose is None else \
+            self._disagreement(result, guidance_pose)
+        return result
+
+    @staticmethod
+    def _disagreement(result, pose):
+        """Largest position and angle differences in the DOFs the strokes observe."""
+        observed = set(result.estimated_dofs)
+        dp = result.position - pose.position
+        dtheta = rotation_log(result.rotation @ pose.rotation.T)
+        position = max((abs(dp[i]) for i, name in enumerate(('x', 'y', 'z'))
+                        if name in observed), default=0.0)
+        angle = max((abs(dtheta[i]) for i, name in enumerate(('roll', 'pitch', 'yaw'))
+                     if name in observed), default=0.0)
+        return float(position), math.degrees(float(angle))
