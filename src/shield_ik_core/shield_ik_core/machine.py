@@ -349,24 +349,7 @@ class Machine:
 
     @property
     def clock_angles_deg(self):
-        """Clock angle of each cylinder in degrees from 12 o'clock toward the left (+y).
-
-        ``numbering`` is as seen looking in the advance direction: 'counterclockwise' runs from
-        12 o'clock toward 9 o'clock (the +y side), 'clockwise' toward 3 o'clock.
-
-        Parameters
-        ----------
-        cylinder_count : int
-            n, spaced evenly.
-        first_cylinder_angle_deg : float
-            Clock angle of cylinder 1 (deg).
-        numbering : {'counterclockwise', 'clockwise'}
-
-        Returns
-        -------
-        ndarray, shape (n,)
-            Angles in [0, 360) deg, in cylinder order.
-        """
+        """Clock angle of each ring point, degrees from 12 o'clock toward the left (+y)."""
         return np.degrees(np.arctan2(self.ring_points[:, 1], self.ring_points[:, 2])) % 360.0
 
     @property
