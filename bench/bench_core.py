@@ -76,7 +76,7 @@ def baseline_homogeneous(machine, position, rotation, v, w, a, alpha):
         ldot = jacobian[i] @ xdot                                  # Eq. 20
         b = v + wx @ r
         e = a + ax @ r + wx @ (wx @ r)
-        lddot = (b @ b - ldot * ldot + d @ e) / q                  # exact form (docs/conventions.md)
+        lddot = (b @ b - ldot * ldot + d @ e) / q         # exact form (docs/conventions.md)
         strokes[i], velocities[i], accelerations[i] = stroke, ldot, lddot
         feasible &= bool(machine.stroke_min[i] - 1e-9 <= stroke <= machine.stroke_max[i] + 1e-9
                          and abs(ldot) <= machine.max_speed[0]
