@@ -150,6 +150,10 @@ class DiagnosticsReporter:
                        ('guidance disagreement deg', f'{da:.4f}')]
         if estimate is not None and estimate.error:
             values += [('estimate error', estimate.error)]
+        if age is None and feedback.received:
+            return Report('stroke sensors', Level.WARN,
+                          f'no valid joint_states yet: {feedback.rejected_total} rejected; '
+                          f'last: {feedback.last_rejection}', _strings(values))
         if age is None:
             return Report('stroke sensors', Level.OK, 'no joint_states received yet',
                           _strings(values))
@@ -157,6 +161,10 @@ class DiagnosticsReporter:
             return Report('stroke sensors', Level.WARN,
                           f'joint_states stale: {age:.3f} s old > feedback_timeout_s '
                           f'{settings.feedback_timeout_s:g}', _strings(values))
+        # Before the faults: after a failure, the held result (and its fault) is an older one.
+        if estimate is not None and estimate.error:
+            return Report('stroke sensors', Level.WARN,
+                          f'no pose estimate: {estimate.error}', _strings(values))
         if fault is not None and not fault.isolated:
             return Report('stroke sensors', Level.ERROR,
                           f'inconsistent stroke measurements, fault not isolated: {fault.reason}',
@@ -168,10 +176,11 @@ class DiagnosticsReporter:
                           f'stroke sensor of cylinder {fault.cylinder} isolated as faulty: '
                           f'bias {fault.bias_m * 1e3:+.3f} mm; estimate from the other '
                           f'{int(np.sum(result.used))}', _strings(values))
-        if estimate is not None and estimate.error:
-            return Report('stroke sensors', Level.WARN,
-                          f'no pose estimate: {estimate.error}', _strings(values))
-        if estimate is not None and estimate.disagreement is not None:
+        if estimate is None:
+            return Report('stroke sensors', Level.OK,
+                          'joint_states fresh (estimate_pose off: strokes not tested)',
+                          _strings(values))
+        if estimate.disagreement is not None:
             dp, da = estimate.disagreement
             if dp > settings.estimate_disagreement_warn_m or \
                     da > settings.estimate_disagreement_warn_deg:

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from shield_ik_core import (ForwardEstimator, ForwardKinematicsError, ForwardSettings,
                             rotation_log)
+from shield_ik_core.machine import STROKE_TOLERANCE_M
 
 __all__ = ['FEEDBACK_REJECT_REASONS', 'Measurement', 'PoseFromStrokes', 'StrokeFeedback']
 
@@ -44,8 +45,11 @@ class StrokeFeedback:
 
     def __init__(self, machine, margin_m):
         self._names = machine.cylinder_names
-        self._lo = machine.limit_bounds.stroke_min - margin_m
-        self._hi = machine.limit_bounds.stroke_max + margin_m
+        # From the rounded bounds (+-STROKE_TOLERANCE_M): 2.15 + 0.05 is 2.1999999999999997 in
+        # floats, which would refuse a reading of exactly the margin beyond the range.
+        bounds = machine.limit_bounds
+        self._lo = bounds.stroke_lo - margin_m
+        self._hi = bounds.stroke_hi + margin_m
         self.margin_m = margin_m
         self._index_cache = (None, None)
         self.latest = None
@@ -125,12 +129,18 @@ class PoseFromStrokes:
     machine : shield_ik_core.Machine
     sigma_m, alpha : float
         Stroke sensor noise (m, one sigma) and false-alarm probability of the fault test.
+    stroke_margin_m : float, optional
+        Strokes up to this far outside the stroke range are estimated (and tested) rather than
+        refused; pass :class:`StrokeFeedback`'s margin so that every measurement it accepts is
+        estimated. Default: the core's ``ForwardSettings.stroke_margin_m`` (10 mm).
     """
 
-    def __init__(self, machine, sigma_m, alpha):
+    def __init__(self, machine, sigma_m, alpha, stroke_margin_m=None):
         self._machine = machine
+        margin = {} if stroke_margin_m is None else {
+            'stroke_margin_m': stroke_margin_m + STROKE_TOLERANCE_M}   # as StrokeFeedback's
         self._estimator = ForwardEstimator(machine, ForwardSettings(sigma_m=sigma_m,
-                                                                    alpha=alpha))
+                                                                    alpha=alpha, **margin))
         self.result = None
         self.error = None
         self.disagreement = None      # (position m, angle deg) in the observed DOFs

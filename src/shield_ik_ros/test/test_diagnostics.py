@@ -1,13 +1,16 @@
 """The /diagnostics report contents: texts, levels and key values in each state. No rclpy."""
 
+import math
+
 import numpy as np
 import pytest
-from shield_ik_core import Target
+from shield_ik_core import rotation_exp, strokes, Target
 
 import shield_ik_ros.setpoints as setpoints
-from logic_harness import feasible_position, IDENTITY, make_decider, MS, N, SEC, T0
+from logic_harness import feasible_position, IDENTITY, MACHINE, make_decider, MS, N, SEC, T0
 from shield_ik_ros.diagnostics import DiagnosticsReporter, Level, Report
-from shield_ik_ros.inputs import GuidanceInputs, REJECT_REASONS, TOPICS
+from shield_ik_ros.feedback import FEEDBACK_REJECT_REASONS, PoseFromStrokes, StrokeFeedback
+from shield_ik_ros.inputs import GuidanceInputs, HeldPose, REJECT_REASONS, TOPICS
 from shield_ik_ros.settings import NodeSettings
 from shield_ik_ros.setpoints import TickState
 from shield_ik_ros.timing import TickStats
@@ -294,3 +297,175 @@ def test_timing_with_fewer_than_two_ticks_after_ticking_is_an_error():
     # A window with no tick at all, after ticking: the tick has stopped.
     r = DiagnosticsReporter.timing(stats, 100.0)
     assert (r.level, r.message) == (Level.ERROR, '0 ticks since the last report')
+
+
+# ---------------------------------------------------------------- stroke sensors
+def measured(feedback, s, now_ns=T0, estimate=None, guidance=(P0, np.eye(3))):
+    """One valid joint_states message of strokes ``s``, estimated as node.on_joint_states does."""
+    assert feedback.on_joint_state(MACHINE.cylinder_names, list(s), [], now_ns, now_ns) is None
+    if estimate is not None:
+        pose = None if guidance is None else HeldPose(now_ns, np.asarray(guidance[0], float),
+                                                      guidance[1], now_ns)
+        estimate.update(feedback.latest.strokes, pose)
+
+
+def sensors(feedback, estimate, now_ns, settings=None):
+    r = DiagnosticsReporter.sensors(feedback, estimate, settings or NodeSettings(), now_ns)
+    check_report(r, 'stroke sensors')
+    return r, keys(r)
+
+
+def pose_from_strokes():
+    s = NodeSettings()
+    return PoseFromStrokes(MACHINE, s.sensor_sigma_m, s.sensor_alpha)
+
+
+def stroke_feedback():
+    return StrokeFeedback(MACHINE, NodeSettings().feedback_stroke_margin_m)
+
+
+EXACT = strokes(MACHINE, P0, IDENTITY)          # 0.5 m each
+
+
+def test_sensors_no_joint_states_yet_is_ok_with_never():
+    r, v = sensors(stroke_feedback(), pose_from_strokes(), T0)
+    assert (r.level, r.message) == (Level.OK, 'no joint_states received yet')
+    assert v['joint_states age s'] == 'never' and v['received joint_states'] == '0'
+    assert v['rejected total'] == '0' and v['last rejected'] == 'none'
+    assert all(v[f'rejected {reason}'] == '0' for reason in FEEDBACK_REJECT_REASONS)
+    assert 'estimated position m' not in v and 'guidance disagreement m' not in v
+
+
+def test_sensors_joint_states_all_rejected_is_warn_with_the_reason():
+    fb = stroke_feedback()
+    fb.on_joint_state(['wheel'], [0.0], [], T0, T0)
+    fb.on_joint_state(MACHINE.cylinder_names, [float('nan')] * N, [], T0, T0)
+    r, v = sensors(fb, pose_from_strokes(), T0)
+    assert r.level is Level.WARN
+    assert r.message == ('no valid joint_states yet: 2 rejected; last: joint_states: non_finite: '
+                         'strokes of cylinder_01, cylinder_02, cylinder_03, cylinder_04, '
+                         'cylinder_05')
+    assert (v['received joint_states'], v['rejected missing_cylinder'],
+            v['rejected non_finite']) == ('2', '1', '1')
+    assert v['joint_states age s'] == 'never'
+
+
+def test_sensors_consistent_is_ok_with_the_estimate():
+    fb, est = stroke_feedback(), pose_from_strokes()
+    measured(fb, EXACT, T0, est)
+    r, v = sensors(fb, est, T0 + 120 * MS)
+    assert (r.level, r.message) == (Level.OK, 'stroke measurements consistent')
+    assert v['joint_states age s'] == '0.120' and v['received joint_states'] == '1'
+    assert v['estimated position m'] == ' '.join(f'{x:.5f}' for x in P0)
+    assert v['estimated quaternion xyzw'] == '0.000000 0.000000 0.000000 1.000000'
+    assert v['estimated dofs'] == 'x pitch yaw'
+    assert float(v['test statistic']) < 1e-6
+    assert float(v['test threshold']) == pytest.approx(51.2, abs=0.1)    # chi2 24 dof, 1e-3
+    assert float(v['largest residual m']) < 1e-12
+    assert (v['guidance disagreement m'], v['guidance disagreement deg']) == ('0.00000', '0.0000')
+    assert 'fault' not in v and 'estimate error' not in v
+
+
+def test_sensors_stale_is_warn_with_the_timeout():
+    fb, est = stroke_feedback(), pose_from_strokes()
+    measured(fb, EXACT, T0, est)
+    assert sensors(fb, est, T0 + 500 * MS)[0].level is Level.OK      # not older than 0.5 s
+    r, v = sensors(fb, est, T0 + 600 * MS)
+    assert (r.level, r.message) == (
+        Level.WARN, 'joint_states stale: 0.600 s old > feedback_timeout_s 0.5')
+    assert v['joint_states age s'] == '0.600'
+    assert 'estimated position m' in v                               # the last one, shown
+    r, _ = sensors(fb, est, T0 + 600 * MS, NodeSettings(feedback_timeout_s=1.0))
+    assert r.level is Level.OK
+
+
+@pytest.mark.parametrize('offset, theta, text', [
+    ((0.02, 0.0, 0.0), (0.0, 0.0, 0.0), '20.00 mm, 0.0000 deg'),
+    ((0.0, 0.0, 0.0), (0.0, math.radians(0.2), 0.0), '0.00 mm, 0.2000 deg'),
+    ((0.0, 0.0, 0.0), (0.0, 0.0, math.radians(-0.15)), '0.00 mm, 0.1500 deg')])
+def test_sensors_guidance_disagreement_is_warn_with_the_thresholds(offset, theta, text):
+    fb, est = stroke_feedback(), pose_from_strokes()
+    measured(fb, EXACT, T0, est, (np.add(P0, offset), rotation_exp(theta)))
+    r, v = sensors(fb, est, T0)
+    assert r.level is Level.WARN
+    assert r.message == (f'guidance and strokes disagree: {text} in the observed DOFs (warn at '
+                         '10 mm, 0.1 deg)')
+    dp, da = est.disagreement
+    assert (v['guidance disagreement m'], v['guidance disagreement deg']) == (
+        f'{dp:.5f}', f'{da:.4f}')
+    # Thresholds from the settings.
+    wide = NodeSettings(estimate_disagreement_warn_m=0.03, estimate_disagreement_warn_deg=0.3)
+    assert sensors(fb, est, T0, wide)[0].message == 'stroke measurements consistent'
+    tight = NodeSettings(estimate_disagreement_warn_m=0.001, estimate_disagreement_warn_deg=0.01)
+    assert sensors(fb, est, T0, tight)[0].message.endswith('(warn at 1 mm, 0.01 deg)')
+
+
+def test_sensors_disagreement_below_the_threshold_or_in_unobserved_dofs_is_ok():
+    for offset in ((0.009, 0.0, 0.0), (0.0, 0.03, 0.0), (0.0, 0.0, -0.03)):
+        fb, est = stroke_feedback(), pose_from_strokes()
+        measured(fb, EXACT, T0, est, (np.add(P0, offset), np.eye(3)))
+        assert sensors(fb, est, T0)[0].level is Level.OK
+
+
+def test_sensors_isolated_fault_is_warn_naming_the_cylinder_and_bias():
+    fb, est = stroke_feedback(), pose_from_strokes()
+    s = EXACT.copy()
+    s[6] -= 0.0025
+    measured(fb, s, T0, est)
+    r, v = sensors(fb, est, T0)
+    assert r.level is Level.WARN
+    assert r.message == ('stroke sensor of cylinder 7 isolated as faulty: bias -2.500 mm; '
+                         f'estimate from the other {N - 1}')
+    assert (v['fault cylinder'], v['fault bias m']) == ('7', '-0.002500')
+    assert v['fault'].startswith('cylinder 7 faulty: reads -2.500 mm against the other 26')
+    assert v['largest residual m'] == '0.0025'        # the isolated cylinder's entry: its bias
+    assert v['estimated position m'] == ' '.join(f'{x:.5f}' for x in P0)
+
+
+def test_sensors_fault_not_isolated_is_error():
+    fb, est = stroke_feedback(), pose_from_strokes()
+    s = EXACT.copy()
+    s[0] += 0.003
+    s[13] += 0.002
+    measured(fb, s, T0, est)
+    r, v = sensors(fb, est, T0)
+    assert r.level is Level.ERROR
+    assert r.message.startswith('inconsistent stroke measurements, fault not isolated: '
+                                'inconsistent strokes, still inconsistent without cylinder 1')
+    assert v['fault'] == est.result.fault.reason
+    assert 'fault cylinder' not in v and 'fault bias m' not in v
+    # Stale beats the fault: the measurement it came from is old.
+    assert sensors(fb, est, T0 + SEC)[0].level is Level.WARN
+
+
+def test_sensors_failed_estimate_is_warn_even_with_an_older_fault():
+    fb, est = stroke_feedback(), pose_from_strokes()
+    s = EXACT.copy()
+    s[0] += 0.003
+    s[13] += 0.002
+    measured(fb, s, T0, est)
+    assert sensors(fb, est, T0)[0].level is Level.ERROR
+    # The next measurement cannot be estimated (guidance 5 m to the side): no estimate now; the
+    # held result and its fault are the previous measurement's.
+    measured(fb, EXACT, T0 + 10 * MS, est, (np.add(P0, (0.0, 5.0, 0.0)), np.eye(3)))
+    assert est.error and est.result.fault is not None
+    r, v = sensors(fb, est, T0 + 10 * MS)
+    assert r.level is Level.WARN
+    assert r.message == f'no pose estimate: {est.error}'
+    assert r.message.startswith('no pose estimate: no convergence in max_iterations = 20')
+    assert v['estimate error'] == est.error
+    # A good one again: consistent.
+    measured(fb, EXACT, T0 + 20 * MS, est)
+    assert sensors(fb, est, T0 + 20 * MS)[0].message == 'stroke measurements consistent'
+
+
+def test_sensors_estimation_disabled_reports_the_feedback_only():
+    fb = stroke_feedback()
+    assert sensors(fb, None, T0)[0].message == 'no joint_states received yet'
+    measured(fb, EXACT, T0)
+    r, v = sensors(fb, None, T0 + 10 * MS)
+    assert (r.level, r.message) == (
+        Level.OK, 'joint_states fresh (estimate_pose off: strokes not tested)')
+    assert v['joint_states age s'] == '0.010'
+    assert not any(k.startswith(('estimated', 'guidance', 'test ', 'fault')) for k in v)
+    assert sensors(fb, None, T0 + SEC)[0].level is Level.WARN            # stale still warns
