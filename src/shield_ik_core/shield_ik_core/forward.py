@@ -28,6 +28,7 @@ consistent and removing the runner-up instead is not; otherwise the fault is rep
 isolated. Method, assumptions and limits: docs/forward_kinematics.md.
 """
 
+import collections
 from dataclasses import dataclass, field, replace
 import functools
 import math
@@ -59,6 +60,10 @@ _FINAL_STEP_M = 1e-8
 _MIN_REDUNDANCY_SHARE = 1e-9
 # The estimator re-decides the observed DOFs after moving this far (m, or rad x length).
 _REDECIDE_M = 0.05
+# A fault-test window drops messages fitted this far from the newest (m, or rad x length).
+# Over 5 cm the residual projector I - H of the paper's machine changes by about 2e-5 (2-norm),
+# so the window's mean residual keeps the covariance sigma^2 / k (I - H) to that order.
+_WINDOW_SPAN_M = _REDECIDE_M
 
 
 class ForwardKinematicsError(ValueError):
@@ -248,6 +253,14 @@ class ForwardSettings:
         stops); further is an error. Default 10 mm.
     max_iterations : int
         Gauss-Newton steps per fit before giving up (:class:`ForwardKinematicsError`).
+    window : int
+        Messages the fault test of :class:`ForwardEstimator` averages (>= 1; default 1, each
+        message tested alone). With k > 1 the test and the isolation run on the mean residual
+        vector of the last k messages fitted on the same valid cylinders, whose noise is
+        sigma / sqrt(k): a persistent bias of b sigma is tested as b sqrt(k) sigma, reached k
+        messages after its onset. The window restarts when the valid cylinders change or the
+        pose moves 5 cm (or about 1 deg) from its oldest message. :func:`forward` tests one
+        message (window 1 only); :func:`forward_batch` takes windows as strokes (N, k, n).
     """
 
     sigma_m: float = 1e-4
@@ -260,6 +273,7 @@ class ForwardSettings:
     estimated_dofs: Optional[tuple] = None
     stroke_margin_m: float = 0.01
     max_iterations: int = 20
+    window: int = 1
 
     def __post_init__(self):
         def positive(name, value, upper=math.inf, closed=False):
@@ -285,6 +299,10 @@ class ForwardSettings:
         it = self.max_iterations
         if isinstance(it, bool) or not isinstance(it, (int, np.integer)) or it < 1:
             raise ForwardKinematicsError(f'max_iterations = {it!r}: expected an integer >= 1')
+        k = self.window
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ForwardKinematicsError(f'window = {k!r}: expected an integer >= 1 (messages)')
+        object.__setattr__(self, 'window', int(k))
         if self.estimated_dofs is not None:
             names = self.estimated_dofs
             if isinstance(names, str) or not all(isinstance(d, str) for d in names) \
@@ -325,6 +343,9 @@ class Fault:
         The isolated cylinder's normalised residual w_i in the detecting fit.
     reason : str
         One line for logs and diagnostics.
+    window_messages : int
+        Messages the test averaged (1: this message alone); with more, ``bias_m``,
+        ``statistic`` and ``normalised_residual`` are those of the window's mean residual.
     """
 
     isolated: bool
@@ -334,12 +355,14 @@ class Fault:
     threshold: float
     normalised_residual: Optional[float]
     reason: str
+    window_messages: int = 1
 
     def to_dict(self):
         """JSON-ready: ``{isolated, cylinder, bias_m, ...}``."""
         return {'isolated': self.isolated, 'cylinder': self.cylinder, 'bias_m': self.bias_m,
                 'statistic': self.statistic, 'threshold': self.threshold,
-                'normalised_residual': self.normalised_residual, 'reason': self.reason}
+                'normalised_residual': self.normalised_residual, 'reason': self.reason,
+                'window_messages': self.window_messages}
 
 
 @dataclass(eq=False)
@@ -356,14 +379,15 @@ class ForwardResult:
         The DOFs (from :data:`DOF_NAMES`) estimated from the strokes; the others are the prior's.
     residuals : ndarray, shape (n,)
         Measured minus predicted stroke per cylinder (m), NaN for cylinders marked invalid; an
-        isolated faulty cylinder's entry is its bias.
+        isolated faulty cylinder's entry is its bias (in this message).
     used : ndarray of bool, shape (n,)
         The cylinders of the final fit (the valid ones less an isolated faulty one).
     redundancy : int
         ``used.sum() - len(estimated_dofs)``, the test's degrees of freedom.
     statistic, threshold : float
         The fault test of the final fit (chi-square sum or max |w|; threshold inf and
-        statistic 0 when the redundancy is 0 and nothing can be tested).
+        statistic 0 when the redundancy is 0 and nothing can be tested); with a window, of
+        the window's mean residual.
     fault : Fault or None
         None when the strokes are consistent.
     iterations : int
@@ -374,6 +398,8 @@ class ForwardResult:
         were fixed by the settings.
     sigma_m : float
         The sensor noise the covariance and the test assume.
+    window_messages : int
+        Messages the fault test averaged (1 without a window, or after a restart).
     """
 
     position: np.ndarray
@@ -393,6 +419,7 @@ class ForwardResult:
     _prior_variances: np.ndarray = field(repr=False)
     _jacobian_t: np.ndarray = field(repr=False)
     _coords: list = field(repr=False)
+    window_messages: int = 1
 
     @functools.cached_property
     def quaternion(self):
@@ -509,6 +536,10 @@ class ForwardBatchResult:
     iterations : ndarray of int, shape (N,)
     converged : ndarray of bool, shape (N,)
         False where a fit hit the iteration limit (the sample's pose is then the last iterate).
+    window : int
+        Messages per sample (k of strokes (N, k, n); 1 for (N, n)). With k > 1 the pose,
+        residuals, ``used`` and covariance are those of each window's last message, and the
+        test, isolation and ``fault_bias_m`` those of the window's mean residual.
     """
 
     positions: np.ndarray
@@ -530,6 +561,7 @@ class ForwardBatchResult:
     _grams: np.ndarray = field(repr=False)
     _prior_variances: np.ndarray = field(repr=False)
     _coords: np.ndarray = field(repr=False)
+    window: int = 1
 
     @functools.cached_property
     def quaternions(self):
@@ -574,7 +606,9 @@ def _check_strokes(problem, strokes, valid):
         if mask.dtype != bool:
             raise ForwardKinematicsError(f'valid = {_short(valid)}: expected booleans, one per '
                                          'cylinder')
-        if mask.shape not in ((n,), s.shape):
+        if s.ndim == 3 and mask.shape == s.shape[:1] + s.shape[2:]:
+            mask = mask[:, None, :]             # a window's messages share their valid set
+        elif mask.shape not in ((n,), s.shape):
             raise ForwardKinematicsError(f'valid has shape {mask.shape}: expected ({n},) or '
                                          f'the strokes\' shape {s.shape}')
         mask = np.broadcast_to(mask, s.shape).copy()
@@ -594,9 +628,10 @@ def _check_strokes(problem, strokes, valid):
             f'stroke_margin_m = {problem.settings.stroke_margin_m:g} m')
     count = mask.sum(axis=-1)
     if np.any(count < MIN_VALID_CYLINDERS):
-        k = int(np.argmin(count)) if count.ndim else None
+        k = np.unravel_index(np.argmin(count), count.shape) if count.ndim else None
         got = int(np.min(count))
-        at = '' if k is None else f' in sample {k}'
+        at = '' if k is None else (f' in sample {k[0]}' if len(k) == 1
+                                   else f' in sample {k[0]}, message {k[1]}')
         raise ForwardKinematicsError(f'valid: {got} valid cylinders{at}: at least '
                                      f'{MIN_VALID_CYLINDERS} are needed')
     s[~mask] = 0.0
@@ -606,6 +641,9 @@ def _check_strokes(problem, strokes, valid):
 def _where(idx):
     if len(idx) == 1:
         return f'strokes[{idx[0]}] (cylinder {idx[0] + 1})'
+    if len(idx) == 3:
+        return (f'strokes[{idx[0]}, {idx[1]}, {idx[2]}] (sample {idx[0]}, message {idx[1]}, '
+                f'cylinder {idx[2] + 1})')
     return f'strokes[{idx[0]}, {idx[1]}] (sample {idx[0]}, cylinder {idx[1] + 1})'
 
 
@@ -931,6 +969,10 @@ def _estimate_one(problem, meas, valid, prior_p, prior_r, coords, select, singul
     if fit.statistic > fit.threshold:
         fit, fault, more = _isolate(problem, meas, fit, prior_p, prior_r, select)
         steps += more
+    return _result(problem, fit, fault, steps, valid, used, select, singular)
+
+
+def _result(problem, fit, fault, steps, valid, used, select, singular, window_messages=1):
     residuals = fit.residuals
     if used is not None:
         residuals = residuals.copy()
@@ -938,8 +980,8 @@ def _estimate_one(problem, meas, valid, prior_p, prior_r, coords, select, singul
     return ForwardResult(
         fit.position, fit.rotation, _selection(select.tobytes())[0], residuals,
         valid if fit.used is None else fit.used, fit.redundancy, fit.statistic, fit.threshold,
-        fault, steps, singular, settings.sigma_m, fit.gram, select, problem.prior_variances,
-        fit.jc, fit.coords)
+        fault, steps, singular, problem.settings.sigma_m, fit.gram, select,
+        problem.prior_variances, fit.jc, fit.coords, window_messages)
 
 
 def _isolate(problem, meas, fit, prior_p, prior_r, select):
@@ -992,6 +1034,183 @@ def _isolate(problem, meas, fit, prior_p, prior_r, select):
               f'{int(np.count_nonzero(best.used))} (normalised residual {w[first]:+.3g})')
     return best, Fault(True, first + 1, bias, statistic, threshold, float(w[first]),
                        reason), steps
+
+
+# --------------------------------------------------------------------------- window
+def _distance(p0, r0, p1, r1, length):
+    """How far two poses are apart: max(|dP|, steering length x rotation angle) (m)."""
+    # Angle between the rotations from the trace: cos = (trace(R0^T R1) - 1) / 2.
+    cos = 0.5 * (float(np.vdot(r0, r1)) - 1.0)
+    angle = math.acos(max(-1.0, min(1.0, cos)))
+    d0, d1, d2 = (p1 - p0).tolist()
+    return max(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), length * angle)
+
+
+class _Window:
+    """Residual vectors of the last messages fitted on the same cylinders and DOFs.
+
+    The sum is kept running (two array operations a message, whatever the length).
+    """
+
+    __slots__ = ('length', 'entries', 'total', 'key')
+
+    def __init__(self, length):
+        self.length = length
+        self.entries = collections.deque()
+        self.total = None
+        self.key = None
+
+    def add(self, key, residuals, position, rotation, length_m):
+        """Add one message's residuals (n,); returns (messages in the window, their mean).
+
+        Restarts on a new ``key`` (valid cylinders and estimated DOFs); keeps at most
+        ``length`` messages, none fitted more than ``_WINDOW_SPAN_M`` from this one.
+        """
+        entries = self.entries
+        if key != self.key:
+            entries.clear()
+            self.key = key
+        elif entries:
+            if len(entries) >= self.length:
+                self.total = self.total - entries.popleft()[0]
+            while entries and _distance(entries[0][1], entries[0][2], position, rotation,
+                                        length_m) > _WINDOW_SPAN_M:
+                self.total = self.total - entries.popleft()[0]
+        entries.append((residuals, position, rotation))
+        count = len(entries)
+        if count == 1:
+            self.total = residuals
+            return 1, residuals
+        self.total = self.total + residuals
+        return count, self.total / count
+
+
+def _estimate_windowed(problem, window, key, meas, valid, prior_p, prior_r, coords, select,
+                       singular):
+    """One message of :class:`ForwardEstimator` with a fault-test window.
+
+    This message's fit on all valid cylinders joins the window; the test and the isolation
+    run on the window's mean residual vector, whose noise is N(0, sigma^2 / j (I - H)) for j
+    messages with independent noise and the same residual projector I - H: the same test at
+    sigma / sqrt(j), the same thresholds. With j = 1 (a new or restarted window) this is
+    exactly the single-message estimate.
+    """
+    settings = problem.settings
+    used = None if (valid is problem.all_valid or valid.all()) else valid
+    fit = _fit_one(problem, meas, used, prior_p, prior_r, coords, select,
+                   settings.max_iterations)
+    count, mean = window.add(key, fit.residuals, fit.position, fit.rotation, problem.length)
+    if count == 1:
+        fit = _test(problem, fit, used, select)
+        steps, fault = fit.steps, None
+        if fit.statistic > fit.threshold:
+            fit, fault, more = _isolate(problem, meas, fit, prior_p, prior_r, select)
+            steps += more
+        return _result(problem, fit, fault, steps, valid, used, select, singular)
+    sigma = settings.sigma_m / math.sqrt(count)
+    m = problem.n if used is None else int(np.count_nonzero(used))
+    fit.redundancy = m - int(np.count_nonzero(select))
+    fit.threshold = _threshold(settings.detector, settings.alpha, fit.redundancy, m)
+    w = None
+    if fit.redundancy < 1:
+        fit.statistic = 0.0
+    elif settings.detector == 'chi2':
+        ru = mean if used is None else mean[used]
+        fit.statistic = float(ru.dot(ru)) / sigma ** 2
+    else:
+        w = _normalised(fit.gram, select, fit.jc, mean, used, sigma)
+        tested = np.abs(w[~np.isnan(w)])
+        fit.statistic = float(tested.max()) if tested.size else 0.0
+    steps, fault = fit.steps, None
+    if fit.statistic > fit.threshold:
+        fit, fault, more = _isolate_window(problem, meas, fit, mean, count, sigma, w, prior_p,
+                                           prior_r, select)
+        steps += more
+    return _result(problem, fit, fault, steps, valid, used, select, singular, count)
+
+
+def _isolate_window(problem, meas, fit, mean, count, sigma, w, prior_p, prior_r, select):
+    """:func:`_isolate` on a window's mean residual ``mean`` (n,) with noise ``sigma`` (m).
+
+    By the deletion identities of linear least squares: with the residual projector
+    P = I - H of the used cylinders, removing cylinder j turns residuals r into
+    r - P e_j r_j / P_jj and P into P - P e_j e_j^T P / P_jj, and j's deleted residual
+    (measured minus predicted from the others) is r_j / P_jj. On the window's mean these are
+    the mean of the j-less refits of its messages, to first order (one P for all, see
+    _WINDOW_SPAN_M), without a Gauss-Newton fit; only the reported pose is refitted (this
+    message without the isolated cylinder). Returns (fit to report, Fault, steps).
+    """
+    settings = problem.settings
+    statistic, threshold = fit.statistic, fit.threshold
+    suffix = f' (mean of the last {count} messages)'
+    steps = 0
+
+    def not_isolated(reason):
+        return fit, Fault(False, None, None, statistic, threshold, None, reason + suffix,
+                          count), steps
+
+    if not settings.isolate:
+        return not_isolated('inconsistent strokes (isolation off)')
+    if fit.redundancy < 2:
+        return not_isolated(f'inconsistent strokes; redundancy {fit.redundancy} is too low to '
+                            'isolate a cylinder')
+    used = np.ones(problem.n, dtype=bool) if fit.used is None else fit.used
+    js = fit.jc[select]
+    proj = -js.T.dot(np.linalg.inv(fit.gram[np.ix_(select, select)]).dot(js))
+    proj[np.diag_indices_from(proj)] += 1.0
+    share = np.diagonal(proj)
+    if w is None:
+        with np.errstate(invalid='ignore', divide='ignore'):
+            w = mean / (sigma * np.sqrt(share))
+        w[~used | ~(share > _MIN_REDUNDANCY_SHARE)] = np.nan
+    a = np.where(np.isnan(w), -1.0, np.abs(w))
+    first, second = np.argsort(-a, kind='stable')[:2].tolist()
+    m = int(np.count_nonzero(used))
+    redundancy = fit.redundancy - 1
+    limit = _threshold(settings.detector, settings.alpha, redundancy, m - 1)
+    outcomes = []
+    for suspect in (first, second):
+        pjj = float(share[suspect])
+        if not (a[suspect] >= 0.0 and pjj > _MIN_REDUNDANCY_SHARE):
+            outcomes.append(None)           # untested: the only cylinder that sees a DOF
+            continue
+        col = proj[:, suspect]
+        keep = used.copy()
+        keep[suspect] = False
+        rest = mean - col * (mean[suspect] / pjj)
+        if settings.detector == 'chi2':
+            ru = rest[keep]
+            value = float(ru.dot(ru)) / sigma ** 2
+        else:
+            share2 = share - col * col / pjj
+            ok = keep & (share2 > _MIN_REDUNDANCY_SHARE)
+            value = float(np.max(np.abs(rest[ok]) / (sigma * np.sqrt(share2[ok])))) \
+                if ok.any() else 0.0
+        outcomes.append((keep, value, float(mean[suspect]) / pjj))
+    best, runner = outcomes
+    if best is None:
+        return not_isolated(f'inconsistent strokes; the refit without cylinder {first + 1} '
+                            'fails')
+    if not best[1] <= limit:
+        return not_isolated(f'inconsistent strokes, still inconsistent without cylinder '
+                            f'{first + 1} (largest normalised residual {a[first]:.3g}): '
+                            'more than one fault?')
+    if runner is not None and runner[1] <= limit:
+        return not_isolated(f'inconsistent strokes; removing cylinder {first + 1} or '
+                            f'{second + 1} each makes them consistent: not isolated')
+    keep, value, bias = best
+    try:
+        refit = _fit_one(problem, meas, keep, prior_p, prior_r, fit.coords, select,
+                         settings.max_iterations)
+    except ForwardKinematicsError:
+        return not_isolated(f'inconsistent strokes; the refit without cylinder {first + 1} '
+                            'fails')
+    steps += refit.steps
+    refit.redundancy, refit.statistic, refit.threshold, refit.w = redundancy, value, limit, None
+    reason = (f'cylinder {first + 1} faulty: reads {1000 * bias:+.3f} mm against the other '
+              f'{m - 1} over the last {count} messages (normalised residual {w[first]:+.3g})')
+    return refit, Fault(True, first + 1, bias, statistic, threshold, float(w[first]), reason,
+                        count), steps
 
 
 def _start(prior_p, prior_r, initial_p, initial_r, select):
@@ -1047,6 +1266,10 @@ def forward(machine, strokes, prior_position=None, prior_orientation=None, *, va
     (('x', 'pitch', 'yaw'), None, True)
     """
     settings = _settings(settings, options)
+    if settings.window != 1:
+        raise ForwardKinematicsError(f'window = {settings.window}: forward tests one message; '
+                                     'use ForwardEstimator for a stream, or forward_batch with '
+                                     'strokes (N, k, n)')
     problem = _Problem(machine, settings)
     meas, mask = _check_strokes(problem, strokes, valid)
     if meas.ndim != 1:
@@ -1083,6 +1306,16 @@ class ForwardEstimator:
     The observed-DOF decision is kept while the valid cylinders stay the same and the pose
     moves less than 5 cm (or 1 degree), so a steady stream costs one Gauss-Newton fit.
 
+    With ``settings.window`` = k > 1 the fault test runs on the mean residual vector of the
+    last k messages (each fitted on all valid cylinders), at noise sigma / sqrt(k) and the
+    same thresholds; isolation and the reported bias come from that mean. It assumes a bias
+    constant over the window and sensor noise independent from message to message; a bias
+    reaches its full weight k messages after its onset, and stays in the test for k - 1
+    messages after it ends. The window restarts when the valid cylinders (or the estimated
+    DOFs) change and drops messages fitted more than 5 cm (or about 1 deg) from the newest;
+    a message after a restart is tested alone, exactly as with ``window`` = 1. The pose
+    is always this message's (refitted without an isolated cylinder).
+
     Parameters
     ----------
     machine : Machine
@@ -1106,6 +1339,8 @@ class ForwardEstimator:
                                                      initial_orientation, 'initial')
         self.last = None
         self._decision = None
+        window = self._problem.settings.window
+        self._window = _Window(window) if window > 1 else None
 
     @property
     def settings(self):
@@ -1143,24 +1378,27 @@ class ForwardEstimator:
             init_p, init_r = self._position, self._rotation
         decision = self._decision
         here = self._position if init_p is None else init_p
+        key = mask.tobytes()
         if decision is not None:
             mask0, p0, r0, select, singular = decision
-            # Angle between the rotations from the trace: cos = (trace(R0^T R) - 1) / 2.
-            cos = 0.5 * (float(np.vdot(r0, self._rotation)) - 1.0)
-            angle = math.acos(max(-1.0, min(1.0, cos)))
-            dp = (here - p0).tolist()
-            moved = max(math.sqrt(dp[0] ** 2 + dp[1] ** 2 + dp[2] ** 2), problem.length * angle)
-            if moved > _REDECIDE_M or mask0 != mask.tobytes():
+            moved = _distance(p0, r0, here, self._rotation, problem.length)
+            if moved > _REDECIDE_M or mask0 != key:
                 decision = None
         if decision is None:
             sol = solve(machine, here, self._rotation)
             jt = sol.jacobian.T * mask
             select, singular = _decide(jt.dot(jt.T), problem.scale, problem.settings)
-            self._decision = (mask.tobytes(), here, self._rotation, select, singular)
+            self._decision = (key, here, self._rotation, select, singular)
         else:
             select, singular = decision[3], decision[4]
-        result = _forward_one(problem, meas, mask, prior_p, prior_r, init_p, init_r,
-                              (select, singular))
+        if self._window is None:
+            result = _forward_one(problem, meas, mask, prior_p, prior_r, init_p, init_r,
+                                  (select, singular))
+        else:
+            result = _estimate_windowed(problem, self._window, key + select.tobytes(), meas,
+                                        mask, prior_p, prior_r,
+                                        _start(prior_p, prior_r, init_p, init_r, select),
+                                        select, singular)
         self._position, self._rotation = result.position, result.rotation
         self.last = result
         return result
@@ -1214,16 +1452,20 @@ def _fit_batch(problem, meas, used, prior_p, prior_r, coords, select, max_iterat
     return x, r, gram, jac, steps, converged
 
 
-def _test_batch(problem, r, used, gram, jac, select):
-    """Vectorised :func:`_test`: (statistic, threshold, redundancy, w (N, n))."""
+def _test_batch(problem, r, used, gram, jac, select, sigma=None):
+    """Vectorised :func:`_test`: (statistic, threshold, redundancy, w (N, n)).
+
+    ``sigma``: the noise of ``r`` (m), default the sensors' (a window's mean has less).
+    """
     settings = problem.settings
+    sigma = settings.sigma_m if sigma is None else sigma
     m = np.count_nonzero(used, axis=1)
     redundancy = m - np.count_nonzero(select, axis=1)
     threshold = np.array([_threshold(settings.detector, settings.alpha, int(k), int(c))
                           for k, c in zip(redundancy, m)]) if len(r) else np.empty(0)
-    w = _normalised_batch(gram, select, jac, r, used, settings.sigma_m)
+    w = _normalised_batch(gram, select, jac, r, used, sigma)
     if settings.detector == 'chi2':
-        statistic = np.sum(np.where(used, r, 0.0) ** 2, axis=1) / settings.sigma_m ** 2
+        statistic = np.sum(np.where(used, r, 0.0) ** 2, axis=1) / sigma ** 2
     else:
         statistic = np.max(np.where(np.isnan(w), 0.0, np.abs(w)), axis=1)
     statistic = np.where(redundancy >= 1, statistic, 0.0)
@@ -1247,14 +1489,22 @@ def forward_batch(machine, strokes, prior_position=None, prior_orientation=None,
                   settings=None, **options):
     """:func:`forward` for N samples at once (vectorised; the same algorithm and results).
 
+    The samples are independent. A sample is one message (strokes (N, n)), or a window of k
+    consecutive messages of one stream (strokes (N, k, n), oldest first, the same valid
+    cylinders): each is fitted, and the window's mean residual is tested and isolated as
+    :class:`ForwardEstimator` does with ``window`` = k; the pose is the last message's.
+    ``settings.window`` must then be 1 or k, and is not used for strokes (N, n) (a sliding
+    window over a stream is :class:`ForwardEstimator`'s).
+
     Parameters
     ----------
     machine : Machine
-    strokes : array-like, shape (N, n)
+    strokes : array-like, shape (N, n) or (N, k, n)
         Measured strokes (m); NaN allowed where ``valid`` is False.
-    prior_position : array-like, shape (3,) or (N, 3), optional
-    prior_orientation : array-like, shape (4,), (N, 4), (3, 3) or (N, 3, 3), optional
-    valid : array-like of bool, shape (n,) or (N, n), optional
+    prior_position : array-like, shape (3,), (N, 3) or (N, k, 3), optional
+    prior_orientation : array-like, shape (4,), (N, 4), (N, k, 4), (3, 3), (N, 3, 3) or
+        (N, k, 3, 3), optional
+    valid : array-like of bool, shape (n,) or (N, n), or the strokes' shape, optional
     settings, **options : as in :func:`forward`
 
     Returns
@@ -1270,18 +1520,36 @@ def forward_batch(machine, strokes, prior_position=None, prior_orientation=None,
     settings = _settings(settings, options)
     problem = _Problem(machine, settings)
     meas, mask = _check_strokes(problem, strokes, valid)
-    if meas.ndim != 2 or len(meas) == 0:
+    if meas.ndim not in (2, 3) or 0 in meas.shape:
         raise ForwardKinematicsError(f'strokes has shape {meas.shape}: expected (N, '
-                                     f'{machine.cylinder_count}) with N >= 1')
+                                     f'{machine.cylinder_count}) or (N, k, '
+                                     f'{machine.cylinder_count}) with N, k >= 1')
     count = len(meas)
+    window = meas.shape[1] if meas.ndim == 3 else None
+    if window is not None and settings.window not in (1, window):
+        raise ForwardKinematicsError(f'window = {settings.window}: the strokes hold windows of '
+                                     f'{window} messages')
+    if window is None and settings.window != 1:
+        raise ForwardKinematicsError(f'window = {settings.window}: forward_batch tests each row '
+                                     'alone; give windows as strokes (N, k, n), or use '
+                                     'ForwardEstimator for a stream')
     prior_p, prior_r = _check_pose(machine, prior_position, prior_orientation, 'prior', count)
+    shape = (count,) if window is None else (count, window)
+    if window is not None:
+        # One prior per window, or one per message.
+        prior_p = prior_p[:, None] if prior_p.ndim == 2 else prior_p
+        prior_r = prior_r[:, None] if prior_r.ndim == 3 else prior_r
     try:
-        prior_p = np.broadcast_to(prior_p, (count, 3)).copy()
-        prior_r = np.broadcast_to(prior_r, (count, 3, 3)).copy()
+        prior_p = np.broadcast_to(prior_p, shape + (3,)).copy()
+        prior_r = np.broadcast_to(prior_r, shape + (3, 3)).copy()
     except ValueError:
         raise ForwardKinematicsError(f'prior pose of shape {np.shape(prior_position)} / '
-                                     f'{np.shape(prior_orientation)} does not match {count} '
-                                     'samples') from None
+                                     f'{np.shape(prior_orientation)} does not match '
+                                     f'{" x ".join(map(str, shape))} samples') from None
+    if window is not None and window > 1:
+        return _forward_batch_windows(problem, meas, mask, prior_p, prior_r)
+    if window is not None:            # windows of one message: the single-message batch
+        meas, mask, prior_p, prior_r = meas[:, 0], mask[:, 0], prior_p[:, 0], prior_r[:, 0]
     # Decide the DOFs per sample at the prior pose.
     if settings.estimated_dofs is not None:
         select = np.broadcast_to(_decide(None, None, settings)[0], (count, 6)).copy()
@@ -1335,6 +1603,101 @@ def forward_batch(machine, strokes, prior_position=None, prior_orientation=None,
                               statistic, threshold, detected, isolated, cylinder, bias,
                               detection, steps, converged, settings.sigma_m, gram,
                               problem.prior_variances, x)
+
+
+def _forward_batch_windows(problem, meas, mask, prior_p, prior_r):
+    """:func:`forward_batch` of N windows of k > 1 messages: strokes (N, k, n).
+
+    Every message is fitted; each window's mean residual is tested with the last message's
+    projector at sigma / sqrt(k), and isolated by the deletion identities of
+    :func:`_isolate_window`; the last message is refitted without an isolated cylinder.
+    """
+    settings = problem.settings
+    count, k, n = meas.shape
+    flat = count * k
+    used = mask[:, -1]
+    if settings.estimated_dofs is not None:
+        select = np.broadcast_to(_decide(None, None, settings)[0], (count, 6)).copy()
+    else:
+        sol = solve(problem.machine, prior_p[:, -1], prior_r[:, -1])
+        jw = sol.jacobian * used[..., None]
+        select = _decide_batch(np.matmul(jw.transpose(0, 2, 1), jw), problem)
+    x, r, gram, jac, steps, converged = _fit_batch(
+        problem, meas.reshape(flat, n), mask.reshape(flat, n), prior_p.reshape(flat, 3),
+        prior_r.reshape(flat, 3, 3), np.zeros((flat, 6)), np.repeat(select, k, axis=0),
+        settings.max_iterations)
+    mean = r.reshape(count, k, n).mean(axis=1)
+    x = x.reshape(count, k, 6)[:, -1].copy()
+    r = r.reshape(count, k, n)[:, -1].copy()
+    gram = gram.reshape(count, k, 6, 6)[:, -1].copy()
+    jac = jac.reshape(count, k, n, 6)[:, -1].copy()
+    steps = steps.reshape(count, k).sum(axis=1)
+    converged = converged.reshape(count, k).all(axis=1)
+    sigma = settings.sigma_m / math.sqrt(k)
+    statistic, threshold, redundancy, w = _test_batch(problem, mean, used, gram, jac, select,
+                                                      sigma)
+    detection = statistic.copy()
+    final_used = used.copy()
+    detected = statistic > threshold
+    isolated = np.zeros(count, dtype=bool)
+    cylinder = np.zeros(count, dtype=int)
+    bias = np.full(count, np.nan)
+    candidates = np.flatnonzero(detected & (redundancy >= 2) & converged) \
+        if settings.isolate else np.empty(0, dtype=int)
+    if candidates.size:
+        c = candidates
+        rows = np.arange(c.size)
+        sel_f = select[c].astype(float)
+        gp = gram[c] * (sel_f[:, :, None] * sel_f[:, None, :]) \
+            + (1.0 - sel_f)[:, :, None] * np.eye(6)
+        js = jac[c] * sel_f[:, None, :]
+        proj = np.eye(n) - np.einsum('kni,kij,kmj->knm', js, np.linalg.inv(gp), js)
+        share = np.diagonal(proj, axis1=1, axis2=2)
+        a = np.where(np.isnan(w[c]), -1.0, np.abs(w[c]))
+        order = np.argsort(-a, axis=1, kind='stable')
+        mc, uc = mean[c], used[c]
+        limit = np.array([_threshold(settings.detector, settings.alpha, int(red) - 1, int(m) - 1)
+                          for red, m in zip(redundancy[c], np.count_nonzero(uc, axis=1))])
+        outcomes = []
+        for suspect in (order[:, 0], order[:, 1]):
+            pjj = share[rows, suspect]
+            removable = (a[rows, suspect] >= 0.0) & (pjj > _MIN_REDUNDANCY_SHARE)
+            pjj = np.where(removable, pjj, 1.0)
+            col = proj[rows, :, suspect]
+            rest = mc - col * (mc[rows, suspect] / pjj)[:, None]
+            keep = uc.copy()
+            keep[rows, suspect] = False
+            if settings.detector == 'chi2':
+                value = np.sum(np.where(keep, rest, 0.0) ** 2, axis=1) / sigma ** 2
+            else:
+                share2 = share - col * col / pjj[:, None]
+                ok = keep & (share2 > _MIN_REDUNDANCY_SHARE)
+                value = np.max(np.where(ok, np.abs(rest), 0.0)
+                               / (sigma * np.sqrt(np.where(ok, share2, 1.0))), axis=1)
+            outcomes.append((keep, value, removable & (value <= limit),
+                             mc[rows, suspect] / pjj))
+        (keep, value, ok, estimate), runner = outcomes
+        win = ok & ~runner[2]
+        kk = c[win]
+        if kk.size:
+            fit = _fit_batch(problem, meas[kk, -1], keep[win], prior_p[kk, -1], prior_r[kk, -1],
+                             x[kk], select[kk], settings.max_iterations)
+            x[kk], r[kk], gram[kk], jac[kk] = fit[:4]
+            steps[kk] += fit[4]
+            converged[kk] &= fit[5]
+            final_used[kk] = keep[win]
+            statistic[kk], threshold[kk] = value[win], limit[win]
+            redundancy[kk] -= 1
+            isolated[kk] = True
+            cylinder[kk] = order[win, 0] + 1
+            bias[kk] = estimate[win]
+    residuals = np.where(used, r, np.nan)
+    positions = prior_p[:, -1] + x[:, :3]
+    rotations = rotation_exp(x[:, 3:]) @ prior_r[:, -1]
+    return ForwardBatchResult(positions, rotations, select, residuals, final_used, redundancy,
+                              statistic, threshold, detected, isolated, cylinder, bias,
+                              detection, steps, converged, settings.sigma_m, gram,
+                              problem.prior_variances, x, k)
 
 
 def _decide_batch(grams, problem):
