@@ -32,13 +32,16 @@ def launch(ros, tmp_path):
     def start(params=None, namespace=None, wait=True, reliable_inputs=True, **kwargs):
         namespace = namespace or f't{os.getpid()}_{next(_names)}'
         kwargs.setdefault('params_file', params_for_any_namespace(tmp_path / 'params.yaml'))
-        proc = Process(NODE_EXE, tmp_path / f'{namespace}.log', namespace=namespace,
-                       params=params, **kwargs)
+        # Tests of other things run without feedback (the node then assumes the cylinders rest
+        # at the first target's strokes); the feedback tests set require_feedback themselves.
+        params = {'require_feedback': False, **(params or {})}
         # SHIELD_IK_TICK_MODE=deadline runs every node test with the deadline tick.
         mode = os.environ.get('SHIELD_IK_TICK_MODE')
         if mode and 'tick_mode' not in (params or {}):
             params = {**(params or {}), 'tick_mode': mode}
         rate_hz = float((params or {}).get('rate_hz', 100.0)) or 100.0
+        proc = Process(NODE_EXE, tmp_path / f'{namespace}.log', namespace=namespace,
+                       params=params, **kwargs)
         probe = Probe(namespace, reliable_inputs=reliable_inputs, rate_hz=rate_hz)
         started.append((proc, probe))
         if wait:

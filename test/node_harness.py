@@ -164,6 +164,7 @@ class Probe:
         self.twist_pub = self.node.create_publisher(Twist, 'target_twist', qos)
         self.accel_pub = self.node.create_publisher(Accel, 'target_accel', qos)
         self.setpoints = []        # JointTrajectory, reliable subscription
+        self.setpoints_rx_ns = []  # their reception times (middleware, system clock)
         self.setpoints_best_effort = []
         self.joint_states = []
         self.diagnostics = []      # lists of DiagnosticStatus of this node's reports
@@ -171,23 +172,33 @@ class Probe:
         best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.stamp_checks = [StampCheck(topic, rate_hz) for topic in (
             'cylinder_setpoints', 'cylinder_setpoints (best effort)', 'cylinder_joint_states')]
-        for store, check, msg_type, topic, qos in (
+        for store, check, msg_type, topic, qos, times in (
                 (self.setpoints, self.stamp_checks[0], JointTrajectory, 'cylinder_setpoints',
-                 reliable),
+                 reliable, self.setpoints_rx_ns),
                 (self.setpoints_best_effort, self.stamp_checks[1], JointTrajectory,
-                 'cylinder_setpoints', best_effort),
+                 'cylinder_setpoints', best_effort, None),
                 (self.joint_states, self.stamp_checks[2], JointState, 'cylinder_joint_states',
-                 reliable)):
-            self.node.create_subscription(msg_type, topic, self._recorder(store, check), qos)
+                 reliable, None)):
+            self.node.create_subscription(msg_type, topic, self._recorder(store, check, times),
+                                          qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.fqn = f'/{namespace}/shield_ik_node'
 
     @staticmethod
-    def _recorder(store, check):
-        def record(msg):
+    def _recorder(store, check, times=None):
+        if times is None:
+            def record(msg):
+                check(msg)
+                store.append(msg)
+            return record
+
+        def record_with_info(msg, info):
+            # The middleware's reception time (system clock), as a controller's callback would
+            # see it: this process may run its callbacks later, in batches.
+            times.append(info['received_timestamp'])
             check(msg)
             store.append(msg)
-        return record
+        return record_with_info
 
     def expect_rate(self, rate_hz):
         """Tell the stamp checks that the node's rate changes."""
@@ -237,7 +248,7 @@ class Probe:
                              and self.twist_pub.get_subscription_count() >= 1
                              and self.accel_pub.get_subscription_count() >= 1
                              and self.node.count_publishers(f'/{self.namespace}/'
-                                                            'cylinder_setpoints') >= 1, timeout)
+                                                            'cylinder_joint_states') >= 1, timeout)
         assert ok, 'node did not appear'
 
     def latest_status(self, part):
@@ -301,3 +312,21 @@ def arrays(msg):
     point = msg.points[0]
     return (np.array(point.positions), np.array(point.velocities),
             np.array(point.accelerations))
+
+
+def setpoint_time_ns(msg):
+    """The time a JointTrajectory's values are for: stamp + time_from_start of its point."""
+    d = msg.points[0].time_from_start
+    return stamp_ns(msg) + d.sec * 1_000_000_000 + d.nanosec
+
+
+def stream_faults(messages, machine):
+    """Every broken stream rule over consecutive setpoints (shield_ik_core.stream_violations)."""
+    from shield_ik_core.stream import stream_violations
+    if len(messages) < 2:
+        return []
+    b = machine.limit_bounds
+    times = np.array([setpoint_time_ns(m) for m in messages], dtype=np.int64)
+    x, v, a = (np.array([arrays(m)[k] for m in messages]) for k in range(3))
+    return stream_violations((times - times[0]) * 1e-9, x, v, a, b.max_speed, b.max_accel,
+                             b.stroke_min, b.stroke_max)

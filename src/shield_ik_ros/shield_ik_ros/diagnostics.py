@@ -85,14 +85,29 @@ class DiagnosticsReporter:
         return Report('inputs', level, message, _strings(values))
 
     @staticmethod
-    def feasibility(decider):
-        """The 'feasibility' report of a :class:`~shield_ik_ros.setpoints.SetpointDecider`."""
+    def feasibility(decider, following=None, lifecycle='active'):
+        """The 'feasibility' report of a :class:`~shield_ik_ros.setpoints.SetpointDecider`.
+
+        ``following`` is the node's :class:`~shield_ik_ros.feedback.FollowingError` (or None),
+        ``lifecycle`` the node's lifecycle state ('active', 'deactivating', 'inactive', ...).
+        """
         state = decider.state
         policy = decider.settings.unreachable_policy
-        values = [('state', state.text), ('unreachable_policy', policy)]
+        values = [('lifecycle', lifecycle), ('state', state.text),
+                  ('unreachable_policy', policy)]
+        sample = decider.sample
+        if sample is not None:
+            values.append(('stream', sample.mode.value))
+            if sample.remaining_s:
+                values.append(('stream time to go s', f'{sample.remaining_s:.3f}'))
         if decider.held is not None:
             values.append(('held strokes m' if state.is_hold else 'strokes m',
                            ' '.join(f'{x:.4f}' for x in decider.held)))
+        if following is not None and following.largest is not None:
+            values.append(('following error max m', f'{following.largest:.6f}'))
+            values.append(('following error m', ' '.join(f'{x:.5f}' for x in following.errors)))
+            if following.warning:
+                values.append(('following error beyond warn', following.warning))
         infeasible = decider.infeasible
         if state in (TickState.HOLD_UNREACHABLE, TickState.HOLD_GUARD, TickState.SCALED) \
                 and infeasible is not None:
@@ -106,17 +121,27 @@ class DiagnosticsReporter:
             values.append(('output guard', decider.guard_reason))
         if state is TickState.HOLD_FAULT:
             values.append(('internal error', decider.fault))
+        if state in (TickState.HOLD_FOLLOWING, TickState.HOLD_FEEDBACK):
+            values.append(('stop reason', decider.stop_reason))
         if state is TickState.SCALED:
             values.append(('scale factor', f'{decider.scale:.6g}'))
-        if state in (TickState.HOLD_UNREACHABLE, TickState.HOLD_GUARD, TickState.HOLD_FAULT):
-            level, message = Level.ERROR, state.text + ': ' + decider.violation_text(limit=4)
-        elif state is TickState.HOLD_STALE:
-            level, message = Level.ERROR, state.text
+        if lifecycle not in ('active', 'deactivating'):
+            level, message = Level.OK, f'{lifecycle} (lifecycle): publishing no setpoints'
+        elif state.is_hold:
+            text = decider.violation_text(limit=4)
+            level, message = Level.ERROR, state.text + (': ' + text if text else '')
         elif state is TickState.SCALED:
             level, message = Level.WARN, (state.text + f' by {decider.scale:.4g}: '
                                           + decider.violation_text(limit=4))
-        elif state is TickState.WAITING:
+        elif state in (TickState.WAITING, TickState.WAITING_FEEDBACK):
             level, message = Level.WARN, state.text
+        elif state is TickState.INACTIVE:
+            level, message = Level.OK, state.text
+        elif following is not None and following.warning:
+            level, message = Level.WARN, f'following error beyond warn: {following.warning}'
+        elif state is TickState.TRANSITION:
+            go = sample.remaining_s if sample is not None else 0.0
+            level, message = Level.OK, f'{state.text} ({go:.2f} s to go)'
         else:
             level, message = Level.OK, 'all limits hold'
         return Report('feasibility', level, message, _strings(values))

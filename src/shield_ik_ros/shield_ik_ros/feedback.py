@@ -15,7 +15,8 @@ from shield_ik_core import (ForwardEstimator, ForwardKinematicsError, ForwardSet
                             rotation_log)
 from shield_ik_core.machine import STROKE_TOLERANCE_M
 
-__all__ = ['FEEDBACK_REJECT_REASONS', 'Measurement', 'PoseFromStrokes', 'StrokeFeedback']
+__all__ = ['FEEDBACK_REJECT_REASONS', 'FollowingError', 'Measurement', 'PoseFromStrokes',
+           'StrokeFeedback']
 
 #: Why a joint_states message is refused, each counted separately.
 FEEDBACK_REJECT_REASONS = ('missing_cylinder', 'malformed', 'non_finite', 'out_of_range',
@@ -181,3 +182,41 @@ class PoseFromStrokes:
         angle = max((abs(dtheta[i]) for i, name in enumerate(('roll', 'pitch', 'yaw'))
                      if name in observed), default=0.0)
         return float(position), math.degrees(float(angle))
+
+
+class FollowingError:
+    """Setpoint minus measured stroke per cylinder, and the latched following-error fault.
+
+    As a CNC controller does: beyond ``max_m`` on any cylinder the fault latches (the node makes
+    a controlled stop) until :meth:`clear` (re-activation).
+    """
+
+    def __init__(self, names):
+        self._names = names
+        self.errors = None            # (n,) m, of the last update
+        self.largest = None           # max |error| m
+        self.fault = None             # latched text naming the cylinders
+        self.warning = None           # text naming the cylinders beyond the warn level
+
+    def update(self, setpoint, measured, warn_m, max_m):
+        """Compare the last published strokes with the measured ones; returns the fault or None."""
+        errors = setpoint - measured
+        self.errors = errors
+        size = np.abs(errors)
+        self.largest = float(size.max())
+        if self.largest > warn_m:
+            self.warning = self._text(errors, size > warn_m)
+        else:
+            self.warning = None
+        if self.fault is None and self.largest > max_m:
+            self.fault = self._text(errors, size > max_m) + f' (max {max_m:g} m)'
+        return self.fault
+
+    def _text(self, errors, mask, limit=8):
+        parts = [f'{self._names[i]} {errors[i] * 1e3:+.2f} mm' for i in np.flatnonzero(mask)]
+        text = ', '.join(parts[:limit])
+        return text + (f' and {len(parts) - limit} more' if len(parts) > limit else '')
+
+    def clear(self):
+        """Forget the fault and the errors (re-activation)."""
+        self.errors = self.largest = self.fault = self.warning = None

@@ -33,15 +33,16 @@ import rclpy.logging
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from shield_ik_core import ConfigError, MACHINE_PARAMETERS, machine_from_parameters, NODE_NAME
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .diagnostics import DiagnosticsReporter, Level
-from .feedback import PoseFromStrokes, StrokeFeedback
+from .feedback import FollowingError, PoseFromStrokes, StrokeFeedback
 from .inputs import GuidanceInputs
 from .parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter, FLOAT_PARAMETERS,
                          MACHINE_PARAMETER_RANGES, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
@@ -49,7 +50,7 @@ from .parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter, FLOAT_PARAM
 from .qos import INPUT_QOS, SETPOINT_QOS
 from .realtime import lock_memory, set_fifo_priority, sleep_until_realtime_ns
 from .settings import NodeSettings, SettingsError
-from .setpoints import SetpointDecider
+from .setpoints import SetpointDecider, TickState
 from .timing import TickGrid, TickStats
 
 __all__ = ['ShieldIkNode', 'StartupError', 'main', 'EXIT_CONFIG_ERROR']
@@ -72,14 +73,73 @@ def _ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-class ShieldIkNode(Node):
+class ShieldIkNode(LifecycleNode):
     """The fixed-rate IK node; see the module docstring and docs/node.md."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self._logger = self.get_logger()
         self._clock = self.get_clock()
+        self._configured = False
+        self._active = False
+        self._deactivating = False
+        self.config_error = None
         self._coerce_integer_overrides()
+        spec = NODE_PARAMETERS['autostart']
+        self.autostart = self.declare_parameter(
+            'autostart', spec.default, ParameterDescriptor(
+                description=spec.description, read_only=True)).value
+        self.add_pre_set_parameters_callback(self.on_pre_set_parameters)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state):
+        """Parameters, machine, topics and the tick; a bad configuration fails, named."""
+        try:
+            self._configure()
+        except (ConfigError, StartupError) as exc:
+            self.config_error = exc
+            self._logger.error(f'configure failed: invalid configuration: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.config_error = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Bumpless start: the first setpoint will be the measured strokes, at rest."""
+        self._decider.restart()
+        self._following.clear()
+        self._deactivating = False
+        self._active = True
+        if self._settings.require_feedback:
+            self._logger.info('active: waiting for joint_states, then starting at the measured '
+                              'strokes')
+        else:
+            self._logger.warning('active without feedback (require_feedback false): assuming '
+                                 "the cylinders are at rest at the first target's strokes")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state):
+        """Controlled stop of every cylinder, then silence (the ticks finish the stop)."""
+        self._active = False
+        self._deactivating = self._decider.started
+        if not self._deactivating:
+            self._decider.restart()
+        self._logger.info('deactivated: ' + ('stopping the cylinders, then silent'
+                                             if self._deactivating else 'silent'))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state):
+        """Back to unconfigured: topics, timers and the tick thread are destroyed."""
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        """Finalized: as cleanup."""
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _configure(self):
         self._check_unknown_overrides()
         self._settings = self._declare_node_parameters()
         self._machine_flat = self._declare_machine_parameters()
@@ -93,7 +153,9 @@ class ShieldIkNode(Node):
                                         self._velocities_view, self._accelerations_view)
         self._reporter = DiagnosticsReporter()
         self._feedback = StrokeFeedback(self._machine, s.feedback_stroke_margin_m)
-        self._estimate = PoseFromStrokes(self._machine, s.sensor_sigma_m, s.sensor_alpha) \
+        self._following = FollowingError(self._machine.cylinder_names)
+        self._estimate = PoseFromStrokes(self._machine, s.sensor_sigma_m, s.sensor_alpha,
+                                         stroke_margin_m=s.feedback_stroke_margin_m) \
             if s.estimate_pose else None
         self._stats = TickStats()
         self._last_logged_state = self._decider.state
@@ -107,10 +169,18 @@ class ShieldIkNode(Node):
             f'{NODE_NAME}_io', namespace=self.get_namespace(), context=self.context,
             start_parameter_services=False)
         self._io = io
-        self._pub_setpoints = io.create_publisher(JointTrajectory, 'cylinder_setpoints',
-                                                  SETPOINT_QOS)
+        self._publishers_out = []
+        if s.output in ('trajectory', 'both'):
+            self._pub_setpoints = io.create_publisher(JointTrajectory, 'cylinder_setpoints',
+                                                      SETPOINT_QOS)
+            self._publishers_out.append((self._pub_setpoints, self._setpoints))
+        if s.output in ('commands', 'both'):
+            self._pub_commands = io.create_publisher(Float64MultiArray, 'commands',
+                                                     SETPOINT_QOS)
+            self._publishers_out.append((self._pub_commands, self._commands))
         self._pub_joint_states = io.create_publisher(JointState, 'cylinder_joint_states',
                                                      SETPOINT_QOS)
+        self._publishers_out.append((self._pub_joint_states, self._joint_states))
         self._pub_diagnostics = io.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subscriptions_in = [
             (io.create_subscription(PoseStamped, 'target_pose', self.on_target_pose, INPUT_QOS),
@@ -122,7 +192,8 @@ class ShieldIkNode(Node):
 
         # Feedback runs in the executor (both modes), off the tick's path: the tick reads only
         # the latest Measurement, one atomic reference.
-        self.create_subscription(JointState, 'joint_states', self.on_joint_states, INPUT_QOS)
+        self._sub_feedback = self.create_subscription(JointState, 'joint_states',
+                                                      self.on_joint_states, INPUT_QOS)
         self._pub_estimate = self.create_publisher(PoseWithCovarianceStamped, 'estimated_pose',
                                                    SETPOINT_QOS)
         self._estimate_msg = PoseWithCovarianceStamped()
@@ -141,9 +212,6 @@ class ShieldIkNode(Node):
             self._create_tick_timer()
             self._diagnostics_timer = self.create_timer(s.diagnostics_period_s,
                                                         self.on_diagnostics_timer)
-        self.add_pre_set_parameters_callback(self.on_pre_set_parameters)
-        self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.add_post_set_parameters_callback(self.on_parameters_set)
 
         if s.gc_freeze:
             # Start-up objects (modules, machine, messages) are never garbage; freezing them keeps
@@ -151,13 +219,44 @@ class ShieldIkNode(Node):
             gc.collect()
             gc.freeze()
         gc.callbacks.append(self._stats.on_gc)
+        self._configured = True
         self._logger.info(
             f'{self._machine.cylinder_count} cylinders, {s.rate_hz:g} Hz ({s.tick_mode} tick), '
-            f'ring frame {s.ring_frame_id!r}; waiting for target_pose')
+            f'ring frame {s.ring_frame_id!r}, output {s.output}; configured')
         if self._deadline:
             self._thread = threading.Thread(target=self._deadline_loop, name='shield_ik_tick',
                                             daemon=True)
             self._thread.start()
+
+    def _lifecycle(self):
+        if self._active:
+            return 'active'
+        return 'deactivating' if self._deactivating else 'inactive'
+
+    def _teardown(self):
+        """Destroy what configure created (idempotent)."""
+        if not self._configured:
+            return
+        self._active = self._deactivating = False
+        self.stop_tick_thread()
+        self._configured = False
+        if self._stats.on_gc in gc.callbacks:
+            gc.callbacks.remove(self._stats.on_gc)
+        gc.enable()
+        for timer in (self._timer, self._diagnostics_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._timer = self._diagnostics_timer = None
+        self.destroy_subscription(self._sub_feedback)
+        self.destroy_publisher(self._pub_estimate)
+        if self._io is not self:
+            self._io.destroy_node()
+        else:
+            for sub, _ in self._subscriptions_in:
+                self.destroy_subscription(sub)
+            for pub, _ in self._publishers_out:
+                self.destroy_publisher(pub)
+            self.destroy_publisher(self._pub_diagnostics)
 
     def _warn_if(self, problem):
         if problem:
@@ -203,6 +302,9 @@ class ShieldIkNode(Node):
             elif spec.low is not None:
                 descriptor.floating_point_range = [FloatingPointRange(
                     from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+            if self.has_parameter(name):       # declared before (autostart, or a cleanup)
+                values[name] = self.get_parameter(name).value
+                continue
             try:
                 values[name] = self.declare_parameter(name, spec.default, descriptor).value
             except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
@@ -226,7 +328,9 @@ class ShieldIkNode(Node):
                 descriptor.floating_point_range = [FloatingPointRange(
                     from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
             try:
-                if default is None:
+                if self.has_parameter(name):
+                    pass
+                elif default is None:
                     self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, descriptor)
                 else:
                     self.declare_parameter(name, default, descriptor)
@@ -243,7 +347,8 @@ class ShieldIkNode(Node):
             descriptor = ParameterDescriptor(
                 description=f'1-based cylinder numbers of pressure zone {group}', read_only=True)
             try:
-                self.declare_parameter(name, Parameter.Type.INTEGER_ARRAY, descriptor)
+                if not self.has_parameter(name):
+                    self.declare_parameter(name, Parameter.Type.INTEGER_ARRAY, descriptor)
                 flat[name] = list(self.get_parameter(name).value)
             except ParameterUninitializedException:
                 flat[name] = None
@@ -264,6 +369,8 @@ class ShieldIkNode(Node):
 
     def on_set_parameters(self, parameters):
         """Validate run-time changes; a refusal names the bad value and keeps the old one."""
+        if not self._configured:
+            return SetParametersResult(successful=True)     # read at configure
         node_changes, machine_changes = {}, {}
         for p in parameters:
             if p.name in NODE_PARAMETERS:
@@ -288,6 +395,8 @@ class ShieldIkNode(Node):
 
     def on_parameters_set(self, parameters):
         """Apply accepted changes (after rclpy stored them); the tick thread's at its next tick."""
+        if not self._configured:
+            return
         names = {p.name for p in parameters}
         machine = None
         if self._pending_machine is not None and names & set(RUNTIME_MACHINE_PARAMETERS):
@@ -341,7 +450,8 @@ class ShieldIkNode(Node):
         self._accelerations, self._accelerations_view = buffer()
         # check_fields=True makes the array setters keep our array.array objects (by
         # reference) instead of copying them, so writing the numpy views updates the message.
-        point = JointTrajectoryPoint(time_from_start=Duration(sec=0, nanosec=0),
+        lead_s, lead_ns = divmod(self._settings.lead_ns, 1_000_000_000)
+        point = JointTrajectoryPoint(time_from_start=Duration(sec=lead_s, nanosec=lead_ns),
                                      check_fields=True)
         point.positions = self._positions
         point.velocities = self._velocities
@@ -352,10 +462,12 @@ class ShieldIkNode(Node):
         self._joint_states.header.frame_id = frame_id
         self._joint_states.position = self._positions
         self._joint_states.velocity = self._velocities
+        self._commands = Float64MultiArray(check_fields=True)
+        self._commands.data = self._positions
         self._stamp_setpoints = self._setpoints.header.stamp
         self._stamp_joint_states = self._joint_states.header.stamp
-        if point.positions is not self._positions or \
-                self._joint_states.velocity is not self._velocities:
+        if point.positions is not self._positions or self._commands.data is not self._positions \
+                or self._joint_states.velocity is not self._velocities:
             raise RuntimeError('message buffers are not shared: rosidl setters copied them')
 
     def _start_grid(self):
@@ -446,13 +558,42 @@ class ShieldIkNode(Node):
         self._stats.tick_started(now_ns, stamp_ns, missed, grid.period_ns)
         if self._pause_countdown:
             self._inject_pause()
+        if not (self._active or self._deactivating):
+            self._stats.tick_done(time.perf_counter_ns() - start)
+            return stamp_ns                          # inactive: silent
+        s = self._settings
+        # The setpoint is for stamp + lead: a trajectory controller finds it ahead on arrival.
+        for_ns = stamp_ns + s.lead_ns
         inputs = self._inputs
-        if inputs.expiry_ns is not None and stamp_ns > inputs.expiry_ns:
-            for topic in inputs.expire(stamp_ns):
+        if inputs.expiry_ns is not None and for_ns > inputs.expiry_ns:
+            for topic in inputs.expire(for_ns):
                 self._logger.warning(f'{topic} stale: using zero', throttle_duration_sec=1.0)
         decider = self._decider
-        if decider.tick(stamp_ns, inputs.target, inputs.target_stamp_ns, grid.period_ns):
-            self._send(stamp_ns)
+        measured = self._feedback.latest
+        if measured is not None and now_ns - measured.receive_ns > s.feedback_timeout_ns:
+            measured = None
+        stop = None
+        if self._deactivating:
+            stop = TickState.INACTIVE
+        else:
+            if not decider.started and measured is not None:
+                decider.start(measured.strokes, measured.velocities)    # bumpless
+            if self._following.fault is not None:
+                stop = TickState.HOLD_FOLLOWING
+                decider.stop_reason = f'following error {self._following.fault}'
+            elif measured is None and s.require_feedback and decider.started:
+                stop = TickState.HOLD_FEEDBACK
+                age = self._feedback.age_s(now_ns)
+                decider.stop_reason = (f'joint_states {age:.3f} s old > feedback_timeout_s '
+                                       f'{s.feedback_timeout_s:g}')
+        if decider.tick(for_ns, inputs.target, inputs.target_stamp_ns, grid.period_ns, stop):
+            self._send(stamp_ns, for_ns)
+            if measured is not None:
+                self._following.update(decider.held, measured.strokes,
+                                       s.following_error_warn_m, s.following_error_max_m)
+        if self._deactivating and decider.stopped:
+            self._deactivating = False               # stopped: silence from now on
+            decider.restart()
         if decider.state is not self._last_logged_state:
             self._log_state()
         self._stats.tick_done(time.perf_counter_ns() - start)
@@ -523,14 +664,15 @@ class ShieldIkNode(Node):
             self._pause_countdown = self._settings.debug_tick_pause_every
             time.sleep(self._settings.debug_tick_pause_s)
 
-    def _send(self, stamp_ns):
-        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    def _send(self, stamp_ns, for_ns):
+        """Publish the outputs: the trajectory stamped on the grid, its point due at for_ns;
+        the joint states (and commands) for the time their values are for."""
         stamp = self._stamp_setpoints
-        stamp.sec, stamp.nanosec = sec, nanosec
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         stamp = self._stamp_joint_states
-        stamp.sec, stamp.nanosec = sec, nanosec
-        self._pub_setpoints.publish(self._setpoints)
-        self._pub_joint_states.publish(self._joint_states)
+        stamp.sec, stamp.nanosec = divmod(for_ns, 1_000_000_000)
+        for publisher, msg in self._publishers_out:
+            publisher.publish(msg)
 
     def _log_state(self):
         decider = self._decider
@@ -547,7 +689,7 @@ class ShieldIkNode(Node):
         now = self._clock.now()
         reporter = self._reporter
         reports = (reporter.inputs(self._inputs, self._decider.state, now.nanoseconds),
-                   reporter.feasibility(self._decider),
+                   reporter.feasibility(self._decider, self._following, self._lifecycle()),
                    reporter.timing(self._stats, self._settings.rate_hz),
                    reporter.sensors(self._feedback, self._estimate, self._settings,
                                     now.nanoseconds))
@@ -564,18 +706,13 @@ class ShieldIkNode(Node):
 
     # ------------------------------------------------------------------ shutdown
     def destroy_node(self):
-        """Stop the tick thread, unhook the GC callback, destroy the io node."""
-        self.stop_tick_thread()
-        if self._stats.on_gc in gc.callbacks:
-            gc.callbacks.remove(self._stats.on_gc)
-        if self._io is not self:
-            self._io.destroy_node()
-        gc.enable()
+        """Tear down what configure made (tick thread, io node, GC hook), then the node."""
+        self._teardown()
         return super().destroy_node()
 
     def write_stats(self):
-        """Write the raw tick timing to ``stats_file`` (if set)."""
-        if self._settings.stats_file:
+        """Write the raw tick timing to ``stats_file`` (if set and configured)."""
+        if self._configured and self._settings.stats_file:
             self._stats.save(self._settings.stats_file, self._grid.period_ns)
 
 
@@ -604,6 +741,11 @@ def main(args=None):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = ShieldIkNode()
+        if node.autostart:
+            # `ros2 run` just runs: configure and activate now; a bad configuration exits 2.
+            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise node.config_error or StartupError('configure', 'transition failed')
+            node.trigger_activate()
     except (ConfigError, StartupError) as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
         rclpy.try_shutdown()
@@ -618,7 +760,8 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        node.stop_tick_thread()
+        if node._configured:
+            node.stop_tick_thread()
         node.write_stats()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -91,9 +91,32 @@ NODE_PARAMETERS = {
         10.0, 'target_accel |a| above this is refused (out_of_bounds), m/s^2', 1e-3, 1000.0),
     'max_target_angular_accel_rad_s2': NodeParameter(
         5.0, 'target_accel |alpha| above this is refused (out_of_bounds), rad/s^2', 1e-4, 100.0),
+    'require_feedback': NodeParameter(
+        True, 'publish nothing until joint_states gives the measured strokes; the stream then '
+        "starts there (bumpless). false: assume the cylinders rest at the first target's "
+        'strokes (WARN)', read_only=True),
     'feedback_timeout_s': NodeParameter(
-        0.5, 'joint_states older than this (receive time) are stale: no estimate, WARN, s',
-        0.001, 60.0),
+        0.5, 'joint_states older than this (receive time) are stale: no estimate (WARN); with '
+        'require_feedback, a controlled stop (ERROR), s', 0.001, 60.0),
+    'following_error_warn_m': NodeParameter(
+        0.005, 'WARN when |setpoint - measured stroke| of a cylinder exceeds this, m',
+        1e-6, 1.0),
+    'following_error_max_m': NodeParameter(
+        0.02, 'beyond this |setpoint - measured stroke| the node makes a controlled stop and '
+        'reports ERROR naming the cylinders, until re-activated, m', 1e-6, 1.0),
+    'output': NodeParameter(
+        'trajectory', "'trajectory': JointTrajectory on cylinder_setpoints (for a "
+        "joint_trajectory_controller); 'commands': Float64MultiArray strokes on commands (for "
+        "a forward_command_controller); 'both'", choices=('trajectory', 'commands', 'both'),
+        read_only=True),
+    'trajectory_lead_s': NodeParameter(
+        0.02, 'each setpoint is computed for its stamp + this, and cylinder_setpoints carries '
+        'it at time_from_start = this, so that a joint_trajectory_controller never finds it '
+        "'in the past' on arrival (docs/ros2_control.md); cylinder_joint_states is stamped "
+        'with that time, s', 0.0, 1.0, read_only=True),
+    'autostart': NodeParameter(
+        True, 'configure and activate the lifecycle node at start (false: wait for the '
+        'lifecycle services)', read_only=True),
     'feedback_stroke_margin_m': NodeParameter(
         0.05, 'a measured stroke more than this outside [stroke_min, stroke_max] is refused '
         '(out_of_range), m', 0.0, 1.0),
@@ -159,8 +182,9 @@ MACHINE_PARAMETER_RANGES = {
 }
 
 
-#: Smallest non-zero speed and acceleration limits: below these no cylinder moves measurably
-#: (0.1 mm/s is 6 mm/min, a tenth of the slowest shield advance).
+#: Smallest speed and acceleration limits: below these no cylinder moves measurably (0.1 mm/s
+#: is 6 mm/min, a tenth of the slowest shield advance). The node's stream needs finite limits,
+#: so 0 (the core's "no limit") is refused too.
 PHYSICAL_MINIMUM = {'limits.max_speed_m_s': (1e-4, 'm/s'),
                     'limits.max_accel_m_s2': (1e-4, 'm/s^2')}
 #: Frame ids as tf2 and REP-105 use them: no spaces, no control characters, no leading slash.
@@ -192,9 +216,12 @@ def validate_machine_parameter_range(name, value):
     if not (math.isfinite(value) and low <= value <= high):
         return f'{name} = {value!r}: expected a number in [{low:g}, {high:g}]'
     minimum = PHYSICAL_MINIMUM.get(name)
-    if minimum is not None and 0.0 < value < minimum[0]:
-        return (f'{name} = {value!r}: expected 0 (no limit) or at least {minimum[0]:g} '
-                f'{minimum[1]}; a smaller limit stops every cylinder')
+    if minimum is not None and value == 0.0:
+        return (f'{name} = 0: expected a limit of at least {minimum[0]:g} {minimum[1]}; the '
+                "node's setpoint stream needs a finite limit (0 means none)")
+    if minimum is not None and value < minimum[0]:
+        return (f'{name} = {value!r}: expected at least {minimum[0]:g} {minimum[1]}; a smaller '
+                'limit stops every cylinder')
     return None
 
 
@@ -238,7 +265,7 @@ def markdown_table():
         accepted = 'validated by the core' if bounds is None else \
             f'[{bounds[0]:g}, {bounds[1]:g}], then validated by the core'
         if name in PHYSICAL_MINIMUM:
-            accepted += f'; 0 or >= {PHYSICAL_MINIMUM[name][0]:g}'
+            accepted += f'; >= {PHYSICAL_MINIMUM[name][0]:g} (0 refused)'
         rows.append(f'| `{name}` | {shown} | {runtime} | {accepted} | {description} |')
     rows.append('| `groups.<name>` | unset | read-only | 1-based cylinder numbers | members of '
                 'each zone named in `groups.names` |')

@@ -1,8 +1,12 @@
-"""The setpoint decision of each tick: extrapolate, solve, scale or hold, guard.
+"""The setpoint decision of each tick: extrapolate, solve, guard, and a motion-safe stream.
 
-:class:`SetpointDecider` takes the held target and the tick's time and writes the setpoint to
-publish into its three output arrays (the node hands it views of its preallocated message
-buffers). It says why in :attr:`SetpointDecider.state`, a :class:`TickState`. No rclpy.
+:class:`SetpointDecider` takes the held target and the tick's grid stamp, decides what the
+cylinders should do (follow the exact IK solution, or stop), and feeds that to the core's
+:class:`~shield_ik_core.SetpointGenerator`, which makes the stream safe: every consecutive
+pair of setpoints within max_speed x dt and max_accel x dt, all cylinders on one time scaling,
+the exact IK solution whenever the target is reachable within the limits. It writes the
+setpoint into its three output arrays (the node hands it views of its message buffers) and says
+why in :attr:`SetpointDecider.state`, a :class:`TickState`. No rclpy.
 """
 
 import enum
@@ -10,6 +14,7 @@ import math
 
 import numpy as np
 from shield_ik_core import extrapolate, solve
+from shield_ik_core.stream import SetpointGenerator, StreamMode
 
 from .guard import OutputGuard
 
@@ -20,16 +25,22 @@ SCALE_MARGIN = 1.0 - 1e-9
 
 
 class TickState(enum.Enum):
-    """What the last tick published, and why; ``text`` is what diagnostics and the log say."""
+    """What the last tick did, and why; ``text`` is what diagnostics and the log say."""
 
-    WAITING = 'waiting for the first valid target_pose (publishing nothing)'
+    WAITING_FEEDBACK = ('waiting for joint_states (require_feedback): publishing nothing until '
+                        'the measured strokes are known')
+    WAITING = 'waiting for the first valid target_pose (holding the start strokes at rest)'
     TRACKING = 'tracking'
-    SCALED = ('tracking at reduced speed: setpoints scaled to the speed and acceleration limits '
+    TRANSITION = 'moving toward the target within the speed and acceleration limits'
+    SCALED = ('tracking at reduced speed: the target is faster than the limits '
               '(scale_speed)')
-    HOLD_UNREACHABLE = 'holding the last valid strokes: target unreachable'
-    HOLD_STALE = 'holding the last valid strokes: guidance stale'
-    HOLD_GUARD = 'holding the last valid strokes: output guard refused the solution'
-    HOLD_FAULT = 'holding the last valid strokes: internal error in the tick'
+    HOLD_UNREACHABLE = 'controlled stop: target unreachable'
+    HOLD_STALE = 'controlled stop: guidance stale'
+    HOLD_GUARD = 'controlled stop: output guard refused the solution'
+    HOLD_FAULT = 'controlled stop: internal error in the tick'
+    HOLD_FEEDBACK = 'controlled stop: joint_states stale'
+    HOLD_FOLLOWING = 'controlled stop: following error beyond following_error_max_m'
+    INACTIVE = 'deactivated: controlled stop, then silence'
 
     @property
     def text(self):
@@ -38,12 +49,13 @@ class TickState(enum.Enum):
 
     @property
     def is_hold(self):
-        """True for the states that hold the last valid strokes."""
+        """True for the states that bring the cylinders to a controlled stop (ERROR)."""
         return self in _HOLDS
 
 
 _HOLDS = frozenset((TickState.HOLD_UNREACHABLE, TickState.HOLD_STALE, TickState.HOLD_GUARD,
-                    TickState.HOLD_FAULT))
+                    TickState.HOLD_FAULT, TickState.HOLD_FEEDBACK, TickState.HOLD_FOLLOWING))
+_MOVING = {StreamMode.TRACKING: TickState.TRACKING, StreamMode.TRANSITION: TickState.TRANSITION}
 
 
 class SetpointDecider:
@@ -52,75 +64,144 @@ class SetpointDecider:
     Parameters
     ----------
     machine : shield_ik_core.Machine
+        Its speed and acceleration limits must be finite (the stream needs them).
     settings : NodeSettings
     strokes, velocities, accelerations : ndarray, shape (n,)
         Output arrays (m, m/s, m/s^2): the setpoint to publish after a tick that returns True.
+
+    Notes
+    -----
+    The stream starts with :meth:`start` (the measured strokes: bumpless) or, when
+    ``require_feedback`` is false, at the first target's strokes at rest. Every stop (stale
+    guidance, unreachable target, guard refusal, internal error, stale feedback, following
+    error, deactivation) is the generator's controlled stop: all cylinders decelerate within
+    max_accel on one common scaling, then hold at rest.
     """
 
     def __init__(self, machine, settings, strokes, velocities, accelerations):
         self.settings = settings
         self.strokes, self.velocities, self.accelerations = strokes, velocities, accelerations
-        self.state = TickState.WAITING
-        self.held = None              # last published valid strokes, (n,)
+        self.state = TickState.WAITING_FEEDBACK if settings.require_feedback \
+            else TickState.WAITING
+        self.held = None              # last published strokes, (n,)
         self.infeasible = None        # last infeasible IKSolution (violations built on demand)
         self.guard_reason = ''        # what the output guard refused
         self.fault = ''               # the exception of the last HOLD_FAULT tick
+        self.stop_reason = ''         # an external stop's reason (following error, feedback)
         self.scale = 1.0
+        self.sample = None            # the generator's last StreamSample
+        self.generator = None
+        self._last_stamp_ns = None
+        self._last_dt = None
+        self._start_unsent = False    # the start sample is the next setpoint (bumpless)
         self.set_machine(machine)
 
+    @property
+    def started(self):
+        """True once the stream has a start (measured strokes, or the first target's)."""
+        return self.generator.strokes is not None
+
     def set_machine(self, machine):
-        """Use a new machine (same cylinders, new limits)."""
+        """Use a new machine (same cylinders, new limits); the stream goes on from where it is."""
         self.machine = machine
         self.guard = OutputGuard(machine)
+        b = self.guard.bounds
+        old = self.generator
+        self.generator = SetpointGenerator(b.max_speed, b.max_accel, b.stroke_min, b.stroke_max)
+        if old is not None and old.strokes is not None:
+            # With the accelerations: the next step must agree with the published ones.
+            self.generator.reset(old.strokes, old.velocities, old.accelerations)
+
+    def start(self, strokes, velocities=None):
+        """Bumpless start at the measured strokes (and velocities); the next setpoint is them."""
+        self.sample = self.generator.reset(strokes, velocities)
+        self._last_stamp_ns = None
+        self._start_unsent = True
+
+    def restart(self):
+        """Forget the stream (deactivated and silent): the next activation starts anew."""
+        b = self.guard.bounds
+        self.generator = SetpointGenerator(b.max_speed, b.max_accel, b.stroke_min, b.stroke_max)
+        self.sample = None
+        self._last_stamp_ns = None
+        self._start_unsent = False
+        self.state = TickState.WAITING_FEEDBACK if self.settings.require_feedback \
+            else TickState.WAITING
 
     # ------------------------------------------------------------------ the tick
-    def tick(self, tick_ns, target, target_stamp_ns, period_ns):
+    def tick(self, tick_ns, target, target_stamp_ns, period_ns, stop=None):
         """Decide tick ``tick_ns``'s setpoint for the held ``target`` (or None).
 
-        Returns True if the output arrays hold a setpoint to publish. Never raises: an
-        unexpected exception holds the last valid strokes (HOLD_FAULT) and is kept in
-        :attr:`fault`; the next valid tick recovers.
+        ``stop`` is a TickState (HOLD_FEEDBACK, HOLD_FOLLOWING, INACTIVE) that makes this a
+        controlled-stop tick whatever the target. Returns True if the output arrays hold a
+        setpoint to publish. Never raises: an unexpected exception stops the cylinders under
+        control (HOLD_FAULT), kept in :attr:`fault`; the next valid tick recovers.
         """
         try:
-            return self._tick(tick_ns, target, target_stamp_ns, period_ns)
+            return self._tick(tick_ns, target, target_stamp_ns, period_ns, stop)
         except Exception as exc:  # noqa: BLE001 - the cylinders must get a setpoint regardless
             self.fault = f'{type(exc).__name__}: {exc}'
-            return self._hold(TickState.HOLD_FAULT)
+            try:
+                return self._stop(TickState.HOLD_FAULT, self._dt(tick_ns, period_ns))
+            except Exception:  # noqa: BLE001 - the generator itself failed: hold what was sent
+                self.state = TickState.HOLD_FAULT
+                return self._hold_last()
 
-    def _tick(self, tick_ns, target, target_stamp_ns, period_ns):
-        if target is None:
-            self.state = TickState.WAITING
-            return False
+    def _dt(self, tick_ns, period_ns):
+        last = self._last_stamp_ns
+        if last is not None and tick_ns == last:
+            return self._last_dt      # the same tick again (the fault path): the same step
+        self._last_stamp_ns = tick_ns
+        dt = period_ns * 1e-9 if last is None or tick_ns < last else (tick_ns - last) * 1e-9
+        self._last_dt = dt
+        return dt
+
+    def _tick(self, tick_ns, target, target_stamp_ns, period_ns, stop):
         s = self.settings
+        if not self.started:
+            if target is None or s.require_feedback:
+                self.state = TickState.WAITING_FEEDBACK if s.require_feedback \
+                    else TickState.WAITING
+                return False
+            if tick_ns - target_stamp_ns > s.timeout_ns:
+                self.state = TickState.HOLD_STALE       # no start at a stale target's strokes
+                return False
+            # No feedback by choice: assume the cylinders rest at the first target's strokes,
+            # once there is a reachable one (nothing is published before); under scale_speed
+            # one too fast for the limits will do (its strokes are reachable).
+            first = solve(self.machine, extrapolate(target, 0.0))
+            if not (first.feasible or (s.scale_speed and not {
+                    v.limit for v in first.violations} - {'speed', 'acceleration'})):
+                self.infeasible = first
+                self.state = TickState.HOLD_UNREACHABLE
+                return False
+            self.start(first.strokes)
+        dt = self._dt(tick_ns, period_ns)
+        if stop is not None:
+            return self._stop(stop, dt)
+        if target is None:
+            return self._stop(TickState.WAITING, dt)
         age_ns = tick_ns - target_stamp_ns
         if age_ns > s.timeout_ns:
-            return self._hold(TickState.HOLD_STALE)
-        dt = age_ns * 1e-9
-        dt = 0.0 if dt < 0.0 else (s.max_extrapolation_s if dt > s.max_extrapolation_s else dt)
-        x = extrapolate(target, dt)
-        sol = solve(self.machine, x.position, x.rotation, velocity=x.velocity,
-                    angular_velocity=x.angular_velocity, acceleration=x.acceleration,
-                    angular_acceleration=x.angular_acceleration)
+            return self._stop(TickState.HOLD_STALE, dt)
+        horizon = age_ns * 1e-9
+        horizon = 0.0 if horizon < 0.0 else min(horizon, s.max_extrapolation_s)
+        x = extrapolate(target, horizon)
+        sol = solve(self.machine, x)
         if sol.feasible:
-            return self._publish(sol.strokes, sol.velocities, sol.accelerations,
-                                 TickState.TRACKING)
+            return self._follow(sol.strokes, sol.velocities, sol.accelerations, dt, None)
         self.infeasible = sol
-        if s.scale_speed:
-            return self._scaled(x, sol, period_ns)
-        return self._hold(TickState.HOLD_UNREACHABLE)
+        if s.scale_speed and not {v.limit for v in sol.violations} - {'speed', 'acceleration'}:
+            return self._scaled(x, sol, dt)
+        return self._stop(TickState.HOLD_UNREACHABLE, dt)
 
-    def _scaled(self, x, sol, period_ns):
-        """scale_speed policy: time-scale v, omega by k and a, alpha by k^2 to meet the limits.
+    def _scaled(self, x, sol, dt):
+        """scale_speed: time-scale v, omega by k and a, alpha by k^2 onto the limits.
 
         Only when the strokes, sway and condition limits hold at the pose (scaling cannot fix
-        those); the scaled solution is solved by the core and guarded like any other. The
-        strokes move from the last published ones toward the target's by at most what the
-        speed limit allows in one tick (one common fraction for all cylinders), so the
-        positions, not only the velocity fields, respect the limit; they catch up with the
-        target once it slows down.
+        those). The generator then moves the strokes toward the scaled target's within the
+        limits; they catch up with the target once it slows down.
         """
-        if {v.limit for v in sol.violations} - {'speed', 'acceleration'}:
-            return self._hold(TickState.HOLD_UNREACHABLE)
         bounds = self.guard.bounds
         with np.errstate(divide='ignore', invalid='ignore'):
             k_v = np.min(bounds.max_speed / np.abs(sol.velocities))
@@ -131,43 +212,71 @@ class SetpointDecider:
                        acceleration=x.acceleration * (k * k),
                        angular_acceleration=x.angular_acceleration * (k * k))
         if not scaled.feasible:
-            return self._hold(TickState.HOLD_UNREACHABLE)
+            return self._stop(TickState.HOLD_UNREACHABLE, dt)
         self.scale = k
-        strokes = scaled.strokes
-        if self.held is not None:
-            step = strokes - self.held
-            with np.errstate(divide='ignore', invalid='ignore'):
-                room = np.min(bounds.max_speed * (period_ns * 1e-9) / np.abs(step))
-            if room < 1.0:
-                strokes = self.held + room * step
-        return self._publish(strokes, scaled.velocities, scaled.accelerations, TickState.SCALED)
+        return self._follow(scaled.strokes, scaled.velocities, scaled.accelerations, dt,
+                            TickState.SCALED)
 
-    def _publish(self, strokes, velocities, accelerations, state):
+    def _follow(self, strokes, velocities, accelerations, dt, state):
         guard = self.guard
         if not guard.admits(strokes, velocities, accelerations):
             self.infeasible = None
             self.guard_reason = guard.refusal(strokes, velocities, accelerations)
-            return self._hold(TickState.HOLD_GUARD)
-        guard.clip_into(strokes, velocities, accelerations,
+            return self._stop(TickState.HOLD_GUARD, dt)
+        if self._start_unsent:
+            return self._emit_start(state or TickState.TRANSITION)
+        sample = self.generator.step(dt, strokes, velocities, accelerations)
+        return self._emit(sample, state or _MOVING[sample.mode])
+
+    def _stop(self, state, dt):
+        if self._start_unsent:
+            return self._emit_start(state)
+        return self._emit(self.generator.stop(dt), state)
+
+    def _emit_start(self, state):
+        # The first setpoint after a start is the start itself (the measured strokes, or the
+        # first target's): the stream moves from the next tick on.
+        self._start_unsent = False
+        return self._emit(self.sample, state)
+
+    def _emit(self, sample, state):
+        self.sample = sample
+        self.state = state
+        guard = self.guard
+        if not guard.admits(sample.strokes, sample.velocities, sample.accelerations):
+            # The generator's output beyond a limit would be a defect of the generator: never
+            # published; the last published strokes are held instead.
+            self.guard_reason = 'stream ' + guard.refusal(sample.strokes, sample.velocities,
+                                                          sample.accelerations)
+            return self._hold_last()
+        guard.clip_into(sample.strokes, sample.velocities, sample.accelerations,
                         self.strokes, self.velocities, self.accelerations)
         self.held = self.strokes.copy()
-        self.state = state
         return True
 
-    def _hold(self, state):
-        self.state = state
+    def _hold_last(self):
         if self.held is None:
-            return False          # nothing valid was ever published: nothing to hold
+            return False
         self.strokes[:] = self.held
         self.velocities[:] = 0.0
         self.accelerations[:] = 0.0
         return True
 
     # ------------------------------------------------------------------ reporting
+    @property
+    def stopped(self):
+        """True when the stream is at standstill after a stop (nothing left to decelerate)."""
+        return self.sample is not None and self.sample.mode is StreamMode.STOPPED
+
     def violation_text(self, limit=8):
-        """The reason of the current hold or scaling: the violations, guard refusal or fault."""
-        if self.state is TickState.HOLD_FAULT:
+        """The reason of the current stop or scaling: violations, guard refusal, fault, cause."""
+        state = self.state
+        if state is TickState.HOLD_FAULT:
             return self.fault
+        if state in (TickState.HOLD_FOLLOWING, TickState.HOLD_FEEDBACK):
+            return self.stop_reason
+        if state is TickState.HOLD_STALE:
+            return ''                 # its text says it all (not an earlier stop's reasons)
         if self.infeasible is None:
             return self.guard_reason
         violations = self.infeasible.violations
@@ -180,7 +289,8 @@ class SetpointDecider:
         """The log line for the current state."""
         state = self.state
         text = state.text
-        if state in (TickState.HOLD_GUARD, TickState.HOLD_FAULT) or (
+        if state in (TickState.HOLD_GUARD, TickState.HOLD_FAULT, TickState.HOLD_FOLLOWING,
+                     TickState.HOLD_FEEDBACK) or (
                 state is TickState.HOLD_UNREACHABLE and self.infeasible is not None):
             text += ': ' + self.violation_text()
         return text

@@ -42,7 +42,13 @@ class NodeSettings:
     max_target_accel_m_s2: float = NODE_PARAMETERS['max_target_accel_m_s2'].default
     max_target_angular_accel_rad_s2: float = \
         NODE_PARAMETERS['max_target_angular_accel_rad_s2'].default
+    require_feedback: bool = NODE_PARAMETERS['require_feedback'].default
     feedback_timeout_s: float = NODE_PARAMETERS['feedback_timeout_s'].default
+    following_error_warn_m: float = NODE_PARAMETERS['following_error_warn_m'].default
+    following_error_max_m: float = NODE_PARAMETERS['following_error_max_m'].default
+    output: str = NODE_PARAMETERS['output'].default
+    trajectory_lead_s: float = NODE_PARAMETERS['trajectory_lead_s'].default
+    autostart: bool = NODE_PARAMETERS['autostart'].default
     feedback_stroke_margin_m: float = NODE_PARAMETERS['feedback_stroke_margin_m'].default
     estimate_pose: bool = NODE_PARAMETERS['estimate_pose'].default
     sensor_sigma_m: float = NODE_PARAMETERS['sensor_sigma_m'].default
@@ -64,6 +70,8 @@ class NodeSettings:
     max_future_ns: int = field(init=False)
     twist_in_shield: bool = field(init=False)
     scale_speed: bool = field(init=False)
+    feedback_timeout_ns: int = field(init=False)
+    lead_ns: int = field(init=False)
 
     def __post_init__(self):
         for f in fields(self):
@@ -79,6 +87,13 @@ class NodeSettings:
         set_(self, 'max_future_ns', int(round(self.max_future_stamp_s * _NS)))
         set_(self, 'twist_in_shield', self.twist_frame == 'shield')
         set_(self, 'scale_speed', self.unreachable_policy == 'scale_speed')
+        set_(self, 'feedback_timeout_ns', int(round(self.feedback_timeout_s * _NS)))
+        set_(self, 'lead_ns', int(round(self.trajectory_lead_s * _NS)))
+        if self.following_error_warn_m > self.following_error_max_m:
+            raise SettingsError('following_error_warn_m',
+                                f'following_error_warn_m = {self.following_error_warn_m!r}: '
+                                'expected at most following_error_max_m = '
+                                f'{self.following_error_max_m!r}')
 
     @classmethod
     def from_parameters(cls, values):

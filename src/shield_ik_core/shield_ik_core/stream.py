@@ -1,0 +1,818 @@
+"""A motion-safe setpoint stream: the setpoint generator between the IK and the hydraulic layer.
+
+:class:`SetpointGenerator` turns a stream of target setpoints (strokes, stroke velocities, stroke
+accelerations, each shape (n,), SI units; usually exact IK solutions) into the stream a machine
+may execute. Between any two consecutive outputs, for every cylinder (tolerances in
+:func:`consistency_tolerances` and :data:`STEP_TOLERANCE_M`):
+
+- ``|stroke step| <= max_speed dt`` and ``|velocity step| <= max_accel dt``;
+- ``|velocity| <= max_speed``, ``|acceleration| <= max_accel``, strokes in [stroke_min,
+  stroke_max];
+- the velocities and accelerations describe the strokes: each output is a knot of a C2
+  piecewise-cubic trajectory whose acceleration is linear within a tick, so
+  ``v1 - v0 = (a0 + a1) dt / 2`` and ``x1 - x0 = (v0 + v1) dt / 2 + (a0 - a1) dt^2 / 12``;
+  the trapezoid rule for strokes therefore holds to ``max_accel dt^2 / 6``.
+
+While the target moves within the limits and the generator is on it, the output *is* the target
+(mode TRACKING, the identity). Otherwise (a jump, a start from measured strokes, a recovery, a
+target faster than the limits) the generator moves toward the target in near-minimal time, every
+cylinder on one common time scaling, and rejoins exact tracking without overshoot (mode
+TRANSITION). :meth:`SetpointGenerator.stop` brings every cylinder to standstill within
+max_accel, all stopping at the same tick (STOPPING), then holds (STOPPED).
+
+The transition plan (docs/stream.md): in error coordinates ``e = x - x_target(t)`` (the target
+extrapolated with its velocity and acceleration), each cylinder follows three phases with common
+switching ticks shared by all cylinders: n1 ticks of constant error acceleration p_i, n2 ticks of
+cruise, n3 ticks of constant error acceleration q_i, then the target. For given (n1, n2, n3) the
+per-cylinder p_i, q_i and cruise velocity c_i follow in closed form (linear in the cylinder's
+error state), so the motion is one common time scaling; from rest, or from a jump while tracking,
+it is a straight line in stroke space. The generator picks the feasible (n1, n2, n3) with the
+fewest ticks, by a vectorised closed-form search, on every tick (re-planning against the newest
+target). Pure numpy, no Python loop over cylinders.
+"""
+
+from dataclasses import dataclass
+import enum
+import math
+
+import numpy as np
+
+__all__ = ['SetpointGenerator', 'StreamMode', 'StreamSample', 'STEP_TOLERANCE_M',
+           'STEP_TOLERANCE_M_S', 'VELOCITY_CONSISTENCY_FRACTION', 'consistency_tolerances',
+           'stream_violations']
+
+#: Rounding tolerance on a stroke step (m) and on the stroke range: ``|x1 - x0| <= max_speed dt
+#: + STEP_TOLERANCE_M``.
+STEP_TOLERANCE_M = 1e-9
+#: Rounding tolerance on a velocity step (m/s): ``|v1 - v0| <= max_accel dt + STEP_TOLERANCE_M_S``;
+#: also the absolute part of the velocity-consistency tolerance.
+STEP_TOLERANCE_M_S = 1e-9
+#: The velocity step agrees with the trapezoid of the accelerations to this fraction of the
+#: largest velocity step, ``max_accel dt`` (the generator's own steps agree to rounding; a target
+#: is tracked as it is only while it agrees to this).
+VELOCITY_CONSISTENCY_FRACTION = 0.01
+#: Relative rounding tolerance on the speed and acceleration limits (as the core's RATE_TOLERANCE).
+_RATE_TOL = 1e-9
+#: A plan may reach the limits to this relative tolerance: re-solving a plan near its end
+#: divides small differences of strokes, which rounds at about 1e-16 m / error. The knot is then
+#: clipped onto the limits exactly (docs/stream.md).
+_PLAN_TOL = 1e-6
+#: A target faster than the limits is time-scaled (velocities by k, accelerations by k^2) onto
+#: this fraction of the limits, which leaves the plan room to catch up.
+_SCALE_MARGIN = 0.95
+#: Fallback plan: the target's velocity scaled to at most this fraction of max_speed, zero accel.
+_FALLBACK_SPEED_FRACTION = 0.8
+#: A plan without a final phase is accepted if it ends this close to the target (m).
+_END_RESIDUAL_M = 1e-12
+_COARSE = 12          # geometric grid of phase-1 lengths, first pass
+_FINE = 8             # second pass, between the neighbours of the best
+
+
+class StreamMode(enum.Enum):
+    """What the generator is doing; ``mode.value`` is the text for people."""
+
+    TRACKING = 'tracking: the output is the target'
+    TRANSITION = 'transition: moving toward the target within the limits'
+    STOPPING = 'stopping: decelerating to standstill within max_accel'
+    STOPPED = 'stopped: holding at standstill'
+
+
+@dataclass(frozen=True, eq=False)
+class StreamSample:
+    """One output of the generator.
+
+    Attributes
+    ----------
+    strokes, velocities, accelerations : ndarray, shape (n,)
+        The setpoint (m, m/s, m/s^2). The generator's own arrays are not shared: a caller may keep
+        or modify them.
+    mode : StreamMode
+        The mode this sample was made in.
+    remaining_s : float
+        TRANSITION: the planned time until the output rejoins the target (s); STOPPING: until
+        standstill; 0 in TRACKING and STOPPED.
+    target_scale : float
+        1, or the time-scaling factor k < 1 applied to a target faster than the limits
+        (velocities times k, accelerations times k^2) in the plan of this tick.
+    """
+
+    strokes: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    mode: StreamMode
+    remaining_s: float = 0.0
+    target_scale: float = 1.0
+
+
+def consistency_tolerances(dt, max_accel):
+    """The tolerances of the consistency rules for one tick of ``dt`` seconds.
+
+    Parameters
+    ----------
+    dt : float
+        The tick (s).
+    max_accel : float or array-like, shape (n,)
+        Acceleration limit (m/s^2).
+
+    Returns
+    -------
+    stroke_tol : ndarray
+        ``|x1 - x0 - (v0 + v1) dt / 2| <= stroke_tol`` (m): ``max_accel dt^2 / 6 + 1e-9``, the
+        largest defect of the trapezoid rule on the generator's piecewise-cubic stream.
+    velocity_tol : ndarray
+        ``|v1 - v0 - (a0 + a1) dt / 2| <= velocity_tol`` (m/s): ``0.01 max_accel dt + 1e-9``.
+    """
+    amax = np.asarray(max_accel, dtype=float)
+    return (amax * dt * dt / 6.0 + STEP_TOLERANCE_M,
+            VELOCITY_CONSISTENCY_FRACTION * amax * dt + STEP_TOLERANCE_M_S)
+
+
+def stream_violations(times, strokes, velocities, accelerations, max_speed, max_accel,
+                      stroke_min, stroke_max, limit=10):
+    """Every broken stream rule in a recorded stream, as text (empty list: the stream is safe).
+
+    Checks each sample (finite, within the limits) and each consecutive pair (step bounds and
+    the consistency rules, with ``dt`` the difference of the times).
+
+    Parameters
+    ----------
+    times : array-like, shape (N,)
+        Sample times (s), strictly increasing.
+    strokes, velocities, accelerations : array-like, shape (N, n)
+        The stream (m, m/s, m/s^2).
+    max_speed, max_accel, stroke_min, stroke_max : float or array-like, shape (n,)
+        The limits.
+    limit : int
+        At most this many messages (then one line saying how many more).
+
+    Returns
+    -------
+    list of str
+        One line per broken rule: ``'sample 12 -> 13, cylinder 4: stroke step 1.2e-3 m > ...'``.
+    """
+    t = np.asarray(times, dtype=float)
+    x, v, a = (np.atleast_2d(np.asarray(z, dtype=float)) for z in
+               (strokes, velocities, accelerations))
+    vmax = np.broadcast_to(np.asarray(max_speed, float), x.shape[1:])
+    amax = np.broadcast_to(np.asarray(max_accel, float), x.shape[1:])
+    lo = np.broadcast_to(np.asarray(stroke_min, float), x.shape[1:])
+    hi = np.broadcast_to(np.asarray(stroke_max, float), x.shape[1:])
+    out = []
+
+    def report(mask, text):
+        for k, i in zip(*np.nonzero(mask)):
+            out.append(text(k, i))
+
+    with np.errstate(invalid='ignore', over='ignore'):
+        bad = ~(np.isfinite(x) & np.isfinite(v) & np.isfinite(a))
+        report(bad, lambda k, i: f'sample {k}, cylinder {i + 1}: not finite')
+        report(~((x >= lo - STEP_TOLERANCE_M) & (x <= hi + STEP_TOLERANCE_M)) & ~bad,
+               lambda k, i: f'sample {k}, cylinder {i + 1}: stroke {x[k, i]:.9g} m outside '
+                            f'[{lo[i]:g}, {hi[i]:g}]')
+        report(np.abs(v) > vmax * (1 + _RATE_TOL),
+               lambda k, i: f'sample {k}, cylinder {i + 1}: |velocity| {abs(v[k, i]):.9g} '
+                            f'm/s > {vmax[i]:g}')
+        report(np.abs(a) > amax * (1 + _RATE_TOL),
+               lambda k, i: f'sample {k}, cylinder {i + 1}: |acceleration| {abs(a[k, i]):.9g} '
+                            f'm/s^2 > {amax[i]:g}')
+        dt = np.diff(t)[:, None]
+        if np.any(~(dt > 0)):
+            k = int(np.argmax(~(dt[:, 0] > 0)))
+            out.append(f'sample {k} -> {k + 1}: time does not increase')
+            dt = np.where(dt > 0, dt, np.nan)
+        dx, dv = np.diff(x, axis=0), np.diff(v, axis=0)
+        xtol, vtol = consistency_tolerances(dt, amax)
+        checks = [
+            (np.abs(dx) - vmax * dt, STEP_TOLERANCE_M, 'stroke step', 'm'),
+            (np.abs(dv) - amax * dt, STEP_TOLERANCE_M_S, 'velocity step', 'm/s'),
+            (np.abs(dx - (v[:-1] + v[1:]) * dt / 2) - xtol, 0.0,
+             'stroke step - (v0 + v1) dt / 2', 'm'),
+            (np.abs(dv - (a[:-1] + a[1:]) * dt / 2) - vtol, 0.0,
+             'velocity step - (a0 + a1) dt / 2', 'm/s'),
+        ]
+        for excess, tol, name, unit in checks:
+            report(excess > tol, lambda k, i, e=excess, n=name, u=unit:
+                   f'sample {k} -> {k + 1}, cylinder {i + 1}: {n} beyond its bound by '
+                   f'{e[k, i]:.3g} {u}')
+    if len(out) > limit:
+        out = out[:limit] + [f'and {len(out) - limit} more']
+    return out
+
+
+def _vector(name, value, n):
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f'{name}: expected a scalar or shape ({n},), got shape {arr.shape}')
+    return arr
+
+
+def _frozen(arr):
+    arr.flags.writeable = False
+    return arr
+
+
+class _Errors:
+    """One tick's error state against the target model, and the plan's per-cylinder constants.
+
+    The target model is ``x_t(tau) = xt + vt (tau - dt) + at (tau - dt)^2 / 2``, tau the time
+    since the current knot (knot 0); the new knot is at tau = dt, where the model is the target.
+    """
+
+    __slots__ = ('dt', 'xt', 'vt', 'at', 'accel', 'moving', 'e0', 'w0', 'al0', 'base', 'pd0',
+                 'pd1', 'vt0', 'vlo', 'vhi', 'vslope', 'qpos', 'qneg', 'lo_rate', 'hi_rate')
+
+    def __init__(self, gen, dt, xt, vt, at, accel):
+        self.dt, self.xt, self.vt, self.at = dt, xt, vt, at
+        self.accel = accel
+        self.moving = accel or bool(vt.any())
+        vmax, amax = gen.max_speed, gen.max_accel
+        self.e0 = e0 = gen._x - (xt - dt * vt + (0.5 * dt * dt) * at)
+        self.vt0 = vt0 = vt - dt * at if accel else vt
+        self.w0 = w0 = gen._v - vt0
+        self.al0 = al0 = gen._a - at if accel else gen._a
+        # Error velocity half a tick on (the knot model's "viability" velocity).
+        self.base = w0 + (0.5 * dt) * al0
+        # pd(n1) = e0 + w0 dt (n1 + 1) / 2 + al0 dt^2 (3 n1 + 1) / 12 = pd0 + n1 pd1.
+        self.pd0 = e0 + (0.5 * dt) * w0 + (dt * dt / 12.0) * al0
+        self.pd1 = (0.5 * dt) * w0 + (dt * dt / 4.0) * al0
+        # Cruise velocity bounds at tau = (n1 + 1/2) dt: vlo - n1 vslope <= c <= vhi - n1 vslope.
+        drift = vt0 + (0.5 * dt) * at if accel else vt0
+        self.vlo, self.vhi = -vmax - drift, vmax - drift
+        self.vslope = dt * at if accel else None
+        # Phase-1 bounds on c: base - n1 lo_rate <= c <= base + n1 hi_rate (|p + at| <= A).
+        self.lo_rate = dt * (amax + at) if accel else dt * amax
+        self.hi_rate = dt * (amax - at) if accel else self.lo_rate
+        # Phase 3: n3 >= u |pd| qpos (pd >= 0, q > 0) or u |pd| qneg.
+        self.qpos = 1.0 / self.hi_rate
+        self.qneg = 1.0 / self.lo_rate
+
+
+class SetpointGenerator:
+    """Time-synchronised, limit-safe setpoint stream toward a moving target (see the module doc).
+
+    Parameters
+    ----------
+    max_speed, max_accel : float or array-like, shape (n,)
+        Stroke speed (m/s) and acceleration (m/s^2) limits, > 0 and finite.
+    stroke_min, stroke_max : float or array-like, shape (n,)
+        Stroke range (m), ``stroke_min < stroke_max``.
+    n : int, optional
+        Number of cylinders, needed only when every limit is a scalar.
+
+    Attributes
+    ----------
+    strokes, velocities, accelerations : ndarray, shape (n,)
+        The last output (read-only; None before :meth:`reset`).
+    mode : StreamMode
+        The mode of the last output.
+    n : int
+        Number of cylinders.
+
+    Notes
+    -----
+    Call :meth:`reset` first (measured strokes, bumpless start), then every tick either
+    :meth:`step` (a target) or :meth:`stop` (no usable target). Every array the generator
+    returns is read-only and never modified afterwards (no copy is needed to keep it). Not
+    thread-safe.
+
+    Examples
+    --------
+    >>> gen = SetpointGenerator(0.1, 0.02, 0.0, 2.15, n=3)
+    >>> gen.reset([0.5, 0.5, 0.5]).mode is StreamMode.STOPPED
+    True
+    >>> s = gen.step(0.01, [0.6, 0.6, 0.6], [0.0] * 3, [0.0] * 3)
+    >>> s.mode is StreamMode.TRANSITION and bool(s.strokes[0] < 0.6)
+    True
+    """
+
+    def __init__(self, max_speed, max_accel, stroke_min, stroke_max, n=None):
+        sizes = {np.size(v) for v in (max_speed, max_accel, stroke_min, stroke_max)
+                 if np.ndim(v) > 0}
+        if n is None:
+            if len(sizes) != 1:
+                raise ValueError('n: give the number of cylinders, or limits of one shape (n,) '
+                                 f'(got sizes {sorted(sizes) or "all scalar"})')
+            n = sizes.pop()
+        n = int(n)
+        if n < 1:
+            raise ValueError(f'n = {n}: expected at least 1 cylinder')
+        self.n = n
+        self.max_speed = _frozen(_vector('max_speed', max_speed, n))
+        self.max_accel = _frozen(_vector('max_accel', max_accel, n))
+        self.stroke_min = _frozen(_vector('stroke_min', stroke_min, n))
+        self.stroke_max = _frozen(_vector('stroke_max', stroke_max, n))
+        for name in ('max_speed', 'max_accel'):
+            value = getattr(self, name)
+            if not np.all(np.isfinite(value) & (value > 0)):
+                raise ValueError(f'{name} = {value.tolist()}: expected finite values > 0')
+        if not (np.all(np.isfinite(self.stroke_min)) and np.all(np.isfinite(self.stroke_max))
+                and np.all(self.stroke_min < self.stroke_max)):
+            raise ValueError(f'stroke_min = {self.stroke_min.tolist()}, stroke_max = '
+                             f'{self.stroke_max.tolist()}: expected finite values with '
+                             'stroke_min < stroke_max')
+        self._neg_speed = _frozen(-self.max_speed)
+        self._neg_accel = _frozen(-self.max_accel)
+        self._mid = (self.stroke_min + self.stroke_max) / 2
+        self._half = (self.stroke_max - self.stroke_min) / 2
+        self._x = self._v = self._a = None
+        self._mode = StreamMode.STOPPED
+        self._plan = None        # the remainder (n1, n2, n3) of the last tick's plan
+        self._plan_dt = None     # its tick
+        self._expect = None      # its next knot's error acceleration (n,)
+        self._inv_speed = 1.0 / (self.max_speed * (1 + _PLAN_TOL))
+        self._inv_accel = 1.0 / (self.max_accel * (1 + _PLAN_TOL))
+        self._accel_min = float(self.max_accel.min())
+        self._buf = np.empty((7, n))
+        self._inv = np.empty((7, n))
+        self._inv_dt = None
+        self._safe = None
+        # Phase-1 lengths for the coarse search: about 25 % apart, 1 .. 1e7 ticks.
+        self._grid = np.unique(np.round(1.25 ** np.arange(73)))
+        self._coarse_index = {}
+        self._unit = np.linspace(0.0, 1.0, _FINE)[:, None]
+        self._small = np.array([[1, 0, 0]], dtype=float)     # already on the target
+
+    # ------------------------------------------------------------------ state
+    @property
+    def strokes(self):
+        return self._x
+
+    @property
+    def velocities(self):
+        return self._v
+
+    @property
+    def accelerations(self):
+        return self._a
+
+    @property
+    def mode(self):
+        return self._mode
+
+    def _set(self, x, v, a, mode, remaining=0.0, scale=1.0):
+        x.flags.writeable = False
+        v.flags.writeable = False
+        a.flags.writeable = False
+        self._x, self._v, self._a, self._mode = x, v, a, mode
+        return StreamSample(x, v, a, mode, remaining, scale)
+
+    # ------------------------------------------------------------------ public API
+    def reset(self, strokes, velocities=None, accelerations=None):
+        """Start at measured strokes (bumpless): the returned sample is the first setpoint.
+
+        Parameters
+        ----------
+        strokes : array-like, shape (n,)
+            Measured strokes (m); clipped into [stroke_min, stroke_max].
+        velocities : array-like, shape (n,), optional
+            Measured stroke velocities (m/s); default zero. Clipped into +-max_speed and to what
+            can still stop within the stroke range at max_accel.
+        accelerations : array-like, shape (n,), optional
+            Stroke accelerations (m/s^2); default zero. Clipped into +-max_accel. (To start
+            on a known setpoint, e.g. the last one of another generator.)
+
+        Returns
+        -------
+        StreamSample
+            The measured strokes (clipped), the velocities, zero accelerations; mode STOPPED at
+            rest, STOPPING otherwise (then :meth:`step` or :meth:`stop` takes over).
+
+        Raises
+        ------
+        ValueError
+            For a wrong shape or a non-finite value (named).
+        """
+        x = np.clip(self._checked('strokes', strokes), self.stroke_min, self.stroke_max)
+        v = np.zeros(self.n)
+        if velocities is not None:
+            v = np.clip(self._checked('velocities', velocities), self._neg_speed, self.max_speed)
+            room = np.where(v > 0, self.stroke_max - x, x - self.stroke_min)
+            v = np.sign(v) * np.minimum(np.abs(v), np.sqrt(2.0 * self.max_accel * room))
+        a = np.zeros(self.n)
+        if accelerations is not None:
+            a = np.clip(self._checked('accelerations', accelerations), self._neg_accel,
+                        self.max_accel)
+        self._plan = None
+        return self._set(x, v, a,
+                         StreamMode.STOPPING if v.any() or a.any() else StreamMode.STOPPED)
+
+    def step(self, dt, target_strokes, target_velocities, target_accelerations):
+        """The next setpoint, ``dt`` seconds after the last one, toward the target at that time.
+
+        Parameters
+        ----------
+        dt : float
+            Time since the last output (s), > 0.
+        target_strokes, target_velocities, target_accelerations : array-like, shape (n,)
+            The target at the new tick's time (m, m/s, m/s^2), e.g. ``solve(...).strokes`` etc.
+
+        Returns
+        -------
+        StreamSample
+            The target itself (TRACKING) when it is within the limits and one consistent step
+            from the last output; otherwise the next knot of the time-synchronised transition
+            toward it (TRANSITION).
+
+        Raises
+        ------
+        ValueError
+            For a non-finite target value (named), a wrong shape, or a ``dt`` that is not a
+            positive finite number.
+        RuntimeError
+            Before :meth:`reset`.
+        """
+        if self._x is None:
+            raise RuntimeError('SetpointGenerator: call reset(strokes) before step() or stop()')
+        if not 0.0 < dt < math.inf:
+            raise ValueError(f'dt = {dt!r}: expected a positive finite time step (s)')
+        xt = np.asarray(target_strokes, dtype=float)
+        vt = np.asarray(target_velocities, dtype=float)
+        at = np.asarray(target_accelerations, dtype=float)
+        shape = (self.n,)
+        if xt.shape != shape or vt.shape != shape or at.shape != shape:
+            xt = self._checked('target_strokes', xt)
+            vt = self._checked('target_velocities', vt)
+            at = self._checked('target_accelerations', at)
+        # Every rule for the target as the next output, in one (7, n) buffer of
+        # |value| / bound: steps, consistency (docs/stream.md), speed, accel, range. A
+        # non-finite input fails it too, and is then named by _checked.
+        b, inv = self._buf, self._bounds(dt)
+        x0, v0, a0 = self._x, self._v, self._a
+        with np.errstate(all='ignore'):
+            np.subtract(xt, x0, out=b[0])
+            np.subtract(vt, v0, out=b[1])
+            np.add(v0, vt, out=b[2])
+            b[2] *= -0.5 * dt
+            b[2] += b[0]
+            np.add(a0, at, out=b[3])
+            b[3] *= -0.5 * dt
+            b[3] += b[1]
+            b[4] = vt
+            b[5] = at
+            np.subtract(xt, self._mid, out=b[6])
+            np.abs(b, out=b)
+            b *= inv
+            if b.max() <= 1.0:
+                self._plan = None
+                return self._set(np.minimum(np.maximum(xt, self.stroke_min), self.stroke_max),
+                                 np.minimum(np.maximum(vt, self._neg_speed), self.max_speed),
+                                 np.minimum(np.maximum(at, self._neg_accel), self.max_accel),
+                                 StreamMode.TRACKING)
+            in_limits = b[4:].max() <= 1.0
+        if not in_limits:
+            self._checked('target_strokes', xt)
+            self._checked('target_velocities', vt)
+            self._checked('target_accelerations', at)
+        with np.errstate(all='ignore'):
+            a1, remaining, scale = self._transition(dt, xt, vt, at, in_limits)
+            x, v, a = self._advance(dt, a1)
+        return self._set(x, v, a, StreamMode.TRANSITION, remaining, scale)
+
+    def stop(self, dt):
+        """The next setpoint of a controlled stop: every cylinder to standstill, then hold.
+
+        All cylinders decelerate on one common scaling (their velocities stay proportional and
+        reach zero at the same tick), the one that needs it most at max_accel. At standstill the
+        strokes are held with zero velocity and acceleration (STOPPED).
+
+        Parameters
+        ----------
+        dt : float
+            Time since the last output (s), > 0.
+
+        Returns
+        -------
+        StreamSample
+            Mode STOPPING (``remaining_s`` until standstill) or STOPPED.
+        """
+        if self._x is None:
+            raise RuntimeError('SetpointGenerator: call reset(strokes) before step() or stop()')
+        if not 0.0 < dt < math.inf:
+            raise ValueError(f'dt = {dt!r}: expected a positive finite time step (s)')
+        self._plan = None
+        zero = np.zeros(self.n)
+        if self._mode is StreamMode.STOPPED or not (self._v.any() or self._a.any()):
+            return self._set(self._x, zero, zero, StreamMode.STOPPED)
+        with np.errstate(all='ignore'):
+            a1, ticks = self._stop_knot(dt)
+            x, v, a = self._advance(dt, a1)
+        if ticks == 0:
+            # The last knot (a = 0): v = v0 + a0 dt / 2 = 0 to rounding; at rest from now on.
+            return self._set(x, zero, zero, StreamMode.STOPPED)
+        return self._set(x, v, a, StreamMode.STOPPING, ticks * dt)
+
+    # ------------------------------------------------------------------ checks
+    def _checked(self, name, value):
+        arr = np.array(value, dtype=float)
+        if arr.shape != (self.n,):
+            raise ValueError(f'{name}: expected shape ({self.n},), got {arr.shape}')
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f'{name}[{i}] = {float(arr[i])!r}: expected a finite number '
+                             f'(cylinder {i + 1})')
+        return arr
+
+    def _bounds(self, dt):
+        """1 / bound of each row of the tracking check, for this dt (cached)."""
+        if dt != self._inv_dt:
+            inv, vmax, amax = self._inv, self.max_speed, self.max_accel
+            inv[0] = 1.0 / (vmax * dt + STEP_TOLERANCE_M)
+            inv[1] = 1.0 / (amax * dt + STEP_TOLERANCE_M_S)
+            xtol, vtol = consistency_tolerances(dt, amax)
+            inv[2] = 1.0 / xtol
+            inv[3] = 1.0 / vtol
+            inv[4] = 1.0 / (vmax * (1 + _RATE_TOL))
+            inv[5] = 1.0 / (amax * (1 + _RATE_TOL))
+            inv[6] = 1.0 / (self._half + STEP_TOLERANCE_M)
+            # Cylinders this far inside the range can always stop in it (no range check).
+            margin = vmax * vmax / (2.0 * amax) + 3.0 * vmax * dt
+            self._safe = (self.stroke_min + margin, self.stroke_max - margin)
+            self._inv_dt = dt
+        return self._inv
+
+    # ------------------------------------------------------------------ one knot
+    def _advance(self, dt, a1):
+        """The next knot (x1, v1, a1) for knot acceleration ``a1``, projected onto the safe set.
+
+        Knot model (docs/stream.md): the acceleration is linear within the tick, so
+        ``v1 = v0 + (a0 + a1) dt / 2`` and ``x1 = x0 + v0 dt + (2 a0 + a1) dt^2 / 6``.
+        """
+        self._bounds(dt)
+        x0, v0, a0 = self._x, self._v, self._a
+        vmax, amax = self.max_speed, self.max_accel
+        a1 = np.where(np.isfinite(a1), a1, 0.0)
+        # Safe set: |a1| <= A, |v1| <= V and the viability condition |v1 + a1 dt / 2| <= V,
+        # from which coasting (a = 0) keeps every rule, so a1 = 0 is inside whenever the
+        # current knot is viable. With y = (V - h) / dt, h = v0 + a0 dt / 2: v1 <= V is
+        # a1 <= 2 y and viability a1 <= y.
+        h = v0 + (0.5 * dt) * a0
+        y = (vmax - h) / dt
+        z = (self._neg_speed - h) / dt
+        hi = np.minimum(amax, y + np.minimum(y, 0.0))
+        lo = np.maximum(self._neg_accel, z + np.maximum(z, 0.0))
+        a1 = np.minimum(np.maximum(a1, lo), hi)
+        a1 = np.minimum(np.maximum(a1, self._neg_accel), amax)
+        drift = x0 + dt * v0 + (dt * dt / 3.0) * a0
+        safe_lo, safe_hi = self._safe
+        if not ((x0 >= safe_lo) & (x0 <= safe_hi)).all():
+            # Near a stroke limit: one tick in range, and still able to stop in range at
+            # max_accel; a cylinder that could not takes its own full-braking knot instead
+            # (whose stop point is the current one's): safety before the common scaling.
+            k = 6.0 / (dt * dt)
+            a1 = np.minimum(np.maximum(a1, (self.stroke_min - drift) * k),
+                            (self.stroke_max - drift) * k)
+            v1 = v0 + (0.5 * dt) * (a0 + a1)
+            xs = self._stop_point(dt, drift + (dt * dt / 6.0) * a1, v1, a1)
+            late = (xs < self.stroke_min) | (xs > self.stroke_max)
+            if late.any():
+                m0 = np.ceil(np.abs(h) / (amax * dt) - 1e-9)
+                brake = np.where(m0 > 0, -h / (np.maximum(m0, 1.0) * dt), 0.0)
+                a1 = np.where(late, brake, a1)
+        v1 = v0 + (0.5 * dt) * (a0 + a1)
+        x1 = drift + (dt * dt / 6.0) * a1
+        if not (np.isfinite(x1).all() and np.isfinite(v1).all()):
+            # Overflow at an absurd dt: hold, which a dt that large allows.
+            return x0.copy(), np.zeros(self.n), np.zeros(self.n)
+        return (np.minimum(np.maximum(x1, self.stroke_min), self.stroke_max),
+                np.minimum(np.maximum(v1, self._neg_speed), vmax), a1)
+
+    def _stop_point(self, dt, x, v, a):
+        """Where each cylinder comes to rest from knot (x, v, a), braking alone at max_accel."""
+        h = v + (0.5 * dt) * a
+        m1 = np.ceil(np.abs(h) / (self.max_accel * dt) - 1e-9)
+        d = np.where(m1 > 0, -h / (np.maximum(m1, 1.0) * dt), 0.0)
+        ticks = m1 + 1.0
+        # Knots: a, then m1 knots of d, then 0 (the knot-model sum of docs/stream.md).
+        return x + v * (ticks * dt) + (dt * dt) * (a * (0.5 * (ticks - 1.0 / 3.0))
+                                                   + d * (m1 * ticks - 0.5 * m1 * (m1 + 1.0)))
+
+    def _stop_knot(self, dt):
+        """Knot acceleration of the common-scaled stop, and the ticks to standstill after it."""
+        # Knots 1..m at d = -(v0 + a0 dt/2) / (m dt), then one at zero: v = 0. d is
+        # proportional to the half-tick velocity v0 + a0 dt/2, so every cylinder's velocity is
+        # that vector times one common ramp; the cylinder that needs it most brakes at max_accel.
+        half = self._v + (0.5 * dt) * self._a
+        ticks = float(np.max(np.abs(half) / (self.max_accel * dt)))
+        m = math.ceil(ticks - 1e-9) if 1e-9 < ticks < 1e15 else (0 if ticks <= 1e-9 else 1e15)
+        if m == 0:
+            return np.zeros(self.n), 0
+        return -half / (m * dt), m
+
+    # ------------------------------------------------------------------ the plan
+    def _transition(self, dt, xt, vt, at, in_limits):
+        """Knot acceleration of this tick, the planned remaining time and the target scale."""
+        scale = 1.0
+        if not in_limits:
+            # A target out of range: aim at rest on the limit. A target faster than the
+            # limits: time-scale it onto _SCALE_MARGIN of them (one factor for all cylinders).
+            out = (xt < self.stroke_min) | (xt > self.stroke_max)
+            if out.any():
+                xt = np.clip(xt, self.stroke_min, self.stroke_max)
+                vt, at = np.where(out, 0.0, vt), np.where(out, 0.0, at)
+            kv = float(np.max(np.abs(vt) / self.max_speed))
+            ka = float(np.max(np.abs(at) / self.max_accel))
+            if kv > 1.0 or ka > 1.0:
+                scale = _SCALE_MARGIN / max(kv, math.sqrt(ka), 1.0)
+                vt, at = vt * scale, at * (scale * scale)
+        result = self._plan_toward(dt, xt, vt, at)
+        if result is None:
+            # Fallback 1 (a target the plan cannot catch, or leaving the range): plan toward
+            # where the target is now, at rest; re-planned every tick, this follows it with lag.
+            zero = np.zeros(self.n)
+            result = self._plan_toward(dt, xt, zero, zero)
+            scale = 0.0
+        if result is None:
+            # Fallback 2: brake (the stop's common scaling) this tick; re-plan on the next.
+            self._plan = None
+            return self._stop_knot(dt)[0], math.inf, scale
+        a1, ticks = result
+        return a1, (ticks - 1.0) * dt, scale          # after this tick's knot
+
+    def _plan_toward(self, dt, xt, vt, at):
+        """Re-plan toward the target model; (knot acceleration a1, planned ticks) or None."""
+        accel = bool(at.any())
+        if self._plan is not None and self._plan_dt == dt:
+            result = self._warm(dt, xt, vt, at, accel)
+            if result is not None:
+                return result
+        err = _Errors(self, dt, xt, vt, at, accel)
+        cand = self._search(err)
+        ok, p, q, ticks = self._evaluate(err, cand[:, 0:1], cand[:, 1:2], cand[:, 2:3])
+        if not ok.any():
+            self._plan = None
+            return None
+        j = int(np.argmin(np.where(ok, ticks, np.inf)))
+        self._keep(dt, cand[j], p[j], q[j])
+        return (p[j] + at if accel else p[j]), float(ticks[j])
+
+    def _keep(self, dt, plan, p, q):
+        """Store the plan's remainder after this tick and the knot it expects next."""
+        n1, n2, n3 = (float(v) for v in plan)
+        if n1 >= 2:
+            self._plan, self._expect = (n1 - 1.0, n2, n3), p
+        elif n2 >= 1:
+            self._plan, self._expect = (1.0, n2 - 1.0, n3), np.zeros(self.n)
+        elif n3 >= 2:
+            self._plan, self._expect = (1.0, 0.0, n3 - 1.0), q
+        elif n3 == 1:
+            self._plan, self._expect = (1.0, 0.0, 0.0), q
+        else:
+            self._plan = None
+        self._plan_dt = dt
+
+    def _warm(self, dt, xt, vt, at, accel):
+        """Re-solve the last plan's remainder exactly against the newest target.
+
+        While the target moves as its model predicted, the remainder of the last plan is the
+        optimal re-plan (Bellman), so no search is needed; the re-solved first knot then equals
+        the one the plan expected. If it differs by more than 0.1 % of max_accel (the target
+        moved otherwise), or the remainder is no longer feasible, returns None: full search.
+        """
+        n1, n2, n3 = self._plan
+        x0, v0, a0 = self._x, self._v, self._a
+        if accel:
+            vt0 = vt - dt * at
+            e0 = x0 - (xt - dt * vt + (0.5 * dt * dt) * at)
+            al0 = a0 - at
+        else:
+            vt0, al0 = vt, a0
+            e0 = x0 - (xt - dt * vt)
+        w0 = v0 - vt0
+        pd = e0 + (0.5 * dt * (n1 + 1.0)) * w0 + (dt * dt * (3.0 * n1 + 1.0) / 12.0) * al0
+        p_base = w0 + (0.5 * dt) * al0
+        if n3 > 0:
+            c = pd * (-1.0 / (dt * (n2 + 0.5 * (n1 + n3))))
+            q = c * (-1.0 / (n3 * dt))
+            p = (c - p_base) * (1.0 / (n1 * dt))
+        else:
+            if np.abs(pd).max() > _END_RESIDUAL_M:
+                return None
+            c = q = 0.0
+            p = p_base * (-1.0 / (n1 * dt))
+        if np.abs(p - self._expect).max() > 1e-3 * self._accel_min:
+            return None
+        inv = self._inv_accel
+        ap, aq = (p + at, q + at) if accel else (p, q)
+        if max(np.abs(ap * inv).max(), np.abs(aq * inv).max() if n3 > 0 else 0.0) > 1.0:
+            return None
+        if n3 > 0:
+            if accel:
+                for tau in (n1 + 0.5, n1 + n2 + 0.5):
+                    if (np.abs(vt0 + (tau * dt) * at + c) * self._inv_speed).max() > 1.0:
+                        return None
+            elif (np.abs(vt0 + c) * self._inv_speed).max() > 1.0:
+                return None
+        self._keep(dt, (n1, n2, n3), p, q if n3 > 0 else p)
+        return ap, n1 + n2 + n3 + 1.0
+
+    def _best(self, err, n1):
+        """For phase-1 lengths n1 (K, 1): the fewest ticks of the closed form, with n2, n3."""
+        dt = err.dt
+        pd = err.pd0 + n1 * err.pd1                          # (K, n)
+        lo = err.base - n1 * err.lo_rate
+        hi = err.base + n1 * err.hi_rate
+        if err.accel:
+            shift = n1 * err.vslope
+            lo = np.maximum(lo, err.vlo - shift)
+            hi = np.minimum(hi, err.vhi - shift)
+        else:
+            lo = np.maximum(lo, err.vlo)
+            hi = np.minimum(hi, err.vhi)
+        # c = -pd u with u = 1 / S > 0 (S the effective cruise time): u's interval per cylinder.
+        mag = np.abs(pd)
+        r = 1.0 / mag
+        pos = pd >= 0
+        # (0 * inf = NaN where pd = 0 and c = 0 sits on a bound: no constraint, hence fmax.)
+        u_lo = np.maximum(np.fmax.reduce(np.where(pos, -hi, lo) * r, axis=1), 0.0)
+        u_hi = np.fmin.reduce(np.where(pos, -lo, hi) * r, axis=1)
+        mu = (mag * np.where(pos, err.qpos, err.qneg) if err.accel else mag * err.qpos)
+        mu = mu.max(axis=1)                                  # n3 >= u mu
+        n1 = n1[:, 0]
+        b = n1 * dt
+        u = np.minimum(u_hi, 4.0 / (b + np.sqrt(b * b + 8.0 * mu * dt)))   # n2 >= 0 boundary
+        n3 = np.maximum(1.0, np.ceil(u * mu - 1e-9))
+        cap = np.minimum(u_hi, n3 / mu)
+        n2 = np.maximum(0.0, np.ceil(1.0 / (dt * cap) - 0.5 * (n1 + n3) - 1e-9))
+        s = n2 + 0.5 * (n1 + n3)
+        feasible = (1.0 / (dt * s) >= u_lo * (1.0 - 1e-12)) & (u > 0)
+        return np.where(feasible, n1 + n2 + n3 + 1.0, np.inf), n2, n3
+
+    def _search(self, err):
+        """Candidate plans (K, 3): coarse then fine search over n1, short plans."""
+        dt = err.dt
+        amax = self.max_accel
+        # Bound of the phase-1 length: a crude bound of the whole transition, in ticks (match
+        # the velocity, then make up the distance, including the lag of the matching, at the
+        # speed left beside the target's).
+        room = np.maximum(self.max_speed - np.abs(err.vt), 1e-3 * self.max_speed)
+        gap = np.abs(err.e0) + err.w0 * err.w0 / (2.0 * amax)
+        bound = float(np.max(2.0 * np.abs(err.w0) / amax + 2.0 * np.sqrt(gap / amax)
+                             + gap / room)) / dt + 4.0
+        m = int(np.searchsorted(self._grid, bound)) + 1 if math.isfinite(bound) else 73
+        m = min(max(m, 2), len(self._grid))
+        index = self._coarse_index.get(m)
+        if index is None:
+            index = np.unique(np.round(np.linspace(0, m - 1, min(m, _COARSE))).astype(int))
+            self._coarse_index[m] = index
+        grid = self._grid[index]
+        ticks, _, _ = self._best(err, grid[:, None])
+        j = int(np.argmin(ticks))
+        if math.isfinite(ticks[j]):
+            lo_n = grid[j - 1] if j > 0 else 1.0
+            hi_n = grid[j + 1] if j + 1 < len(grid) else grid[j] + 2.0
+            fine = np.round(lo_n + (hi_n - lo_n) * self._unit)
+        else:
+            fine = grid[:, None]
+        ticks, n2, n3 = self._best(err, fine)
+        top = np.argsort(ticks)[:3]
+        n1 = fine[top, 0]
+        n2, n3 = n2[top], n3[top]
+        return np.concatenate([self._small, np.stack([n1, n2, n3], axis=1),
+                               np.stack([n1, n2, n3 + 1.0], axis=1)])
+
+    def _evaluate(self, err, n1, n2, n3):
+        """Exact feasibility of candidate plans (K, 1) each: ok (K,), p, q (K, n), ticks (K,)."""
+        dt = err.dt
+        vmax, amax = self.max_speed * (1 + _PLAN_TOL), self.max_accel * (1 + _PLAN_TOL)
+        ticks = n1 + n2 + n3 + 1.0                                    # (K, 1)
+        # Knot model (docs/stream.md): p, q the knot error accelerations of phases 1 and 3,
+        # c the cruise error velocity; e_N = w_N = 0 gives them in closed form. A plan without
+        # a phase 3 (n3 = 0) must already end on the target: its residual is pd.
+        pd = err.pd0 + n1 * err.pd1
+        final = n3 > 0
+        inv_s = np.where(final, 1.0 / (dt * (n2 + 0.5 * (n1 + n3))), 0.0)
+        c = -pd * inv_s
+        p = (c - err.base) * (1.0 / (n1 * dt))
+        q = c * np.where(final, -1.0 / (np.maximum(n3, 1.0) * dt), 0.0)
+        at = err.at
+        if err.accel:
+            ok = (np.abs(p + at) <= amax) & (np.abs(q + at) <= amax)
+            # Knot velocities are linear between these: cruise start and end, plan end.
+            for tau in (n1 + 0.5, n1 + n2 + 0.5):
+                ok &= np.abs(err.vt0 + at * (tau * dt) + c) <= vmax
+            for tau in (ticks - 0.5, ticks):
+                ok &= np.abs(err.vt0 + at * (tau * dt)) <= vmax
+        else:
+            ok = (np.abs(p) <= amax) & (np.abs(q) <= amax) & (np.abs(err.vt + c) <= vmax)
+        if err.moving:
+            # Stroke range: the target model at the plan's end.
+            span = (ticks - 1.0) * dt
+            x_end = err.xt + err.vt * span + (0.5 * at) * (span * span)
+            ok &= (x_end >= self.stroke_min) & (x_end <= self.stroke_max)
+        h = self._v + (0.5 * dt) * self._a
+        if h.any():
+            # Stroke range at the turning point of phase 1 when the initial velocity points
+            # away from the cruise (an unavoidable overshoot).
+            v_c = c + (err.vt0 + at * ((n1 + 0.5) * dt) if err.accel else err.vt)
+            acc = p + at if err.accel else p
+            turn = (h * v_c < 0) & (acc != 0)
+            if turn.any():
+                x_turn = (self._x + (0.5 * dt) * self._v
+                          - h * h / (2.0 * np.where(acc != 0, acc, 1.0)))
+                ok &= ~turn | ((x_turn >= self.stroke_min) & (x_turn <= self.stroke_max))
+        ok = ok.all(axis=1) & ((final[:, 0]) | (np.abs(pd).max(axis=1) <= _END_RESIDUAL_M))
+        ok &= np.isfinite(p).all(axis=1)
+        return ok, p, np.broadcast_to(q, p.shape), ticks[:, 0]
