@@ -65,10 +65,9 @@ NODE_PARAMETERS = {
     'derive_twist_from_poses': NodeParameter(
         False, 'derive v and omega from the last two valid poses instead of target_twist'),
     'unreachable_policy': NodeParameter(
-        'hold', "'hold': an infeasible target holds the last valid strokes; 'scale_speed': "
-        'when only speed/acceleration limits break, the velocity and acceleration setpoints '
-        'are time-scaled (v*k, a*k^2) to the limits and the strokes advance toward the '
-        "target's at most at the speed limit", choices=('hold', 'scale_speed')),
+        'hold', "'hold': an infeasible target brings the cylinders to a controlled stop; "
+        "'scale_speed': when only speed/acceleration limits break, the target is time-scaled "
+        '(v*k, a*k^2) onto the limits and the stream follows it', choices=('hold', 'scale_speed')),
     'ring_frame_id': NodeParameter(
         'ring', 'required header.frame_id of target_pose and frame_id of the outputs (a frame '
         'name: letters, digits, _ and / separators, at most 128 characters)'),
