@@ -71,10 +71,14 @@ def test_estimated_pose_matches_the_core_and_faults_are_named(launch):
     # A 2 mm bias on cylinder 7's sensor: isolated and named with its bias.
     biased = STROKES.copy()
     biased[6] += 0.002
+    # (The test runs over a window of sensor_window messages: once it is full of biased
+    # ones, the bias estimate is the whole 2 mm.)
     status = probe.spin_until(lambda: (s := probe.latest_status('stroke sensors'))
-                              and 'cylinder 7' in s.message and s, every=measure(biased))
-    assert status.level == DiagnosticStatus.WARN, status.message
-    assert abs(float(values(status)['fault bias m']) - 0.002) < 2e-4
+                              and 'cylinder 7' in s.message
+                              and abs(float(values(s)['fault bias m']) - 0.002) < 2e-4 and s,
+                              every=measure(biased))
+    assert status and status.level == DiagnosticStatus.WARN, probe.latest_status(
+        'stroke sensors')
 
     # Two biased sensors: detected, not isolated, ERROR.
     biased[19] -= 0.003

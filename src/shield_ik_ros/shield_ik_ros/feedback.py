@@ -136,12 +136,12 @@ class PoseFromStrokes:
         estimated. Default: the core's ``ForwardSettings.stroke_margin_m`` (10 mm).
     """
 
-    def __init__(self, machine, sigma_m, alpha, stroke_margin_m=None):
+    def __init__(self, machine, sigma_m, alpha, stroke_margin_m=None, window=1):
         self._machine = machine
         margin = {} if stroke_margin_m is None else {
             'stroke_margin_m': stroke_margin_m + STROKE_TOLERANCE_M}   # as StrokeFeedback's
-        self._estimator = ForwardEstimator(machine, ForwardSettings(sigma_m=sigma_m,
-                                                                    alpha=alpha, **margin))
+        self._estimator = ForwardEstimator(machine, ForwardSettings(
+            sigma_m=sigma_m, alpha=alpha, window=window, **margin))
         self.result = None
         self.error = None
         self.disagreement = None      # (position m, angle deg) in the observed DOFs

@@ -155,7 +155,8 @@ class ShieldIkNode(LifecycleNode):
         self._feedback = StrokeFeedback(self._machine, s.feedback_stroke_margin_m)
         self._following = FollowingError(self._machine.cylinder_names)
         self._estimate = PoseFromStrokes(self._machine, s.sensor_sigma_m, s.sensor_alpha,
-                                         stroke_margin_m=s.feedback_stroke_margin_m) \
+                                         stroke_margin_m=s.feedback_stroke_margin_m,
+                                         window=s.sensor_window) \
             if s.estimate_pose else None
         self._stats = TickStats()
         self._last_logged_state = self._decider.state

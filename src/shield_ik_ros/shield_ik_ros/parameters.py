@@ -128,6 +128,10 @@ NODE_PARAMETERS = {
     'sensor_alpha': NodeParameter(
         1e-3, 'false-alarm probability of the stroke-sensor fault test per measurement',
         1e-9, 0.5),
+    'sensor_window': NodeParameter(
+        4, 'the stroke-sensor fault test runs on the mean residual of this many consecutive '
+        'measurements (a bias persists, noise averages: 5 sigma becomes 10 sigma with 4), at a '
+        'detection delay of as many messages', 1, 100, read_only=True),
     'estimate_disagreement_warn_m': NodeParameter(
         0.01, 'WARN when guidance and the strokes disagree by more than this in an observed '
         'position DOF, m', 1e-6, 10.0),

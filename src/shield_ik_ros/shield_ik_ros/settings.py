@@ -53,6 +53,7 @@ class NodeSettings:
     estimate_pose: bool = NODE_PARAMETERS['estimate_pose'].default
     sensor_sigma_m: float = NODE_PARAMETERS['sensor_sigma_m'].default
     sensor_alpha: float = NODE_PARAMETERS['sensor_alpha'].default
+    sensor_window: int = NODE_PARAMETERS['sensor_window'].default
     estimate_disagreement_warn_m: float = \
         NODE_PARAMETERS['estimate_disagreement_warn_m'].default
     estimate_disagreement_warn_deg: float = \
