@@ -5,6 +5,7 @@ Subcommands:
 * ``solve``: one pose (+ optional twist and accel) -> JSON with strokes, velocities, accelerations,
   feasibility and violations.
 * ``batch``: a trajectory CSV -> setpoints CSV (derives twist and accel when the file lacks them).
+  ``--limited``: the limited stream a machine would execute instead (see stream_cli.py).
 * ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
 * ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (workspace.py).
 * ``forward`` / ``forward-batch``: measured strokes -> pose estimate and stroke-sensor fault test
@@ -25,7 +26,7 @@ import sys
 
 import numpy as np
 
-from . import forward_cli
+from . import forward_cli, stream_cli
 from .config import default_config_path, load_machine
 from .kinematics import paper_stroke_accelerations, solve
 from .machine import ConfigError
@@ -105,6 +106,7 @@ def build_parser():
                    + '[,' + ','.join(ACCEL_COLUMNS) + ']]')
     p.add_argument('-o', '--output', metavar='SETPOINTS.csv', help='default: standard output')
     p.add_argument('--strict', action='store_true', help='exit 1 if any pose is infeasible')
+    stream_cli.add_batch_options(p, _finite_float)
     p.set_defaults(handler=_cmd_batch)
 
     p = sub.add_parser('paper', help="the paper's Eq. 37 run: summary, plot and CSV files")
@@ -198,7 +200,13 @@ def _cmd_batch(args, out):
         print(f'shield-ik: {args.input} has no {derived} columns: derived by central finite '
               f'differences of the poses ({order})', file=sys.stderr)
     sol = trajectory.solve(machine)
-    header, data = _setpoint_table(machine, t, sol)
+    if args.limited:
+        header, data, summary = stream_cli.limited_table(machine, t, sol, args.start_strokes)
+        print(f'shield-ik: {summary}', file=sys.stderr)
+    elif args.start_strokes is not None:
+        raise CliError('--start-strokes needs --limited')
+    else:
+        header, data = _setpoint_table(machine, t, sol)
     write_csv(args.output or out, header, data)
     bad = int(np.count_nonzero(~sol.feasible))
     if bad:
