@@ -13,7 +13,6 @@ the point extrapolated with its velocity and acceleration. Parameters and faults
 """
 
 import math
-import signal
 import sys
 
 import numpy as np
@@ -22,15 +21,14 @@ import rclpy
 import rclpy.logging
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from .hydraulics import Fault, FaultKind, HydraulicCylinders, HydraulicsError
+from .process import init_with_stop_signals, spin_until_stopped
 from .qos import SETPOINT_QOS
 
 __all__ = ['FakeHydraulics', 'PARAMETERS', 'main', 'EXIT_CONFIG_ERROR']
@@ -280,34 +278,18 @@ class FakeHydraulics(Node):
         self._pub.publish(msg)
 
 
-class _StopRequest:
-    requested = False
-
-
-def _interrupt(signum, frame):
-    _StopRequest.requested = True
-
-
 def main(args=None):
     """Run until SIGINT/SIGTERM; exit status 2 for an invalid parameter."""
     # As shield_ik_node: SIGINT and SIGTERM end the spin loop within 0.1 s, then a clean exit.
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_with_stop_signals(args)
     try:
         node = FakeHydraulics()
     except StartupError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter {exc}')
         rclpy.try_shutdown()
         sys.exit(EXIT_CONFIG_ERROR)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     try:
-        while not _StopRequest.requested and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.get_logger().info('stopping')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_stopped(node)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

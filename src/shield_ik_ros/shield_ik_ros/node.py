@@ -17,7 +17,6 @@ spins: the tick thread is the only reader of its subscriptions.
 import array
 import collections
 import gc
-import signal
 import sys
 import threading
 import time
@@ -32,10 +31,8 @@ import rclpy
 import rclpy.logging
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from shield_ik_core import ConfigError, MACHINE_PARAMETERS, machine_from_parameters, NODE_NAME
@@ -47,6 +44,7 @@ from .inputs import GuidanceInputs
 from .parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter, FLOAT_PARAMETERS,
                          MACHINE_PARAMETER_RANGES, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
                          validate_machine_parameter_range)
+from .process import init_with_stop_signals, spin_until_stopped
 from .qos import INPUT_QOS, SETPOINT_QOS
 from .realtime import lock_memory, set_fifo_priority, sleep_until_realtime_ns
 from .settings import NodeSettings, SettingsError
@@ -84,6 +82,8 @@ class ShieldIkNode(LifecycleNode):
         self._active = False
         self._deactivating = False
         self.config_error = None
+        self._thread = None
+        self._stop_thread = False
         self._coerce_integer_overrides()
         spec = NODE_PARAMETERS['autostart']
         self.autostart = self.declare_parameter(
@@ -717,29 +717,9 @@ class ShieldIkNode(LifecycleNode):
             self._stats.save(self._settings.stats_file, self._grid.period_ns)
 
 
-class _StopRequest:
-    """SIGINT/SIGTERM only set this flag; the spin loop in :func:`main` ends on it.
-
-    A signal can arrive in the middle of a tick; shutting the context down there would make
-    the tick's publish fail. The executor returns at least once per tick, so the stop takes
-    about one period, then the node is destroyed and rclpy shut down in order.
-    """
-
-    requested = False
-
-
-def _interrupt(signum, frame):
-    _StopRequest.requested = True
-
-
 def main(args=None):
     """Run the node until SIGINT/SIGTERM; exit status 2 for an invalid configuration."""
-    # SIGTERM like SIGINT: a supervisor's stop ends the spin promptly and cleanly. rclpy's own
-    # handlers are not installed: they shut the context down at once, possibly in the middle of
-    # a tick, whose publish would then fail.
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_with_stop_signals(args)
     try:
         node = ShieldIkNode()
         if node.autostart:
@@ -751,18 +731,10 @@ def main(args=None):
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
         rclpy.try_shutdown()
         sys.exit(EXIT_CONFIG_ERROR)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     try:
-        # rclpy.spin() with a stop flag: returns within a tick of SIGINT/SIGTERM.
-        while not _StopRequest.requested and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.get_logger().info('stopping')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_stopped(node)
     finally:
-        if node._configured:
-            node.stop_tick_thread()
+        node.stop_tick_thread()
         node.write_stats()
         node.destroy_node()
         rclpy.try_shutdown()
