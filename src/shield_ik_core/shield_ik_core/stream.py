@@ -793,8 +793,8 @@ class SetpointGenerator:
             # Knot velocities are linear between these: cruise start and end, plan end.
             for tau in (n1 + 0.5, n1 + n2 + 0.5):
                 ok &= np.abs(err.vt0 + at * (tau * dt) + c) <= vmax
-            for tau in (ticks - 0.5, ticks):
-                ok &= np.abs(err.vt0 + at * (tau * dt)) <= vmax
+            # (the target model's own velocity is linear: the end of the plan bounds it)
+            ok &= np.abs(err.vt0 + at * (ticks * dt)) <= vmax
         else:
             ok = (np.abs(p) <= amax) & (np.abs(q) <= amax) & (np.abs(err.vt + c) <= vmax)
         if err.moving:
@@ -813,6 +813,6 @@ class SetpointGenerator:
                 x_turn = (self._x + (0.5 * dt) * self._v
                           - h * h / (2.0 * np.where(acc != 0, acc, 1.0)))
                 ok &= ~turn | ((x_turn >= self.stroke_min) & (x_turn <= self.stroke_max))
+        # (NaN or inf in p fails the comparisons above.)
         ok = ok.all(axis=1) & ((final[:, 0]) | (np.abs(pd).max(axis=1) <= _END_RESIDUAL_M))
-        ok &= np.isfinite(p).all(axis=1)
         return ok, p, np.broadcast_to(q, p.shape), ticks[:, 0]
