@@ -6,6 +6,8 @@ Measures, in one run on the paper's 27-cylinder machine, a stream of noisy strok
 
 (a) ``ForwardEstimator.update``: one warm-started estimate (from the previous message's) with
     the chi-square fault test -- what a node does per ``joint_states`` message;
+(a4) the same with the fault test over a window of 4 messages (``ForwardSettings(window=4)``:
+    the test and isolation on the mean residual of the last 4 fits);
 (b) ``forward``: the stateless call, which also decides the observed DOFs from the Jacobian's
     singular values each time, warm-started the same way;
 (c) baseline: ``scipy.optimize.least_squares`` on the same problem (the same three
@@ -37,8 +39,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, '..', 'src', 'shield_ik_core'))
 
 from shield_ik_core import (chi_square_quantile, default_machine, forward,  # noqa: E402
-                            forward_batch, ForwardEstimator, paper_trajectory, rotation_exp,
-                            solve, strokes)
+                            forward_batch, ForwardEstimator, ForwardSettings, paper_trajectory,
+                            rotation_exp, solve, strokes)
 
 TARGET_US = 100.0
 TARGET_RATIO = 10.0
@@ -115,11 +117,21 @@ def main(argv=None):
                                  initial_orientation=traj.rotations[0])
     estimator.update(measured[0])
 
+    # (a4): the same with a window of 4 messages (the window fills along the stream).
+    estimator4 = ForwardEstimator(machine, ForwardSettings(window=4),
+                                  initial_position=traj.positions[0],
+                                  initial_orientation=traj.rotations[0])
+    estimator4.update(measured[0])
+
     def run_a(k):
         return estimator.update(measured[k])
 
+    def run_a4(k):
+        return estimator4.update(measured[k])
+
     def reseed(k):
         estimator._position, estimator._rotation = previous[k - 1]
+        estimator4._position, estimator4._rotation = previous[k - 1]
 
     def run_b(k):
         p, r = previous[k - 1]
@@ -128,6 +140,7 @@ def main(argv=None):
     lm, trf = scipy_estimator(machine, 'lm'), scipy_estimator(machine, 'trf')
     candidates = {
         '(a) ForwardEstimator.update (warm start, chi-square test)': run_a,
+        '(a4) the same, fault test over a window of 4 messages': run_a4,
         '(b) forward (also decides the DOFs)': run_b,
         '(c) baseline: scipy least_squares, LM, analytic Jacobian': (
             lambda k: lm(measured[k], *previous[k - 1])),
@@ -138,8 +151,10 @@ def main(argv=None):
     for k in items[:20]:
         reseed(k)
         a = run_a(k)
+        a4 = run_a4(k)
         b = run_b(k)
-        for name, fn in list(candidates.items())[2:]:
+        assert np.max(np.abs(a4.position - a.position)) < 1e-12 and a4.fault is None
+        for name, fn in list(candidates.items())[3:]:
             p, r, alarm, _ = fn(k)
             assert np.max(np.abs(p - a.position)) < 1e-9, (name, np.abs(p - a.position))
             assert alarm == (a.fault is not None)
@@ -152,7 +167,7 @@ def main(argv=None):
     started = time.perf_counter()
     for _ in range(args.rounds):
         for name, fn in candidates.items():
-            if name.startswith('(a)'):
+            if name.startswith('(a'):
                 for k in items:         # re-seed outside the timed call
                     reseed(k)
                     t = time.perf_counter_ns()
@@ -197,7 +212,7 @@ def main(argv=None):
     for name, values in samples.items():
         med = statistics.median(values)
         target = ''
-        if name.startswith('(a)'):
+        if name.startswith('(a'):
             target = f'<= {TARGET_US:g} us: {"met" if med <= TARGET_US else "missed"}'
         elif name.startswith('(c)'):
             target = (f'>= {TARGET_RATIO:g}x slower than (a): '

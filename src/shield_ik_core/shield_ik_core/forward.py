@@ -25,7 +25,9 @@ test of the weighted residuals, with ``used cylinders - estimated DOFs`` degrees
 Baarda's max normalised residual test; on detection, the cylinder with the largest normalised
 residual is removed and the rest refitted and re-tested. It is isolated when the refit is
 consistent and removing the runner-up instead is not; otherwise the fault is reported as not
-isolated. Method, assumptions and limits: docs/forward_kinematics.md.
+isolated. With ``ForwardSettings.window`` = k > 1, :class:`ForwardEstimator` applies the test and
+the isolation to the mean residual of its last k messages (noise sigma / sqrt(k)), for biases
+that persist while the noise does not. Method, assumptions and limits: docs/forward_kinematics.md.
 """
 
 import collections
@@ -1040,10 +1042,9 @@ def _isolate(problem, meas, fit, prior_p, prior_r, select):
 def _distance(p0, r0, p1, r1, length):
     """How far two poses are apart: max(|dP|, steering length x rotation angle) (m)."""
     # Angle between the rotations from the trace: cos = (trace(R0^T R1) - 1) / 2.
-    cos = 0.5 * (float(np.vdot(r0, r1)) - 1.0)
+    cos = 0.5 * (float(r0.ravel().dot(r1.ravel())) - 1.0)
     angle = math.acos(max(-1.0, min(1.0, cos)))
-    d0, d1, d2 = (p1 - p0).tolist()
-    return max(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), length * angle)
+    return max(math.dist(p0.tolist(), p1.tolist()), length * angle)
 
 
 class _Window:
@@ -1061,7 +1062,7 @@ class _Window:
         self.key = None
 
     def add(self, key, residuals, position, rotation, length_m):
-        """Add one message's residuals (n,); returns (messages in the window, their mean).
+        """Add one message's residuals (n,); returns (messages in the window, their sum).
 
         Restarts on a new ``key`` (valid cylinders and estimated DOFs); keeps at most
         ``length`` messages, none fitted more than ``_WINDOW_SPAN_M`` from this one.
@@ -1077,12 +1078,11 @@ class _Window:
                                         length_m) > _WINDOW_SPAN_M:
                 self.total = self.total - entries.popleft()[0]
         entries.append((residuals, position, rotation))
-        count = len(entries)
-        if count == 1:
+        if len(entries) == 1:
             self.total = residuals
-            return 1, residuals
-        self.total = self.total + residuals
-        return count, self.total / count
+        else:
+            self.total = self.total + residuals
+        return len(entries), self.total
 
 
 def _estimate_windowed(problem, window, key, meas, valid, prior_p, prior_r, coords, select,
@@ -1099,7 +1099,7 @@ def _estimate_windowed(problem, window, key, meas, valid, prior_p, prior_r, coor
     used = None if (valid is problem.all_valid or valid.all()) else valid
     fit = _fit_one(problem, meas, used, prior_p, prior_r, coords, select,
                    settings.max_iterations)
-    count, mean = window.add(key, fit.residuals, fit.position, fit.rotation, problem.length)
+    count, total = window.add(key, fit.residuals, fit.position, fit.rotation, problem.length)
     if count == 1:
         fit = _test(problem, fit, used, select)
         steps, fault = fit.steps, None
@@ -1111,18 +1111,21 @@ def _estimate_windowed(problem, window, key, meas, valid, prior_p, prior_r, coor
     m = problem.n if used is None else int(np.count_nonzero(used))
     fit.redundancy = m - int(np.count_nonzero(select))
     fit.threshold = _threshold(settings.detector, settings.alpha, fit.redundancy, m)
-    w = None
+    w = mean = None
     if fit.redundancy < 1:
         fit.statistic = 0.0
     elif settings.detector == 'chi2':
-        ru = mean if used is None else mean[used]
-        fit.statistic = float(ru.dot(ru)) / sigma ** 2
+        # count |mean|^2 / sigma_m^2 = |sum|^2 / (count sigma_m^2).
+        ru = total if used is None else total[used]
+        fit.statistic = float(ru.dot(ru)) / (count * settings.sigma_m ** 2)
     else:
+        mean = total / count
         w = _normalised(fit.gram, select, fit.jc, mean, used, sigma)
         tested = np.abs(w[~np.isnan(w)])
         fit.statistic = float(tested.max()) if tested.size else 0.0
     steps, fault = fit.steps, None
     if fit.statistic > fit.threshold:
+        mean = total / count if mean is None else mean
         fit, fault, more = _isolate_window(problem, meas, fit, mean, count, sigma, w, prior_p,
                                            prior_r, select)
         steps += more
