@@ -5,8 +5,8 @@ Measures, in one run, on the paper's 27-cylinder machine (0.1 m/s, 0.02 m/s^2) a
 
 (a) ``step()`` in TRACKING mode: the Eq. 37 run's exact IK targets, the generator on them;
 (b) ``step()`` in TRANSITION after a 50 mm jump of the target while tracking: the first tick
-    (full search of the plan), the following ticks (warm start: the last plan re-solved against
-    the newest target), and all ticks of the transition together;
+    (coarse pass of the search), the second (fine pass), the following ticks (warm start: the
+    last plan re-solved against the newest target), and all ticks of the transition together;
 (c) ``stop()`` from motion, per tick;
 (d) baselines in the same rounds: a copy baseline (the three target arrays copied into a
     result, what any generator must do at least) and Ruckig (community version, compiled)
@@ -91,7 +91,7 @@ class Transition:
         self.jump = np.linspace(-JUMP_M, JUMP_M, machine.cylinder_count)
 
     def run(self):
-        """Times of every tick of one transition: (first, [the others]); its length in ticks."""
+        """Times of one transition's ticks: first, second, [the others]; its length in ticks."""
         gen, x, v, a = self.gen, self.x, self.v, self.a
         gen.reset(x[0], v[0], a[0])
         ticks = []
@@ -100,7 +100,18 @@ class Transition:
             if gen.mode is StreamMode.TRACKING:
                 break
         assert gen.mode is StreamMode.TRACKING, 'the transition did not end'
-        return ticks[0], ticks[1:-1], len(ticks)
+        return ticks[0], ticks[1], ticks[2:-1], len(ticks)
+
+    def starts(self, count):
+        """Times of the first two ticks after the jump, ``count`` times (a reset before each)."""
+        gen, x, v, a = self.gen, self.x, self.v, self.a
+        first, second = [], []
+        for _ in range(count):
+            gen.reset(x[0], v[0], a[0])
+            first.append(timed(gen.step, DT, x[1] + self.jump, v[1], a[1]))
+            second.append(timed(gen.step, DT, x[2] + self.jump, v[2], a[2]))
+            assert gen.mode is StreamMode.TRANSITION
+        return first, second
 
 
 class Stop:
@@ -193,7 +204,7 @@ def ruckig_duration(error, error_velocity, vmax, amax, vt):
 
 
 def duration_ratios(kind, count, seed):
-    """Planned transition time / Ruckig's time-synchronised duration on random jumps."""
+    """Planned transition time (second tick) / Ruckig's time-synchronised duration."""
     rng = np.random.default_rng(seed)
     ratios = []
     while len(ratios) < count:
@@ -216,8 +227,9 @@ def duration_ratios(kind, count, seed):
         dt = duration / 500             # 500 ticks: the ramps cost ~0.6 %
         gen = SetpointGenerator(vmax, amax, -100.0, 100.0)     # Ruckig knows no stroke range
         gen.reset(np.zeros(n), v0)
-        s = gen.step(dt, jump + vt * dt, vt, np.zeros(n))
-        ratios.append((dt + s.remaining_s) / duration)
+        gen.step(dt, jump + vt * dt, vt, np.zeros(n))
+        s = gen.step(dt, jump + vt * 2 * dt, vt, np.zeros(n))     # after the fine pass
+        ratios.append((2 * dt + s.remaining_s) / duration)
     return np.array(ratios)
 
 
@@ -242,23 +254,26 @@ def main(argv=None):
     if ruckig is not None:
         rk = {'finite jerk (0.1 m/s^3)': RuckigOnline(machine.cylinder_count, x, v, a, 0.1),
               'infinite jerk': RuckigOnline(machine.cylinder_count, x, v, a, math.inf)}
-    res = {k: [] for k in ('tracking', 'first', 'warm', 'transition', 'stop', 'copy')}
+    res = {k: [] for k in ('tracking', 'first', 'second', 'warm', 'transition', 'stop', 'copy')}
     res.update({f'ruckig {k}': [] for k in rk})
     lengths = []
     for _ in range(rounds):
         res['copy'] += copy_baseline(x, v, a, per_round)
         res['tracking'] += tracking.samples(per_round)
-        first, warm, length = transition.run()
-        res['first'].append(first)
+        first, second, warm, length = transition.run()
         res['warm'] += warm
-        res['transition'] += [first] + warm
+        res['transition'] += [first, second] + warm
         lengths.append(length)
+        first, second = transition.starts(per_round // 20)
+        res['first'] += first
+        res['second'] += second
         res['stop'] += stop.run(per_round)
         for name, r in rk.items():
             res[f'ruckig {name}'] += r.samples(per_round)
     rows = [
         ('(a) step(), tracking (the identity)', res['tracking']),
-        ('(b) step(), transition: first tick (full search)', res['first']),
+        ('(b) step(), transition: first tick (coarse search)', res['first']),
+        ('(b) step(), transition: second tick (fine search)', res['second']),
         ('(b) step(), transition: later ticks (warm start)', res['warm']),
         ('(b) step(), transition: every tick of it', res['transition']),
         ('(c) stop(), per tick', res['stop']),
@@ -288,10 +303,11 @@ def main(argv=None):
             + f'. The paper\'s machine (27 cylinders, 0.1 m/s, 0.02 m/s^2) at 1 kHz, the Eq. 37 '
             f'run from t = 10 s; {rounds} interleaved rounds of {per_round} calls per candidate '
             f'(one transition per round: {statistics.median(lengths)} ticks after a '
-            f'{1000 * JUMP_M:.0f} mm jump).')
+            f'{1000 * JUMP_M:.0f} mm jump, and {per_round // 20} starts of it for the first and '
+            f'second ticks).')
     text = '\n'.join(['# Setpoint generator benchmark', '', head, '', '## Per-tick cost', ''] +
                      table + ['', '## Transition time against Ruckig', '',
-                              'Planned transition time of the generator (first tick, 500 '
+                              'Planned transition time of the generator (second tick, 500 '
                               'ticks per transition) / Ruckig\'s time-synchronised duration '
                               '(infinite jerk, the same limits).', ''] + ratio_rows) + '\n'
     print(text)

@@ -221,7 +221,8 @@ class _Errors:
     """
 
     __slots__ = ('dt', 'xt', 'vt', 'at', 'accel', 'moving', 'e0', 'w0', 'al0', 'base', 'pd0',
-                 'pd1', 'vt0', 'vlo', 'vhi', 'vslope', 'qpos', 'qneg', 'lo_rate', 'hi_rate')
+                 'pd1', 'vt0', 'vc0', 'vlo', 'vhi', 'vslope', 'qpos', 'qneg', 'lo_rate',
+                 'hi_rate', 'h', 'x_half')
 
     def __init__(self, gen, dt, xt, vt, at, accel):
         self.dt, self.xt, self.vt, self.at = dt, xt, vt, at
@@ -238,8 +239,11 @@ class _Errors:
         self.pd0 = e0 + (0.5 * dt) * w0 + (dt * dt / 12.0) * al0
         self.pd1 = (0.5 * dt) * w0 + (dt * dt / 4.0) * al0
         # Cruise velocity bounds at tau = (n1 + 1/2) dt: vlo - n1 vslope <= c <= vhi - n1 vslope.
-        drift = vt0 + (0.5 * dt) * at if accel else vt0
+        self.vc0 = drift = vt0 + (0.5 * dt) * at if accel else vt0
         self.vlo, self.vhi = -vmax - drift, vmax - drift
+        # The state's velocity half a tick on, and where it is then (turning-point check).
+        self.h = gen._v + (0.5 * dt) * gen._a
+        self.x_half = gen._x + (0.5 * dt) * gen._v
         self.vslope = dt * at if accel else None
         # Phase-1 bounds on c: base - n1 lo_rate <= c <= base + n1 hi_rate (|p + at| <= A).
         self.lo_rate = dt * (amax + at) if accel else dt * amax
@@ -320,6 +324,7 @@ class SetpointGenerator:
         self._mode = StreamMode.STOPPED
         self._plan = None        # the remainder (n1, n2, n3) of the last tick's plan
         self._plan_dt = None     # its tick
+        self._refine = None      # (lo, hi) phase-1 lengths for the fine pass on the next tick
         self._expect = None      # its next knot's error acceleration (n,)
         self._inv_speed = 1.0 / (self.max_speed * (1 + _PLAN_TOL))
         self._inv_accel = 1.0 / (self.max_accel * (1 + _PLAN_TOL))
@@ -394,7 +399,7 @@ class SetpointGenerator:
         if accelerations is not None:
             a = np.clip(self._checked('accelerations', accelerations), self._neg_accel,
                         self.max_accel)
-        self._plan = None
+        self._plan = self._refine = None
         return self._set(x, v, a,
                          StreamMode.STOPPING if v.any() or a.any() else StreamMode.STOPPED)
 
@@ -455,7 +460,7 @@ class SetpointGenerator:
             np.abs(b, out=b)
             b *= inv
             if b.max() <= 1.0:
-                self._plan = None
+                self._plan = self._refine = None
                 return self._set(np.minimum(np.maximum(xt, self.stroke_min), self.stroke_max),
                                  np.minimum(np.maximum(vt, self._neg_speed), self.max_speed),
                                  np.minimum(np.maximum(at, self._neg_accel), self.max_accel),
@@ -491,7 +496,7 @@ class SetpointGenerator:
             raise RuntimeError('SetpointGenerator: call reset(strokes) before step() or stop()')
         if not 0.0 < dt < math.inf:
             raise ValueError(f'dt = {dt!r}: expected a positive finite time step (s)')
-        self._plan = None
+        self._plan = self._refine = None
         zero = np.zeros(self.n)
         if self._mode is StreamMode.STOPPED or not (self._v.any() or self._a.any()):
             return self._set(self._x, zero, zero, StreamMode.STOPPED)
@@ -632,17 +637,31 @@ class SetpointGenerator:
         return a1, (ticks - 1.0) * dt, scale          # after this tick's knot
 
     def _plan_toward(self, dt, xt, vt, at):
-        """Re-plan toward the target model; (knot acceleration a1, planned ticks) or None."""
+        """Re-plan toward the target model; (knot acceleration a1, planned ticks) or None.
+
+        The search is spread over two ticks: a coarse pass on the first, which gives a feasible
+        plan within a grid step of the best, and the fine pass around it on the next, which
+        replaces the plan when it finds a shorter one. That halves the cost of a transition's
+        first tick.
+        """
         accel = bool(at.any())
-        if self._plan is not None and self._plan_dt == dt:
+        warm = self._plan is not None and self._plan_dt == dt
+        bracket, self._refine = self._refine, None
+        if warm and bracket is None:
             result = self._warm(dt, xt, vt, at, accel)
             if result is not None:
                 return result
         err = _Errors(self, dt, xt, vt, at, accel)
-        cand = self._search(err)
+        if warm and bracket is not None:
+            # The second tick: the last plan's remainder against the fine pass (the brackets
+            # were one tick longer).
+            cand, _ = self._search(err, (bracket[0] - 1.0, bracket[1] - 1.0))
+            cand = np.concatenate([np.array([self._plan]), cand])
+        else:
+            cand, self._refine = self._search(err)
         ok, p, q, ticks = self._evaluate(err, cand[:, 0:1], cand[:, 1:2], cand[:, 2:3])
         if not ok.any():
-            self._plan = None
+            self._plan = self._refine = None
             return None
         j = int(np.argmin(np.where(ok, ticks, np.inf)))
         self._keep(dt, cand[j], p[j], q[j])
@@ -740,38 +759,44 @@ class SetpointGenerator:
         feasible = (1.0 / (dt * s) >= u_lo * (1.0 - 1e-12)) & (u > 0)
         return np.where(feasible, n1 + n2 + n3 + 1.0, np.inf), n2, n3
 
-    def _search(self, err):
-        """Candidate plans (K, 3): coarse then fine search over n1, short plans."""
+    def _search(self, err, bracket=None):
+        """Candidate plans (K, 3) and the bracket of phase-1 lengths for the fine pass.
+
+        Without a bracket: the coarse pass, a geometric grid of phase-1 lengths up to a bound of
+        the transition; with one: the fine pass, evenly between its ends. The best three of
+        the closed form (and each with one more tick of phase 3) go to the exact check.
+        """
         dt = err.dt
-        amax = self.max_accel
-        # Bound of the phase-1 length: a crude bound of the whole transition, in ticks (match
-        # the velocity, then make up the distance, including the lag of the matching, at the
-        # speed left beside the target's).
-        room = np.maximum(self.max_speed - np.abs(err.vt), 1e-3 * self.max_speed)
-        gap = np.abs(err.e0) + err.w0 * err.w0 / (2.0 * amax)
-        bound = float(np.max(2.0 * np.abs(err.w0) / amax + 2.0 * np.sqrt(gap / amax)
-                             + gap / room)) / dt + 4.0
-        m = int(np.searchsorted(self._grid, bound)) + 1 if math.isfinite(bound) else 73
-        m = min(max(m, 2), len(self._grid))
-        index = self._coarse_index.get(m)
-        if index is None:
-            index = np.unique(np.round(np.linspace(0, m - 1, min(m, _COARSE))).astype(int))
-            self._coarse_index[m] = index
-        grid = self._grid[index]
-        ticks, _, _ = self._best(err, grid[:, None])
-        j = int(np.argmin(ticks))
-        if math.isfinite(ticks[j]):
-            lo_n = grid[j - 1] if j > 0 else 1.0
-            hi_n = grid[j + 1] if j + 1 < len(grid) else grid[j] + 2.0
-            fine = np.round(lo_n + (hi_n - lo_n) * self._unit)
+        if bracket is None:
+            # Bound of the phase-1 length: a crude bound of the whole transition, in ticks
+            # (match the velocity, then make up the distance, including the lag of the
+            # matching, at the speed left beside the target's).
+            amax = self.max_accel
+            room = np.maximum(self.max_speed - np.abs(err.vt), 1e-3 * self.max_speed)
+            gap = np.abs(err.e0) + err.w0 * err.w0 / (2.0 * amax)
+            bound = float(np.max(2.0 * np.abs(err.w0) / amax + 2.0 * np.sqrt(gap / amax)
+                                 + gap / room)) / dt + 4.0
+            m = int(np.searchsorted(self._grid, bound)) + 1 if math.isfinite(bound) else 73
+            m = min(max(m, 2), len(self._grid))
+            index = self._coarse_index.get(m)
+            if index is None:
+                index = np.unique(np.round(np.linspace(0, m - 1, min(m, _COARSE))).astype(int))
+                self._coarse_index[m] = index
+            n1 = self._grid[index]
         else:
-            fine = grid[:, None]
-        ticks, n2, n3 = self._best(err, fine)
+            lo_n, hi_n = max(bracket[0], 1.0), max(bracket[1], 1.0)
+            n1 = np.round(lo_n + (hi_n - lo_n) * self._unit[:, 0])
+        ticks, n2, n3 = self._best(err, n1[:, None])
         top = np.argsort(ticks)[:3]
-        n1 = fine[top, 0]
-        n2, n3 = n2[top], n3[top]
-        return np.concatenate([self._small, np.stack([n1, n2, n3], axis=1),
+        refine = None
+        if bracket is None and math.isfinite(ticks[top[0]]):
+            j = int(top[0])
+            refine = (n1[j - 1] if j > 0 else 1.0,
+                      n1[j + 1] if j + 1 < len(n1) else n1[j] + 2.0)
+        n1, n2, n3 = n1[top], n2[top], n3[top]
+        cand = np.concatenate([self._small, np.stack([n1, n2, n3], axis=1),
                                np.stack([n1, n2, n3 + 1.0], axis=1)])
+        return cand, refine
 
     def _evaluate(self, err, n1, n2, n3):
         """Exact feasibility of candidate plans (K, 1) each: ok (K,), p, q (K, n), ticks (K,)."""
@@ -789,30 +814,31 @@ class SetpointGenerator:
         q = c * np.where(final, -1.0 / (np.maximum(n3, 1.0) * dt), 0.0)
         at = err.at
         if err.accel:
-            ok = (np.abs(p + at) <= amax) & (np.abs(q + at) <= amax)
+            acc = p + at
+            ok = (np.abs(acc) <= amax) & (np.abs(q + at) <= amax)
             # Knot velocities are linear between these: cruise start and end, plan end.
-            for tau in (n1 + 0.5, n1 + n2 + 0.5):
-                ok &= np.abs(err.vt0 + at * (tau * dt) + c) <= vmax
+            v_c = c + (err.vc0 + at * (n1 * dt))
+            ok &= np.abs(v_c) <= vmax
+            ok &= np.abs(c + (err.vc0 + at * ((n1 + n2) * dt))) <= vmax
             # (the target model's own velocity is linear: the end of the plan bounds it)
             ok &= np.abs(err.vt0 + at * (ticks * dt)) <= vmax
         else:
-            ok = (np.abs(p) <= amax) & (np.abs(q) <= amax) & (np.abs(err.vt + c) <= vmax)
+            acc = p
+            v_c = err.vt + c
+            ok = (np.abs(p) <= amax) & (np.abs(q) <= amax) & (np.abs(v_c) <= vmax)
         if err.moving:
             # Stroke range: the target model at the plan's end.
             span = (ticks - 1.0) * dt
             x_end = err.xt + err.vt * span + (0.5 * at) * (span * span)
             ok &= (x_end >= self.stroke_min) & (x_end <= self.stroke_max)
-        h = self._v + (0.5 * dt) * self._a
+        h = err.h
         if h.any():
             # Stroke range at the turning point of phase 1 when the initial velocity points
             # away from the cruise (an unavoidable overshoot).
-            v_c = c + (err.vt0 + at * ((n1 + 0.5) * dt) if err.accel else err.vt)
-            acc = p + at if err.accel else p
             turn = (h * v_c < 0) & (acc != 0)
             if turn.any():
-                x_turn = (self._x + (0.5 * dt) * self._v
-                          - h * h / (2.0 * np.where(acc != 0, acc, 1.0)))
+                x_turn = err.x_half - (0.5 * h * h) / np.where(turn, acc, 1.0)
                 ok &= ~turn | ((x_turn >= self.stroke_min) & (x_turn <= self.stroke_max))
         # (NaN or inf in p fails the comparisons above.)
         ok = ok.all(axis=1) & ((final[:, 0]) | (np.abs(pd).max(axis=1) <= _END_RESIDUAL_M))
-        return ok, p, np.broadcast_to(q, p.shape), ticks[:, 0]
+        return ok, p, q, ticks[:, 0]
