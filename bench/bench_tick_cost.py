@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(install, rate_hz, seconds, out, guidance_exe):
+def _run(install, rate_hz, seconds, out, guidance_exe, extra=()):
     lib = Path(install) / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
     params = Path(install) / 'shield_ik_ros' / 'share' / 'shield_ik_ros' / 'config' / \
         'paper_machine.yaml'
@@ -33,7 +33,8 @@ def _run(install, rate_hz, seconds, out, guidance_exe):
     env.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
     procs = [subprocess.Popen([str(lib / 'shield_ik_node'), '--ros-args', '--params-file',
                                str(params), '-p', f'rate_hz:={rate_hz}', '-p',
-                               f'stats_file:={out}'], env=env, stdout=subprocess.DEVNULL,
+                               f'stats_file:={out}'] + [x for p in extra for x in ('-p', p)],
+                              env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL),
              subprocess.Popen([str(guidance_exe), '--ros-args', '-p', 'loop:=true'], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
@@ -53,14 +54,18 @@ def main():
     parser.add_argument('--rate', type=float, default=1000.0)
     parser.add_argument('--seconds', type=float, default=12.0)
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--current-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a -p argument for the current node only (e.g. '
+                        'require_feedback:=false when the baseline predates it)')
     args = parser.parse_args()
     guidance = Path(args.current) / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_guidance'
     pooled = {'before': [], 'after': []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.rounds):
-            for name, install in (('before', args.baseline), ('after', args.current)):
+            for name, install, extra in (('before', args.baseline, ()),
+                                         ('after', args.current, args.current_param)):
                 pooled[name].append(_run(install, args.rate, args.seconds,
-                                         Path(tmp) / f'{name}{r}.npz', guidance))
+                                         Path(tmp) / f'{name}{r}.npz', guidance, extra))
     stats = {k: np.percentile(np.concatenate(v), [50, 99]) for k, v in pooled.items()}
     for name, (p50, p99) in stats.items():
         print(f'{name:6s} compute p50 {p50:7.1f} us  p99 {p99:7.1f} us  '
