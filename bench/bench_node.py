@@ -1,31 +1,46 @@
 #!/usr/bin/env python3
-"""Benchmark of shield_ik_node's tick timing (issue 3, section 6); writes bench/results_node.md.
+"""Benchmark of shield_ik_node's tick timing (issue 10, item 3); writes bench/results_node.md.
 
 Run after building, in the project environment::
 
-    . scripts/env.sh && python bench/bench_node.py            # about 6 minutes
-    python bench/bench_node.py --seconds 6 --rounds 2           # quick look
+    . scripts/env.sh && python bench/bench_node.py            # about 9 minutes
+    python bench/bench_node.py --quick                          # about 3 minutes, a short look
+    python bench/bench_node.py --list                           # the configurations
+    python bench/bench_node.py --configs '*-1k,*-1k-hog'        # only those (fnmatch patterns)
 
 Configurations, each ``--seconds`` in total (default 30), run in ``--rounds`` interleaved rounds
-(default 3) so that a noisy spell of the shared machine hits all of them alike:
+(default 3) so that a noisy spell of the shared machine hits all of them alike; at 1 kHz, each
+idle and with a one-core CPU hog (a child ``python -c 'while True: pass'`` started for the
+configuration and killed after it):
 
-1. a bare rclpy timer (SingleThreadedExecutor, empty callback that only records its timing) and
-   the installed node fed by ``fake_guidance`` (Eq. 37, 10 Hz, looping), at 100 Hz and 1 kHz;
-2. the node at 1 kHz with ``gc_freeze:=false``;
-3. the node at 100 Hz and 1 kHz with a reliable subscriber of its setpoints (``record_setpoints``);
+1. a bare rclpy timer (SingleThreadedExecutor, a callback that only records its timing);
+2. a bare absolute-deadline thread: a thread sleeping with ``sleep_until_realtime_ns`` to grid
+   deadlines under SCHED_FIFO 50, with ``mlockall``, ``gc.freeze`` and a 0.1 ms switch
+   interval, recording the same quantities, beside an executor thread spinning an idle node:
+   the best Python does here, the floor for the node's deadline mode;
+3. the installed node in ``tick_mode`` 'timer' and in 'deadline' (``realtime_priority`` 50,
+   ``lock_memory`` true), fed by ``fake_guidance`` (Eq. 37, 10 Hz, looping);
 
-then the input-to-output latency at 1 kHz and 100 Hz: this script publishes a new target pose
-and times the first setpoint that carries its strokes (seen from this process, so the number
-includes this process's own receive latency: an upper bound).
+then the node in each mode at 1 kHz with a reliable subscriber of its setpoints
+(``record_setpoints``), the node in each mode at 100 Hz against a bare timer at 100 Hz, and the
+input-to-output latency of each mode at 1 kHz and 100 Hz: this script steps the target pose by
+10 um (small enough for the node's rate limits to let the next tick move) at a random phase of
+the tick grid and times the first setpoint that moves toward it (seen from this process, so the
+number includes this process's own receive latency: an upper bound). The node runs open loop
+(``require_feedback:=false`` when it has that parameter: no joint_states), as fed by guidance
+alone.
 
-The node writes its raw per-tick timing (callback start on the node clock, start latency after
-the scheduled time, compute time) and every garbage-collector pause to ``stats_file`` at
-shutdown; the bare timer records the same quantities the same way, so the jitter ratio compares
-like with like. Jitter is |period - nominal period| between successive callback starts.
+The node writes its raw per-tick timing (tick start on the node clock, start latency after its
+grid stamp, compute time) and every garbage-collector pause to ``stats_file`` at shutdown; the
+bare timer and thread record the same quantities the same way, so the ratios compare like with
+like. Jitter is |period - nominal period| between successive tick starts; a missed tick is a
+grid point with no tick (from the gaps between the ticks' grid stamps), in % of grid points.
 """
 
 import argparse
+from dataclasses import dataclass
 import datetime
+import fnmatch
 import gc
 import os
 from pathlib import Path
@@ -39,10 +54,28 @@ import time
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-LIB = ROOT / 'install' / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
-PARAMS = ROOT / 'install' / 'shield_ik_ros' / 'share' / 'shield_ik_ros' / 'config' / \
-    'paper_machine.yaml'
+
+
+def install_paths(install):
+    """The executables' directory and the parameter file of a colcon install prefix."""
+    install = Path(install)
+    return (install / 'shield_ik_ros' / 'lib' / 'shield_ik_ros',
+            install / 'shield_ik_ros' / 'share' / 'shield_ik_ros' / 'config' /
+            'paper_machine.yaml')
+
+
+LIB, PARAMS = install_paths(ROOT / 'install')      # --install changes both
 WARMUP_S = 2.0
+FIFO_PRIORITY = 50
+LATENCY_STEP_M = 1e-5           # target steps of the latency runs (see run_latency)
+DEADLINE_ARGS = ['-p', 'tick_mode:=deadline', '-p', f'realtime_priority:={FIFO_PRIORITY}',
+                 '-p', 'lock_memory:=true']
+
+
+def open_loop_args():
+    """Node arguments for a run fed by guidance alone (no joint_states), as before feedback."""
+    from shield_ik_ros.parameters import NODE_PARAMETERS
+    return ['-p', 'require_feedback:=false'] if 'require_feedback' in NODE_PARAMETERS else []
 
 
 def env():
@@ -52,7 +85,73 @@ def env():
     return e
 
 
-# ---------------------------------------------------------------------------- bare timer
+@dataclass(frozen=True)
+class Config:
+    """One measured configuration: ``kind`` 'bare timer', 'bare deadline', 'node' or 'latency'."""
+
+    key: str
+    name: str
+    kind: str
+    rate_hz: float
+    mode: str = 'timer'             # the node's tick_mode
+    hog: bool = False
+    subscriber: bool = False
+    gc_freeze: bool = True
+    default: bool = True
+
+
+def _configs():
+    out = []
+    for hog in (False, True):
+        tail, suffix = (', CPU hog', '-hog') if hog else ('', '')
+        out += [Config(f'bare-timer-1k{suffix}', f'bare rclpy timer 1 kHz{tail}', 'bare timer',
+                       1000.0, hog=hog),
+                Config(f'bare-deadline-1k{suffix}', f'bare deadline thread 1 kHz{tail}',
+                       'bare deadline', 1000.0, hog=hog),
+                Config(f'timer-1k{suffix}', f'node timer 1 kHz{tail}', 'node', 1000.0,
+                       hog=hog),
+                Config(f'deadline-1k{suffix}', f'node deadline 1 kHz{tail}', 'node', 1000.0,
+                       'deadline', hog=hog)]
+    out += [Config('timer-1k-sub', 'node timer 1 kHz, reliable subscriber', 'node', 1000.0,
+                   subscriber=True),
+            Config('deadline-1k-sub', 'node deadline 1 kHz, reliable subscriber', 'node',
+                   1000.0, 'deadline', subscriber=True),
+            Config('bare-timer-100', 'bare rclpy timer 100 Hz', 'bare timer', 100.0),
+            Config('timer-100', 'node timer 100 Hz', 'node', 100.0),
+            Config('deadline-100', 'node deadline 100 Hz', 'node', 100.0, 'deadline'),
+            Config('timer-1k-nofreeze', 'node timer 1 kHz, gc_freeze false', 'node', 1000.0,
+                   gc_freeze=False, default=False)]
+    for rate, tag in ((1000.0, '1k'), (100.0, '100')):
+        for mode in ('timer', 'deadline'):
+            out.append(Config(f'latency-{mode}-{tag}', f'node {mode} {rate:g} Hz', 'latency',
+                              rate, mode))
+    return out
+
+
+CONFIGS = _configs()
+
+
+def select(patterns):
+    """The configurations matching comma-separated fnmatch ``patterns`` ('default': the rest)."""
+    if patterns in (None, '', 'default'):
+        return [c for c in CONFIGS if c.default]
+    chosen = []
+    for pattern in patterns.split(','):
+        hits = [c for c in CONFIGS if fnmatch.fnmatch(c.key, pattern.strip())]
+        if not hits:
+            raise SystemExit(f'--configs: {pattern!r} matches none of '
+                             f'{", ".join(c.key for c in CONFIGS)}')
+        chosen += [c for c in hits if c not in chosen]
+    return [c for c in CONFIGS if c in chosen]      # in the table's order
+
+
+# ---------------------------------------------------------------------------- bare baselines
+def _save(out, start, latency, compute, count, period_ns):
+    np.savez(out, start_ns=start[:count], latency_ns=latency[:count],
+             compute_ns=compute[:count], period_ns=np.int64(period_ns),
+             gc_pauses=np.zeros((0, 2), np.int64), missed_total=np.int64(-1))
+
+
 def bare_timer(rate_hz, seconds, out):
     """A bare rclpy timer recording what the node records (child process mode)."""
     import rclpy
@@ -83,10 +182,62 @@ def bare_timer(rate_hz, seconds, out):
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.1)
-    k = count[0]
-    np.savez(out, start_ns=start[:k], latency_ns=latency[:k], compute_ns=compute[:k],
-             period_ns=np.int64(timer.timer_period_ns), gc_pauses=np.zeros((0, 2), np.int64),
-             missed_total=np.int64(-1))
+    _save(out, start, latency, compute, count[0], timer.timer_period_ns)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def bare_deadline(rate_hz, seconds, out):
+    """A bare absolute-deadline tick thread beside an executor spinning an idle node (child).
+
+    The thread does what the node's deadline loop does minus the work: sleep to the next grid
+    point, read the node clock, take the latest grid point at or before it, record.
+    """
+    import threading
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from shield_ik_ros.realtime import lock_memory, set_fifo_priority, sleep_until_realtime_ns
+    rclpy.init()
+    node = rclpy.create_node('bare_deadline')
+    problems = [lock_memory()]
+    sys.setswitchinterval(1e-4)     # as the node: bounds the wait for the GIL
+    n_max = int(rate_hz * (seconds + 5))
+    start = np.zeros(n_max, np.int64)
+    latency = np.zeros(n_max, np.int64)
+    compute = np.zeros(n_max, np.int64)
+    count = [0]
+    clock = node.get_clock()
+    period = int(round(1e9 / rate_hz))
+    stop_flag = [False]
+
+    def loop():
+        problems.append(set_fifo_priority(FIFO_PRIORITY))
+        origin = clock.now().nanoseconds
+        k = 0
+        while not stop_flag[0]:
+            sleep_until_realtime_ns(origin + (k + 1) * period)
+            t0 = time.perf_counter_ns()
+            now = clock.now().nanoseconds
+            k = max(k + 1, (now - origin) // period)
+            i = count[0]
+            if i < n_max:
+                start[i], latency[i] = now, now - (origin + k * period)
+                compute[i] = time.perf_counter_ns() - t0
+                count[0] = i + 1
+
+    thread = threading.Thread(target=loop, daemon=True)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    thread.start()
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.1)
+    stop_flag[0] = True
+    thread.join(1.0)
+    for problem in problems:
+        if problem:
+            print(f'bare deadline: {problem}', file=sys.stderr)
+    _save(out, start, latency, compute, count[0], period)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -110,9 +261,9 @@ def tick_stats(paths):
         span = (start[-1] - start[0]) * 1e-9
         span_s += span
         ticks += len(start) - 1
-        expected += int(round(span * 1e9 / period))
-        # Grid points with no callback: from the scheduled times (start - latency).
+        # Grid points with no tick: from the ticks' grid stamps (start - latency).
         gaps = np.rint(np.diff(start - lat) / period).astype(np.int64)
+        expected += int(np.sum(gaps))
         missed += int(np.sum(np.maximum(gaps - 1, 0)))
     jitter, latency, compute = (np.concatenate(x) for x in (jitter, latency, compute))
     gc_pauses = np.concatenate(gc_pauses)
@@ -128,8 +279,6 @@ def tick_stats(paths):
         'gc_by_generation': {g: int(np.sum(gc_pauses[:, 0] == g)) for g in (0, 1, 2)}
         if len(gc_pauses) else {},
         'gc_max_us': float(gc_pauses[:, 1].max() * 1e-3) if len(gc_pauses) else 0.0,
-        'gc_p50_us': float(np.median(gc_pauses[:, 1]) * 1e-3) if len(gc_pauses) else 0.0,
-        'gc_total_ms': float(gc_pauses[:, 1].sum() * 1e-6) if len(gc_pauses) else 0.0,
     }
 
 
@@ -144,18 +293,19 @@ def stop(proc, timeout=10):
             proc.wait()
 
 
-def run_bare(rate_hz, seconds, tmp, tag):
-    out = tmp / f'bare_{rate_hz:g}_{tag}.npz'
-    subprocess.run([sys.executable, __file__, '--bare', str(rate_hz), str(seconds), str(out)],
+def run_bare(config, seconds, tmp, tag):
+    out = tmp / f'{config.key}_{tag}.npz'
+    flag = '--bare' if config.kind == 'bare timer' else '--bare-deadline'
+    subprocess.run([sys.executable, __file__, flag, str(config.rate_hz), str(seconds), str(out)],
                    env=env(), check=True)
     return out
 
 
-def run_node(rate_hz, seconds, tmp, tag, gc_freeze=True, subscriber=False):
-    out = tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}_{tag}.npz'
-    log = open(tmp / f'node_{rate_hz:g}_{gc_freeze}_{subscriber}_{tag}.log', 'w')
+def run_node(config, seconds, tmp, tag):
+    out = tmp / f'{config.key}_{tag}.npz'
+    log = open(tmp / f'{config.key}_{tag}.log', 'w')
     recorder = None
-    if subscriber:
+    if config.subscriber:
         # A reliable subscriber of cylinder_setpoints (and best effort of the joint states), in
         # its own process on the same 2 cores, as a controller would be.
         recorder = subprocess.Popen(
@@ -163,8 +313,9 @@ def run_node(rate_hz, seconds, tmp, tag, gc_freeze=True, subscriber=False):
             env=env(), stdout=log, stderr=subprocess.STDOUT)
     node = subprocess.Popen(
         [str(LIB / 'shield_ik_node'), '--ros-args', '--params-file', str(PARAMS),
-         '-p', f'rate_hz:={rate_hz}', '-p', f'stats_file:={out}',
-         '-p', f'gc_freeze:={"true" if gc_freeze else "false"}'],
+         '-p', f'rate_hz:={config.rate_hz}', '-p', f'stats_file:={out}',
+         '-p', f'gc_freeze:={"true" if config.gc_freeze else "false"}'] + open_loop_args()
+        + (DEADLINE_ARGS if config.mode == 'deadline' else []),
         env=env(), stdout=log, stderr=subprocess.STDOUT)
     guidance = subprocess.Popen(
         [str(LIB / 'fake_guidance'), '--ros-args', '-p', 'loop:=true',
@@ -180,19 +331,42 @@ def run_node(rate_hz, seconds, tmp, tag, gc_freeze=True, subscriber=False):
     return out
 
 
-def run_latency(rate_hz, samples, tmp):
-    """Publish alternating targets; time the first setpoint that carries each new one."""
+def run_config(config, seconds, tmp, tag):
+    """One round of one configuration, with its CPU hog if it has one."""
+    hog = None
+    if config.hog:
+        # One core busy at normal priority, for this configuration only.
+        hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+    try:
+        if config.kind == 'node':
+            return run_node(config, seconds, tmp, tag)
+        return run_bare(config, seconds, tmp, tag)
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
+
+
+def run_latency(config, samples, tmp):
+    """Step the target back and forth; time the first setpoint that moves toward each new one.
+
+    The steps are small (``LATENCY_STEP_M`` along the advance axis) so that the node's speed and
+    acceleration limits let the first tick after the input move the strokes; the node is at
+    rest (identical setpoints) before each step.
+    """
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from shield_ik_core import default_machine, solve
     from trajectory_msgs.msg import JointTrajectory
 
-    log = open(tmp / f'latency_{rate_hz:g}.log', 'w')
+    log = open(tmp / f'{config.key}.log', 'w')
     node_proc = subprocess.Popen(
         [str(LIB / 'shield_ik_node'), '--ros-args', '--params-file', str(PARAMS),
-         '-p', f'rate_hz:={rate_hz}', '-p', 'input_timeout_s:=5.0',
-         '-r', '__ns:=/latency'], env=env(), stdout=log, stderr=subprocess.STDOUT)
+         '-p', f'rate_hz:={config.rate_hz}', '-p', 'input_timeout_s:=5.0',
+         '-r', '__ns:=/latency'] + open_loop_args()
+        + (DEADLINE_ARGS if config.mode == 'deadline' else []),
+        env=env(), stdout=log, stderr=subprocess.STDOUT)
     rclpy.init()
     probe = rclpy.create_node('latency_probe', namespace='/latency')
     pub = probe.create_publisher(PoseStamped, 'target_pose', 10)
@@ -202,10 +376,27 @@ def run_latency(rate_hz, samples, tmp):
         lambda m: received.append((time.perf_counter_ns(), m.points[0].positions[0])),
         QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     machine = default_machine()
-    p0 = machine.retracted_position()
-    strokes = [float(solve(machine, p0 + [x, 0, 0], [0, 0, 0, 1]).strokes[0])
-               for x in (0.5, 0.6)]
+    p0 = machine.retracted_position() + [0.5, 0.0, 0.0]
+    xs = (0.0, LATENCY_STEP_M)
+    strokes = [float(solve(machine, p0 + [x, 0, 0], [0, 0, 0, 1]).strokes[0]) for x in xs]
+
+    def spin_for(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(probe, timeout_sec=0.01)
+
+    def at_rest(timeout_s=2.0):
+        """The stroke once the last 5 setpoints are identical (None: never at rest)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            rclpy.spin_once(probe, timeout_sec=0.01)
+            last = [s0 for _, s0 in received[-5:]]
+            if len(last) == 5 and max(last) == min(last):
+                return last[-1]
+        return None
+
     latencies = []
+    rng = np.random.default_rng(0)
     try:
         deadline = time.monotonic() + 30
         while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
@@ -215,25 +406,26 @@ def run_latency(rate_hz, samples, tmp):
             msg = PoseStamped()
             msg.header.frame_id = 'ring'
             msg.header.stamp = probe.get_clock().now().to_msg()
-            msg.pose.position.x = float(p0[0] + (0.5, 0.6)[which])
+            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
+                float(v) for v in p0 + [xs[which], 0, 0])
             msg.pose.orientation.w = 1.0
+            steady = at_rest() if k >= 2 else None
+            # At a random phase of the tick grid (at_rest returns just after a setpoint).
+            time.sleep(rng.uniform(0.0, 1.0 / config.rate_hz))
             received.clear()
             t_pub = time.perf_counter_ns()
             pub.publish(msg)
             seen = None
             end = time.monotonic() + 2.0
-            while seen is None and time.monotonic() < end:
+            while steady is not None and seen is None and time.monotonic() < end:
                 rclpy.spin_once(probe, timeout_sec=0.01)
                 for t_rx, s0 in received:
-                    if abs(s0 - strokes[which]) < 1e-9:
+                    if (s0 - steady) * (strokes[which] - steady) > 0:
                         seen = t_rx
                         break
-            if seen is not None and k >= 2:       # the first two also wait for discovery
+            if seen is not None:                  # the first two also wait for discovery
                 latencies.append((seen - t_pub) * 1e-3)
-            # Let the node settle at the new target before the next change.
-            t_wait = time.monotonic() + 0.15
-            while time.monotonic() < t_wait:
-                rclpy.spin_once(probe, timeout_sec=0.01)
+            spin_for(0.05)
     finally:
         probe.destroy_node()
         rclpy.try_shutdown()
@@ -268,117 +460,190 @@ def machine_text():
             f'{" ".join(f"{x:.2f}" for x in os.getloadavg())}')
 
 
+def build_text():
+    """Which build ran: the install's node module time and the tree's commit."""
+    import shield_ik_ros.node
+    path = Path(shield_ik_ros.node.__file__)
+    when = datetime.datetime.fromtimestamp(path.stat().st_mtime, datetime.timezone.utc)
+    try:
+        head = subprocess.run(['git', '-C', str(ROOT), 'log', '-1', '--format=%h'],
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(['git', '-C', str(ROOT), 'status', '--porcelain', '--', 'src'],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        head, dirty = 'unknown', ''
+    return (f'`shield_ik_ros` from {path.parents[5]}, node.py installed '
+            f'{when:%Y-%m-%d %H:%M} UTC; tree at {head}'
+            f'{" (with uncommitted changes under src/)" if dirty else ""} at the start')
+
+
 def fmt(values, digits=0):
     return ' / '.join(f'{v:.{digits}f}' for v in values)
 
 
-def report(results, seconds, rounds, started):
+def _ratio(a, b):
+    return a / b if b > 0 else (0.0 if a == 0 else float('inf'))
+
+
+def _verdict(ok):
+    return 'met' if ok else '**missed**'
+
+
+def goal_lines(by):
+    """The issue's goals at 1 kHz for each tick mode, against the bare timer of the same run."""
+    bare, floor = by.get('bare-timer-1k'), by.get('bare-deadline-1k')
+    lines = []
+    for mode in ('timer', 'deadline'):
+        node, hog = by.get(f'{mode}-1k'), by.get(f'{mode}-1k-hog')
+        if node is None:
+            continue
+        lines.append(f'- node, tick_mode {mode}:')
+        if bare is not None:
+            r = _ratio(node['missed_pct'], bare['missed_pct'])
+            lines.append(f"  - missed ticks {node['missed_pct']:.3f} % vs bare rclpy timer "
+                         f"{bare['missed_pct']:.3f} % = {r:.2f}x (goal <= 0.5x): "
+                         f'{_verdict(r <= 0.5)}.')
+            r = _ratio(node['jitter_us'][1], bare['jitter_us'][1])
+            lines.append(f"  - p99 period jitter {node['jitter_us'][1]:.0f} us vs "
+                         f"{bare['jitter_us'][1]:.0f} us = {r:.2f}x (goal <= 0.6x): "
+                         f'{_verdict(r <= 0.6)}.')
+        c99 = node['compute_us'][1]
+        lines.append(f'  - callback compute p99 {c99:.0f} us = {c99 / 200:.2f}x the goal 200 us'
+                     f": {_verdict(c99 <= 200)} ({node['compute_over_200us']} ticks over).")
+        if hog is not None:
+            lines.append(f"  - under the CPU hog: missed {hog['missed_pct']:.3f} % = "
+                         f"{hog['missed_pct']:.2f}x the goal 1 %: "
+                         f"{_verdict(hog['missed_pct'] <= 1.0)}.")
+    if floor is not None and bare is not None:
+        lines.append(
+            f"- the floor, bare deadline thread: missed {floor['missed_pct']:.3f} % "
+            f"({_ratio(floor['missed_pct'], bare['missed_pct']):.2f}x the bare timer), p99 "
+            f"jitter {floor['jitter_us'][1]:.0f} us "
+            f"({_ratio(floor['jitter_us'][1], bare['jitter_us'][1]):.2f}x).")
+    return lines
+
+
+def report(results, args, started):
+    cmd = ' '.join(['python bench/bench_node.py'] + args.argv)
     lines = [
         '# shield_ik_node tick benchmark',
         '',
-        f'Generated by `python bench/bench_node.py --seconds {seconds:g} --rounds {rounds}` on '
-        f'{started} UTC.',
+        f'Generated by `{cmd}` ({args.seconds:g} s per configuration in {args.rounds} '
+        f'interleaved rounds) on {started} UTC, {results["minutes"]:.1f} minutes in all.',
         f'Machine: {machine_text()}. The machine is shared (other jobs may run): compare the',
-        'node with the bare timer measured in the same run, not with other runs.',
+        'node with the baselines measured in the same run, not with other runs.',
+        f'Build: {results["build"]}.',
         '',
         'Node: installed `shield_ik_node`, default machine (27 cylinders), fed by `fake_guidance`',
-        '(Eq. 37, 10 Hz, looping), stats from its own `stats_file`; no subscriber of its outputs',
-        'unless the row says "with a subscriber" (`record_setpoints`: reliable on the setpoints,',
-        'best effort on the joint states, a Python process on the same 2 cores). Bare: an rclpy',
-        'timer with an empty callback measured the same way. The configurations run in',
-        'interleaved rounds (each process started anew, its first 2 s dropped); statistics pool',
-        'the rounds. Units: us.',
+        '(Eq. 37, 10 Hz, looping), open loop (`require_feedback:=false`, no joint_states),',
+        "stats from its own `stats_file`; 'deadline' rows run with",
+        f'`realtime_priority:={FIFO_PRIORITY}` and `lock_memory:=true`. No subscriber of its',
+        'outputs unless the row says so (`record_setpoints`: reliable on the setpoints, best',
+        'effort on the joint states, a Python process on the same 2 cores). Bare rclpy timer: a',
+        'callback that only records its timing. Bare deadline thread: the same recording in a',
+        f'thread sleeping to absolute grid deadlines under SCHED_FIFO {FIFO_PRIORITY}, mlockall,',
+        'gc.freeze, switch interval 0.1 ms, beside an executor spinning an idle node. CPU hog: a',
+        "child `python -c 'while True: pass'` (normal priority) for the configuration. Each",
+        'process is started anew each round and its first 2 s dropped; statistics pool the',
+        'rounds. Missed: grid points with no tick, % of grid points. Units: us.',
         '',
-        '| run | ticks | missed (%) | achieved Hz | jitter p50 / p99 / max | start latency '
-        'p50 / p99 / max | compute p50 / p99 / max | GC collections (gen 0/1/2), max pause |',
-        '|---|---|---|---|---|---|---|---|',
     ]
-    for name, r in results['ticks']:
+    if results['ticks']:
+        lines += [
+            '| run | ticks | missed (%) | achieved Hz | jitter p50 / p99 / max | start latency '
+            'p50 / p99 / max | compute p50 / p99 / max | GC collections (gen 0/1/2), max pause |',
+            '|---|---|---|---|---|---|---|---|']
+    for config, r in results['ticks']:
         gens = r['gc_by_generation']
         gc_text = (f"{r['gc_count']} ({gens.get(0, 0)}/{gens.get(1, 0)}/{gens.get(2, 0)}), "
-                   f"{r['gc_max_us']:.0f} us" if name.startswith('node') else 'n/a')
-        lines.append(f"| {name} | {r['ticks']} | {r['missed']} ({r['missed_pct']:.3f}) | "
+                   f"{r['gc_max_us']:.0f} us" if config.kind == 'node' else 'n/a')
+        lines.append(f"| {config.name} | {r['ticks']} | {r['missed']} ({r['missed_pct']:.3f}) | "
                      f"{r['rate_hz']:.2f} | {fmt(r['jitter_us'])} | {fmt(r['latency_us'])} | "
                      f"{fmt(r['compute_us'], 1)} | {gc_text} |")
-    lines += ['', '## Against the targets', '']
-    by = dict(results['ticks'])
-    for rate in ('100', '1000'):
-        node, bare = by.get(f'node {rate} Hz'), by.get(f'bare {rate} Hz')
-        if node and bare:
-            ratio = node['jitter_us'][1] / bare['jitter_us'][1]
-            lines.append(
-                f"- {rate} Hz: missed {node['missed_pct']:.3f}% (target <= 0.1% at 1 kHz); "
-                f"p99 jitter {node['jitter_us'][1]:.0f} us vs bare {bare['jitter_us'][1]:.0f} us"
-                f" = {ratio:.2f}x (target <= 1.5x); callback p99 {node['compute_us'][1]:.0f} us"
-                f" (target <= 200 us), {node['compute_over_200us']} ticks over 200 us.")
-        sub = by.get(f'node {rate} Hz, with a subscriber')
-        if node and bare and sub:
-            ratio = sub['jitter_us'][1] / bare['jitter_us'][1]
-            lines.append(
-                f"- {rate} Hz with a subscriber: missed {sub['missed_pct']:.3f}%, p99 jitter "
-                f"{sub['jitter_us'][1]:.0f} us = {ratio:.2f}x "
-                f"the bare timer's, callback p50 / p99 {sub['compute_us'][0]:.0f} / "
-                f"{sub['compute_us'][1]:.0f} us.")
-    nf, ff = by.get('node 1000 Hz'), by.get('node 1000 Hz, gc_freeze false')
-    if nf and ff:
-        lines.append(f"- GC at 1 kHz: with gc.freeze {nf['gc_count']} collections, median "
-                     f"{nf['gc_p50_us']:.0f} us, max {nf['gc_max_us']:.0f} us, total "
-                     f"{nf['gc_total_ms']:.1f} ms; without {ff['gc_count']} collections, median "
-                     f"{ff['gc_p50_us']:.0f} us, max {ff['gc_max_us']:.0f} us, total "
-                     f"{ff['gc_total_ms']:.1f} ms.")
-    lines += ['', '## Input-to-output latency', '',
-              'From publishing a new target_pose (this process) to receiving the first setpoint '
-              'that carries its strokes (this process), microseconds:', '',
-              '| node rate | samples | lost | p50 / p99 / max |', '|---|---|---|---|']
-    for rate, r in results['latency']:
-        lines.append(f"| {rate} | {r['samples']} | {r['lost']} | {fmt(r['latency_us'])} |")
+    by = {config.key: r for config, r in results['ticks']}
+    goals = goal_lines(by)
+    if goals:
+        lines += ['', '## Against the goals (1 kHz, this run)', ''] + goals
+    if results['latency']:
+        lines += ['', '## Input-to-output latency', '',
+                  f'From publishing a step of target_pose ({LATENCY_STEP_M * 1e6:g} um along the '
+                  'advance axis, at a random phase of the tick grid, from this process) to '
+                  'receiving the first setpoint that moves toward it (in this process, whose '
+                  'own receive latency is included), microseconds:', '',
+                  '| node | samples | lost | p50 / p99 / max |', '|---|---|---|---|']
+        for config, r in results['latency']:
+            lines.append(f"| {config.name} | {r['samples']} | {r['lost']} | "
+                         f"{fmt(r['latency_us'])} |")
     return '\n'.join(lines) + '\n'
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seconds', type=float, default=30.0)
-    parser.add_argument('--rounds', type=int, default=3)
-    parser.add_argument('--latency-samples', type=int, default=40)
+    parser.add_argument('--seconds', type=float, default=None,
+                        help='measured seconds per configuration, all rounds (default 30)')
+    parser.add_argument('--rounds', type=int, default=None, help='interleaved rounds (3)')
+    parser.add_argument('--latency-samples', type=int, default=None, help='per latency run (40)')
+    parser.add_argument('--quick', action='store_true',
+                        help='a short look: 8 s per configuration in 2 rounds, 10 latency samples')
+    parser.add_argument('--configs', default='default',
+                        help="comma-separated fnmatch patterns of configuration keys (--list)")
+    parser.add_argument('--list', action='store_true', help='list the configurations and exit')
     parser.add_argument('--output', default=str(ROOT / 'bench' / 'results_node.md'))
+    parser.add_argument('--install', default=str(ROOT / 'install'),
+                        help='colcon install prefix to run (source its setup.bash first), for '
+                        'example a copy that a rebuild cannot change during the run')
     parser.add_argument('--bare', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
                         help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if args.bare:
+    parser.add_argument('--bare-deadline', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
+                        help=argparse.SUPPRESS)
+    argv = sys.argv[1:]
+    args = parser.parse_args(argv)
+    if args.bare or args.bare_deadline:
         gc.freeze()
-        return bare_timer(float(args.bare[0]), float(args.bare[1]), args.bare[2])
+        fn, a = (bare_timer, args.bare) if args.bare else (bare_deadline, args.bare_deadline)
+        return fn(float(a[0]), float(a[1]), a[2])
+    if args.list:
+        for c in CONFIGS:
+            print(f'{c.key:22s} {c.name}{"" if c.default else "  (not in the default set)"}')
+        return 0
+    quick = (8.0, 2, 10) if args.quick else (30.0, 3, 40)
+    args.seconds = quick[0] if args.seconds is None else args.seconds
+    args.rounds = quick[1] if args.rounds is None else args.rounds
+    args.latency_samples = quick[2] if args.latency_samples is None else args.latency_samples
+    args.argv = [a for i, a in enumerate(argv)       # the command, minus where it wrote
+                 if not a.startswith('--output') and (i == 0 or argv[i - 1] != '--output')]
+    global LIB, PARAMS
+    LIB, PARAMS = install_paths(args.install)
     if not (LIB / 'shield_ik_node').exists():
         raise SystemExit(f'{LIB}/shield_ik_node missing: build first (. scripts/env.sh)')
-    started = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M')
+    import shield_ik_ros
+    if not Path(shield_ik_ros.__file__).resolve().is_relative_to(Path(args.install).resolve()):
+        raise SystemExit(f'shield_ik_ros is imported from {shield_ik_ros.__file__}, not from '
+                         f'{args.install}: source {args.install}/setup.bash')
     results = {'ticks': [], 'latency': []}
+    chosen = select(args.configs)
+    ticks = [c for c in chosen if c.kind != 'latency']
+    latency = [c for c in chosen if c.kind == 'latency']
+    started = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M')
+    results['build'] = build_text()         # at the start: the tree may change during the run
+    t_start = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        configs = [
-            ('bare 100 Hz', lambda s, t: run_bare(100.0, s, tmp, t)),
-            ('node 100 Hz', lambda s, t: run_node(100.0, s, tmp, t)),
-            ('bare 1000 Hz', lambda s, t: run_bare(1000.0, s, tmp, t)),
-            ('node 1000 Hz', lambda s, t: run_node(1000.0, s, tmp, t)),
-            ('node 1000 Hz, gc_freeze false',
-             lambda s, t: run_node(1000.0, s, tmp, t, gc_freeze=False)),
-            ('node 100 Hz, with a subscriber',
-             lambda s, t: run_node(100.0, s, tmp, t, subscriber=True)),
-            ('node 1000 Hz, with a subscriber',
-             lambda s, t: run_node(1000.0, s, tmp, t, subscriber=True)),
-        ]
         # Interleaved rounds, so that a noisy spell of the shared machine hits every
         # configuration alike; each configuration gets `seconds` in total.
-        files = {name: [] for name, _ in configs}
+        files = {c.key: [] for c in ticks}
         per_round = args.seconds / args.rounds + WARMUP_S
         for r in range(args.rounds):
-            for name, fn in configs:
-                print(f'round {r + 1}/{args.rounds}: {name} for {per_round:g} s', flush=True)
-                files[name].append(fn(per_round, r))
-        results['ticks'] = [(name, tick_stats(files[name])) for name, _ in configs]
-        for rate in (1000.0, 100.0):
-            print(f'running latency at {rate:g} Hz', flush=True)
-            results['latency'].append((f'{rate:g} Hz',
-                                       run_latency(rate, args.latency_samples, tmp)))
-    text = report(results, args.seconds, args.rounds, started)
+            for c in ticks:
+                print(f'[{time.monotonic() - t_start:5.0f} s] round {r + 1}/{args.rounds}: '
+                      f'{c.name} for {per_round:g} s', flush=True)
+                files[c.key].append(run_config(c, per_round, tmp, r))
+        results['ticks'] = [(c, tick_stats(files[c.key])) for c in ticks]
+        for c in latency:
+            print(f'[{time.monotonic() - t_start:5.0f} s] latency: {c.name}', flush=True)
+            results['latency'].append((c, run_latency(c, args.latency_samples, tmp)))
+    results['minutes'] = (time.monotonic() - t_start) / 60.0
+    text = report(results, args, started)
     Path(args.output).write_text(text, encoding='utf-8')
     print(text)
     return 0
