@@ -1,7 +1,7 @@
 """The 'deadline' tick mode: same setpoints, grid stamps, parameters and clean stops as 'timer'.
 
-The whole process-level suite also runs in this mode with ``SHIELD_IK_TICK_MODE=deadline``
-(scripts/test.sh does not by default; see README, Tests). These tests pin the mode down.
+It is the default, so the whole process-level suite runs in it (``SHIELD_IK_TICK_MODE=timer``
+runs it with the timer tick instead). These tests pin the mode down.
 """
 
 import signal
@@ -12,7 +12,8 @@ import pytest
 from rclpy.parameter import Parameter
 from shield_ik_core import default_machine, extrapolate, solve, Target
 
-from node_harness import arrays, pose_msg, stamp_ns, values, vector_msg
+from node_harness import (arrays, pose_msg, setpoint_time_ns, stamp_ns, stream_faults, values,
+                          vector_msg)
 from test_node_parameters import set_parameters
 
 MACHINE = default_machine()
@@ -31,12 +32,18 @@ def test_deadline_tick_publishes_the_exact_extrapolated_solution(launch):
         probe.pose_pub.publish(pose_msg(POSITION, IDENTITY, stamp))
     assert probe.spin_until(lambda: probe.setpoints and np.any(arrays(probe.setpoints[-1])[1]),
                             every=publish)
-    msg = probe.spin_for_messages(probe.setpoints, 10)[-1]
+    # From rest to the moving target (a limited transition), then exact: every setpoint
+    # stamped after the first tracking report.
+    since = probe.wait_for_tracking(every=publish)
+    assert since, 'the node never reported tracking'
+    assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= 10)
     target = Target(POSITION, np.eye(3), v, np.zeros(3), np.zeros(3), np.zeros(3))
-    x = extrapolate(target, (stamp_ns(msg) - stamp) * 1e-9)
-    expected = solve(MACHINE, x.position, x.rotation, velocity=x.velocity)
-    np.testing.assert_allclose(arrays(msg)[0], expected.strokes, atol=1e-9)
-    np.testing.assert_allclose(arrays(msg)[1], expected.velocities, atol=1e-12)
+    for msg in [m for m in probe.setpoints if stamp_ns(m) > since]:
+        x = extrapolate(target, (setpoint_time_ns(msg) - stamp) * 1e-9)
+        expected = solve(MACHINE, x.position, x.rotation, velocity=x.velocity)
+        np.testing.assert_allclose(arrays(msg)[0], expected.strokes, atol=1e-9)
+        np.testing.assert_allclose(arrays(msg)[1], expected.velocities, atol=1e-12)
+    assert not stream_faults(probe.setpoints, MACHINE)
     status = probe.wait_for_status('feasibility', lambda s: True)
     assert values(status)['state'] == 'tracking'
     assert 'deadline tick' in proc.output()

@@ -601,7 +601,7 @@ class ShieldIkNode(LifecycleNode):
         return stamp_ns
 
     def _deadline_loop(self):
-        """The 'deadline' tick: sleep to the next grid point, take the inputs, tick, publish.
+        """The 'deadline' tick: sleep to the next grid point, tick, publish, take the inputs.
 
         Nothing here waits for the executor: inputs are taken without blocking, parameter
         changes arrive through a deque, diagnostics and garbage collection run in the slack
@@ -625,6 +625,10 @@ class ShieldIkNode(LifecycleNode):
             try:
                 while self._changes:
                     self._apply(*self._changes.popleft())
+                stamp_ns = self._tick(start, now_ns)
+                # After the publish: the inputs (for the next tick; at most one period more of
+                # input latency, measured to keep their 0.2-1 ms off the path to the publish),
+                # then diagnostics and collection, each only with half a period to spare.
                 for handle, msg_type, raw, callback in takes:
                     for _ in range(INPUT_QOS.depth):
                         with handle:
@@ -632,12 +636,15 @@ class ShieldIkNode(LifecycleNode):
                         if taken is None:
                             break
                         callback(taken[0])
-                stamp_ns = self._tick(start, now_ns)
-                if stamp_ns >= self._next_diagnostics_ns:
+                period_ns = self._grid.period_ns
+                next_deadline = deadline + period_ns
+                if stamp_ns >= self._next_diagnostics_ns and (
+                        time.time_ns() < next_deadline - (period_ns >> 1)
+                        or stamp_ns >= self._next_diagnostics_ns + 100_000_000):
                     self._next_diagnostics_ns = stamp_ns + int(
                         self._settings.diagnostics_period_s * 1e9)
                     self.on_diagnostics_timer()
-                self._collect_in_slack(deadline + self._grid.period_ns, self._grid.period_ns)
+                self._collect_in_slack(next_deadline, period_ns)
             except Exception as exc:  # noqa: BLE001 - the tick thread must not die
                 if self._stop_thread or not self.context.ok():
                     break

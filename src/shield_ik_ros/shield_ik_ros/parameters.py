@@ -139,7 +139,7 @@ NODE_PARAMETERS = {
         0.1, 'WARN when guidance and the strokes disagree by more than this in an observed '
         'angle DOF, deg', 1e-6, 45.0),
     'tick_mode': NodeParameter(
-        'timer', "'timer': ticks are rclpy timer callbacks, inputs served by the executor; "
+        'deadline', "'timer': ticks are rclpy timer callbacks, inputs served by the executor; "
         "'deadline': a tick thread sleeps to absolute deadlines, takes the inputs itself and "
         'publishes without waiting for the executor (which then serves only parameters)',
         choices=('timer', 'deadline'), read_only=True),
