@@ -94,6 +94,8 @@ class SetpointDecider:
         self._last_stamp_ns = None
         self._last_dt = None
         self._start_unsent = False    # the start sample is the next setpoint (bumpless)
+        self._rest = np.zeros(len(strokes))
+        self._rest.flags.writeable = False
         self.set_machine(machine)
 
     @property
@@ -185,17 +187,22 @@ class SetpointDecider:
         if age_ns > s.timeout_ns:
             return self._stop(TickState.HOLD_STALE, dt)
         horizon = age_ns * 1e-9
+        # Beyond the horizon the target is held at the horizon pose, at rest: strokes frozen
+        # with the target's rates are no motion a stream can follow (it would settle beyond
+        # them, forever "moving toward the target"). The limits still judge its twist.
+        frozen = horizon > s.max_extrapolation_s
         horizon = 0.0 if horizon < 0.0 else min(horizon, s.max_extrapolation_s)
         x = extrapolate(target, horizon)
         sol = solve(self.machine, x)
         if sol.feasible:
-            return self._follow(sol.strokes, sol.velocities, sol.accelerations, dt, None)
+            return self._follow(sol.strokes, sol.velocities, sol.accelerations, dt, None,
+                                frozen)
         self.infeasible = sol
         if s.scale_speed and not {v.limit for v in sol.violations} - {'speed', 'acceleration'}:
-            return self._scaled(x, sol, dt)
+            return self._scaled(x, sol, dt, frozen)
         return self._stop(TickState.HOLD_UNREACHABLE, dt)
 
-    def _scaled(self, x, sol, dt):
+    def _scaled(self, x, sol, dt, frozen):
         """scale_speed: time-scale v, omega by k and a, alpha by k^2 onto the limits.
 
         Only when the strokes, sway and condition limits hold at the pose (scaling cannot fix
@@ -215,9 +222,11 @@ class SetpointDecider:
             return self._stop(TickState.HOLD_UNREACHABLE, dt)
         self.scale = k
         return self._follow(scaled.strokes, scaled.velocities, scaled.accelerations, dt,
-                            TickState.SCALED)
+                            TickState.SCALED, frozen)
 
-    def _follow(self, strokes, velocities, accelerations, dt, state):
+    def _follow(self, strokes, velocities, accelerations, dt, state, frozen=False):
+        if frozen:
+            velocities = accelerations = self._rest
         guard = self.guard
         if not guard.admits(strokes, velocities, accelerations):
             self.infeasible = None
