@@ -168,6 +168,7 @@ class Probe:
         self.setpoints_best_effort = []
         self.joint_states = []
         self.diagnostics = []      # lists of DiagnosticStatus of this node's reports
+        self.diagnostics_ns = []   # the stamp of each (node clock, ns)
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.stamp_checks = [StampCheck(topic, rate_hz) for topic in (
@@ -214,6 +215,7 @@ class Probe:
                 if any(kv.key == 'node' and kv.value == self.fqn for kv in s.values)]
         if ours:
             self.diagnostics.append(ours)
+            self.diagnostics_ns.append(stamp_ns(msg))
 
     def now_ns(self):
         """Node clock of the test (the same system clock as the node's)."""
@@ -270,6 +272,21 @@ class Probe:
                         return status
             return None
         return self.spin_until(found, timeout)
+
+    def wait_for_tracking(self, timeout=TIMEOUT_S, every=None, period_s=0.05):
+        """Wait for a 'feasibility' report newer than now in state 'tracking' (the stream is the
+        exact IK solution); returns its stamp (ns, node clock), or None. Every setpoint stamped
+        after it comes from a tick after the report: exact as long as the target stays
+        reachable within the limits. ``every`` is called each ``period_s`` meanwhile."""
+        start = len(self.diagnostics)
+
+        def found():
+            for k in range(start, len(self.diagnostics)):
+                if any(s.name.endswith(': feasibility') and values(s).get('state') == 'tracking'
+                       for s in self.diagnostics[k]):
+                    return self.diagnostics_ns[k]
+            return None
+        return self.spin_until(found, timeout, every=every, period_s=period_s)
 
     def close(self):
         """Destroy the probe node."""
@@ -330,3 +347,18 @@ def stream_faults(messages, machine):
     x, v, a = (np.array([arrays(m)[k] for m in messages]) for k in range(3))
     return stream_violations((times - times[0]) * 1e-9, x, v, a, b.max_speed, b.max_accel,
                              b.stroke_min, b.stroke_max)
+
+
+def standstill_from(messages):
+    """Index of the first of ``messages`` (JointTrajectory) from which every one is at rest
+    (velocities and accelerations exactly 0) at the same strokes to the end, or None."""
+    k = len(messages)
+    last = None
+    while k > 0:
+        strokes, velocities, accelerations = arrays(messages[k - 1])
+        if np.any(velocities != 0.0) or np.any(accelerations != 0.0) or (
+                last is not None and np.any(strokes != last)):
+            break
+        last = strokes
+        k -= 1
+    return None if k == len(messages) else k

@@ -6,9 +6,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Accel, Twist
 import numpy as np
 import pytest
-from shield_ik_core import default_machine, solve
+from shield_ik_core import default_machine, extrapolate, solve, Target
 
-from node_harness import arrays, pose_msg, values, vector_msg
+from node_harness import arrays, pose_msg, setpoint_time_ns, stamp_ns, values, vector_msg
 
 MACHINE = default_machine()
 POSITION = MACHINE.retracted_position() + np.array([0.6, 0.0, 0.0])
@@ -80,24 +80,29 @@ def test_each_bad_pose_is_rejected_and_setpoints_stay(tracking):
 
 
 def test_non_finite_twist_and_accel_are_rejected_and_the_held_ones_stay(launch):
-    # No extrapolation: the strokes stay at the pose, the rates show which twist is held.
+    # One pose, extrapolated with the held twist and accel (a long horizon): once the stream
+    # tracks it, every setpoint is the exact solution of that extrapolation, which shows which
+    # twist and accel are held (a zeroed or non-finite one would make it something else).
     proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 30.0,
-                          'max_extrapolation_s': 0.0})
+                          'max_extrapolation_s': 30.0})
     stamp = probe.now_ns()
     twist, accel = ((0.01, 0.0, 0.0), (0.0, 0.0, 0.002)), ((0.001, 0.0, 0.0), (0.0, 0.0, 0.0))
-    expected = solve(MACHINE, POSITION, IDENTITY, velocity=twist[0], angular_velocity=twist[1],
-                     acceleration=accel[0], angular_acceleration=accel[1])
+    target = Target(POSITION, np.eye(3), *(np.array(v, dtype=float) for v in twist + accel))
 
     def valid_inputs():
         probe.twist_pub.publish(vector_msg(Twist, *twist))
         probe.accel_pub.publish(vector_msg(Accel, *accel))
         probe.pose_pub.publish(pose_msg(POSITION, IDENTITY, stamp))
 
-    def rates_as_expected(msg):
-        _, velocities, accelerations = arrays(msg)
-        return (np.allclose(velocities, expected.velocities, rtol=0, atol=1e-12)
+    def as_expected(msg):
+        expected = solve(MACHINE, extrapolate(target, (setpoint_time_ns(msg) - stamp) * 1e-9))
+        strokes, velocities, accelerations = arrays(msg)
+        return (np.allclose(strokes, expected.strokes, rtol=0, atol=1e-9)
+                and np.allclose(velocities, expected.velocities, rtol=0, atol=1e-12)
                 and np.allclose(accelerations, expected.accelerations, rtol=0, atol=1e-12))
-    assert probe.spin_until(lambda: probe.setpoints and rates_as_expected(probe.setpoints[-1]),
+    # The pose, twist and accel arrive separately, and the stream starts at rest: wait until
+    # it is on the target.
+    assert probe.spin_until(lambda: probe.setpoints and as_expected(probe.setpoints[-1]),
                             every=valid_inputs)
     status = send_bad(probe, probe.twist_pub,
                       vector_msg(Twist, (0.01, NAN, 0.0), (0.0, 0.0, 0.0)), 'non_finite')
@@ -105,9 +110,13 @@ def test_non_finite_twist_and_accel_are_rejected_and_the_held_ones_stay(launch):
     status = send_bad(probe, probe.accel_pub,
                       vector_msg(Accel, (0.0, 0.0, 0.0), (INF, 0.0, 0.0)), 'non_finite')
     assert 'target_accel: non_finite' in values(status)['last rejected']
-    for msg in probe.spin_for_messages(probe.setpoints, 5):
-        np.testing.assert_allclose(arrays(msg)[0], expected.strokes, atol=1e-9)
-        assert rates_as_expected(msg)
+    since = probe.now_ns()
+    assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= 5)
+    late = [m for m in probe.setpoints if stamp_ns(m) > since]
+    for msg in late:
+        assert as_expected(msg), arrays(msg)
+    # The held rates moved the strokes along.
+    assert np.max(np.abs(arrays(late[-1])[0] - solve(MACHINE, target).strokes)) > 1e-3
 
 
 def test_rejection_is_logged_with_its_reason(tracking):

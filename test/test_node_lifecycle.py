@@ -38,6 +38,9 @@ def write_params(path, **overrides):
     ({'limits.max_sped_m_s': 0.2}, 'limits.max_sped_m_s'),
     ({'groups.names': '[A, B, C]'}, 'groups.names'),
     ({'rate_hz': 0.0}, 'rate_hz'),
+    # 0 is the core's "no limit"; the node's stream needs finite limits.
+    ({'limits.max_speed_m_s': 0.0}, 'limits.max_speed_m_s = 0'),
+    ({'limits.max_accel_m_s2': 0.0}, 'limits.max_accel_m_s2 = 0'),
     ({'twist_frame': 'body'}, 'twist_frame'),
 ])
 def test_bad_startup_configuration_exits_nonzero_naming_the_parameter(ros, tmp_path, overrides,
@@ -54,9 +57,13 @@ def test_bad_startup_configuration_exits_nonzero_naming_the_parameter(ros, tmp_p
 
 
 def test_integer_values_for_float_parameters_are_accepted(launch):
-    proc, probe = launch({'rate_hz': 50, 'limits.max_speed_m_s': 0})
+    from test_node_parameters import get_parameter
+    proc, probe = launch({'rate_hz': 50, 'limits.max_speed_m_s': 1})
     assert probe.spin_for_messages(probe.diagnostics, 1)
     assert proc.proc.poll() is None, proc.output()
+    for name, value in (('rate_hz', 50.0), ('limits.max_speed_m_s', 1.0)):
+        got = get_parameter(probe, name)
+        assert got == value and isinstance(got, float), (name, got)
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])

@@ -7,7 +7,8 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rclpy.parameter import Parameter
 
-from node_harness import arrays, pose_msg, stamp_ns, TIMEOUT_S, values, vector_msg
+from node_harness import (arrays, pose_msg, setpoint_time_ns, standstill_from, stamp_ns,
+                          stream_faults, TIMEOUT_S, values, vector_msg)
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
@@ -95,6 +96,8 @@ def test_invalid_changes_are_refused_with_reason_and_old_value_kept(launch):
         # Limits that would freeze the machine, and values just beyond a documented bound
         # (rclpy's own range check lets 1e-6 relative through).
         (Parameter('limits.max_speed_m_s', value=5e-324), 'stops every cylinder'),
+        (Parameter('limits.max_speed_m_s', value=0.0), 'needs a finite limit'),
+        (Parameter('limits.max_accel_m_s2', value=0.0), 'needs a finite limit'),
         (Parameter('limits.max_accel_m_s2', value=1e-6), 'stops every cylinder'),
         (Parameter('limits.max_speed_m_s', value=10.000001), '[0, 10]'),
         (Parameter('rate_hz', value=2000.0000001), '2000'),
@@ -112,29 +115,70 @@ def test_invalid_changes_are_refused_with_reason_and_old_value_kept(launch):
 
 
 def test_limit_change_rebuilds_the_machine(launch):
-    from shield_ik_core import default_machine
+    from shield_ik_core import default_machine, extrapolate, solve, Target
+    machine = default_machine()
+    # One pose extrapolated with its twist (no republishing): a long timeout and horizon.
     proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 60.0,
-                          'max_extrapolation_s': 0.0})
-    position = default_machine().retracted_position() + [0.5, 0.0, 0.0]
-    msg = pose_msg(position, IDENTITY, probe.now_ns())
+                          'max_extrapolation_s': 60.0})
+    position = machine.retracted_position() + [0.5, 0.0, 0.0]
+    stamp = probe.now_ns()
+    msg = pose_msg(position, IDENTITY, stamp)
+    speed = 0.02
+    target = Target(position, np.eye(3), np.array([speed, 0.0, 0.0]), np.zeros(3), np.zeros(3),
+                    np.zeros(3))
 
     def publish():
-        probe.twist_pub.publish(vector_msg(Twist, (0.05, 0.0, 0.0), (0.0, 0.0, 0.0)))
+        probe.twist_pub.publish(vector_msg(Twist, (speed, 0.0, 0.0), (0.0, 0.0, 0.0)))
         probe.pose_pub.publish(msg)
-    assert probe.spin_until(lambda: probe.setpoints and np.any(arrays(probe.setpoints[-1])[1]),
+
+    def exact(m):
+        sol = solve(machine, extrapolate(target, (setpoint_time_ns(m) - stamp) * 1e-9))
+        strokes, velocities, _ = arrays(m)
+        return np.allclose(strokes, sol.strokes, rtol=0, atol=1e-9) and \
+            np.allclose(velocities, sol.velocities, rtol=0, atol=1e-9)
+    # Tracking (after the start transition), at about 0.02 m/s.
+    assert probe.spin_until(lambda: probe.setpoints and exact(probe.setpoints[-1])
+                            and values(probe.latest_status('feasibility'))['state'] == 'tracking',
                             every=publish)
-    # 0.05 m/s is within the default 0.1 m/s; a 0.01 m/s limit makes it infeasible.
+    assert np.all(arrays(probe.setpoints[-1])[1] > 0.9 * speed)
+    before = len(probe.setpoints)
+    # 0.02 m/s is within the default 0.1 m/s; a 0.01 m/s limit makes it infeasible.
     result = set_parameters(probe, [Parameter('limits.max_speed_m_s', value=0.01)])
     assert result[0].successful, result[0].reason
     status = probe.wait_for_status('feasibility', lambda s: s.level == DiagnosticStatus.ERROR)
     assert status and 'speed' in values(status)['limits at fault']
-    assert all(np.all(arrays(m)[1] == 0.0) for m in probe.spin_for_messages(probe.setpoints, 5))
-    # 0 disables the limit (core convention): tracking again, velocities back.
+    # A controlled stop, then a held standstill.
+    assert probe.spin_until(lambda: (k := standstill_from(probe.setpoints[before:])) is not None
+                            and len(probe.setpoints) - before - k >= 5)
+    # The stream rules, before and after the change (the pair across it is not checked: the
+    # node brings the velocities within the new limit at once).
+    stopped = probe.setpoints[before:]
+    first_slow = next(i for i, m in enumerate(stopped) if np.all(np.abs(arrays(m)[1]) <= 0.01))
+    slow = default_machine_with_speed(machine, 0.01)
+    assert not stream_faults(probe.setpoints[:before + first_slow], machine)
+    assert not stream_faults(stopped[first_slow:], slow)
+    # 0 (the core's "no limit") is refused, the stream needs a finite one: 0.01 stays.
     result = set_parameters(probe, [Parameter('limits.max_speed_m_s', value=0.0)])
+    assert not result[0].successful and 'finite limit' in result[0].reason, result[0].reason
+    assert get_parameter(probe, 'limits.max_speed_m_s') == 0.01
+    # A higher limit: the target is feasible again; the stream catches up with it (a limited
+    # transition) and tracks it exactly, velocities back.
+    result = set_parameters(probe, [Parameter('limits.max_speed_m_s', value=0.2)])
     assert result[0].successful, result[0].reason
-    assert probe.wait_for_status('feasibility', lambda s: s.level == DiagnosticStatus.OK)
-    last = probe.spin_for_messages(probe.setpoints, 5)[-1]
-    np.testing.assert_allclose(arrays(last)[1], 0.05, atol=1e-9)
+    since = probe.wait_for_tracking(every=publish)
+    assert since, 'the node never reported tracking'
+    assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= 5)
+    again = [m for m in probe.setpoints if stamp_ns(m) > since]
+    assert all(exact(m) for m in again)
+    assert np.all(arrays(again[-1])[1] > 0.9 * speed)
+    fast = default_machine_with_speed(machine, 0.2)
+    assert not stream_faults(probe.setpoints[before + first_slow:], fast)
+
+
+def default_machine_with_speed(machine, max_speed):
+    """``machine`` with another stroke speed limit (m/s)."""
+    import dataclasses
+    return dataclasses.replace(machine, max_speed=max_speed)
 
 
 def test_numeric_parameters_are_declared_with_ranges(launch):

@@ -1,4 +1,10 @@
-"""The node's setpoints are the core's solution for the extrapolated target (1e-9 m)."""
+"""The node's setpoints are the core's solution for the extrapolated target (1e-9 m).
+
+Without feedback (the launch fixture's require_feedback false) the stream starts at rest at the
+first target's strokes: a moving target is reached after a limited transition, so the values are
+compared from the first 'tracking' report on. Each setpoint is for its stamp + time_from_start
+(trajectory_lead_s), and that is the time the target is extrapolated to.
+"""
 
 import math
 
@@ -9,7 +15,8 @@ from shield_ik_core import (default_machine, extrapolate, matrix_from_euler_zyx,
                             matrix_from_quaternion, quaternion_from_matrix, ring_from_shield,
                             solve, Target, twist_from_poses)
 
-from node_harness import arrays, pose_msg, stamp_ns, values, vector_msg
+from node_harness import (arrays, pose_msg, setpoint_time_ns, stamp_ns, stream_faults, values,
+                          vector_msg)
 
 MACHINE = default_machine()
 P0 = MACHINE.retracted_position()
@@ -24,11 +31,16 @@ ANGULAR_ACCELERATION = np.array([0.0, 0.00002, -0.00001])
 TOLERANCE_M = 1e-9
 PARAMS = {'diagnostics_period_s': 0.1, 'input_timeout_s': 5.0, 'max_extrapolation_s': 0.25,
           'max_future_stamp_s': 1.0}
+#: One pose extrapolated through the start transition (several seconds from rest at the default
+#: 0.02 m/s^2) and the tracking after it.
+LONG = {**PARAMS, 'input_timeout_s': 20.0, 'max_extrapolation_s': 20.0}
+LEAD_NS = 20_000_000          # trajectory_lead_s default
 
 
-def expected(target, tick_ns, target_stamp_ns, max_extrapolation_s, machine=MACHINE):
-    """The core's solution at the tick: dt = t - stamp clipped to [0, horizon]."""
-    dt = min(max((tick_ns - target_stamp_ns) * 1e-9, 0.0), max_extrapolation_s)
+def expected(target, msg, target_stamp_ns, max_extrapolation_s, machine=MACHINE):
+    """The core's solution for the time the setpoint is for: dt = (stamp + time_from_start) -
+    target stamp, clipped to [0, horizon]."""
+    dt = min(max((setpoint_time_ns(msg) - target_stamp_ns) * 1e-9, 0.0), max_extrapolation_s)
     x = extrapolate(target, dt)
     return solve(machine, x)
 
@@ -60,84 +72,118 @@ def send_pose_until_setpoints(probe, msg, count=40):
     return probe.spin_for_messages(probe.setpoints, count)
 
 
+def send_pose_until_tracking(probe, msg, count=40):
+    """Publish one pose (same stamp, repeated) until the node reports tracking; returns the
+    ``count`` setpoints stamped after that report (exact, as long as the target stays within
+    the limits)."""
+    probe.setpoints.clear()
+    since = probe.wait_for_tracking(every=lambda: probe.pose_pub.publish(msg))
+    assert since, 'the node never reported tracking'
+    assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= count)
+    return [m for m in probe.setpoints if stamp_ns(m) > since][:count]
+
+
 def test_setpoints_equal_core_solution_of_extrapolated_target(launch):
-    proc, probe = launch(PARAMS)
+    proc, probe = launch(LONG)
     send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY),
                          (ACCELERATION, ANGULAR_ACCELERATION))
     stamp = probe.now_ns()
-    received = send_pose_until_setpoints(probe, pose_msg(POSITION, QUATERNION, stamp))
+    received = send_pose_until_tracking(probe, pose_msg(POSITION, QUATERNION, stamp))
     target = Target(POSITION, matrix_from_quaternion(QUATERNION), VELOCITY, ANGULAR_VELOCITY,
                     ACCELERATION, ANGULAR_ACCELERATION)
     for msg in received:
-        assert_matches(msg, expected(target, stamp_ns(msg), stamp, PARAMS['max_extrapolation_s']))
+        assert_matches(msg, expected(target, msg, stamp, LONG['max_extrapolation_s']))
     # The extrapolation was exercised: strokes moved between ticks.
     first, last = arrays(received[0])[0], arrays(received[-1])[0]
     assert np.max(np.abs(last - first)) > 1e-4
+    # The stream started at rest at the first target's strokes (no feedback), and reached the
+    # target within the limits.
+    start = probe.setpoints[0]
+    strokes, velocities, accelerations = arrays(start)
+    np.testing.assert_allclose(strokes, solve(MACHINE, target).strokes, rtol=0, atol=TOLERANCE_M)
+    assert np.all(velocities == 0.0) and np.all(accelerations == 0.0)
+    assert not stream_faults(probe.setpoints, MACHINE)
     msg = received[0]
     assert msg.header.frame_id == 'ring'
     assert list(msg.joint_names) == [f'cylinder_{i:02d}' for i in range(1, 28)]
     assert len(msg.points) == 1
-    assert (msg.points[0].time_from_start.sec, msg.points[0].time_from_start.nanosec) == (0, 0)
+    # Stamped on the tick grid, due trajectory_lead_s later (its values are for that time).
+    assert (msg.points[0].time_from_start.sec, msg.points[0].time_from_start.nanosec) == \
+        divmod(LEAD_NS, 1_000_000_000)
 
 
 def test_extrapolation_horizon_is_bounded(launch):
+    # Beyond max_extrapolation_s the target stops at the horizon pose: the stream comes to rest
+    # there (a limited transition) and holds that pose's exact strokes, not the pose
+    # extrapolated any further (nor strokes frozen with the target's velocities, which no
+    # stream can follow).
     proc, probe = launch({**PARAMS, 'max_extrapolation_s': 0.05})
     send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY), (np.zeros(3), np.zeros(3)))
     stamp = probe.now_ns()
-    received = send_pose_until_setpoints(probe, pose_msg(POSITION, QUATERNION, stamp), count=60)
+    received = send_pose_until_tracking(probe, pose_msg(POSITION, QUATERNION, stamp), count=20)
     target = Target(POSITION, matrix_from_quaternion(QUATERNION), VELOCITY, ANGULAR_VELOCITY,
                     np.zeros(3), np.zeros(3))
-    late = [m for m in received if stamp_ns(m) - stamp > 0.1e9]
-    assert late, 'no tick beyond the horizon'
-    horizon = expected(target, stamp + int(0.05e9), stamp, 0.05)
-    for msg in late:
-        assert_matches(msg, horizon)
+    at_horizon = extrapolate(target, 0.05)
+    rest = solve(MACHINE, at_horizon.position, at_horizon.rotation)
+    for msg in received:
+        assert setpoint_time_ns(msg) - stamp > 0.1e9, 'a tick within the horizon'
+        assert_matches(msg, rest)
+    # Not where the pose extrapolated to the setpoint's time would be.
+    beyond = expected(target, received[-1], stamp, 60.0)
+    assert np.max(np.abs(arrays(received[-1])[0] - beyond.strokes)) > 1e-3
+    assert not stream_faults(probe.setpoints, MACHINE)
 
 
 def test_joint_states_carry_the_setpoint_strokes_and_velocities(launch):
-    proc, probe = launch(PARAMS)
+    proc, probe = launch(LONG)
     send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY), (np.zeros(3), np.zeros(3)))
     received = send_pose_until_setpoints(probe, pose_msg(POSITION, QUATERNION, probe.now_ns()))
-    assert probe.spin_until(lambda: any(stamp_ns(j) == stamp_ns(received[-1])
+    # A joint state is stamped with the time its values are for: the setpoint's stamp +
+    # time_from_start.
+    assert probe.spin_until(lambda: any(stamp_ns(j) == setpoint_time_ns(received[-1])
                                         for j in probe.joint_states))
-    by_stamp = {stamp_ns(m): m for m in received}
-    matched = 0
+    by_time = {setpoint_time_ns(m): m for m in received}
+    matched = []
     for js in probe.joint_states:
-        msg = by_stamp.get(stamp_ns(js))
+        msg = by_time.get(stamp_ns(js))
         if msg is not None:
-            matched += 1
+            matched.append(msg)
             strokes, velocities, _ = arrays(msg)
             assert list(js.name) == list(msg.joint_names)
             np.testing.assert_array_equal(np.array(js.position), strokes)
             np.testing.assert_array_equal(np.array(js.velocity), velocities)
-    assert matched >= 10
+    assert len(matched) >= 10
+    # The stream moved over these ticks (the start transition), so a joint state paired with
+    # another tick's setpoint would differ.
+    assert np.max(np.abs(np.diff([arrays(m)[1] for m in matched], axis=0))) > 1e-5
     # A best-effort subscriber receives the reliable setpoints too.
     assert probe.setpoints_best_effort
 
 
 def test_shield_frame_twist_is_rotated_into_the_ring_frame(launch):
-    proc, probe = launch({**PARAMS, 'twist_frame': 'shield'})
+    proc, probe = launch({**LONG, 'twist_frame': 'shield'})
     rotation = matrix_from_euler_zyx(0.0, math.radians(-2.0), math.radians(3.0))
     body_v, body_w = np.array([0.05, 0.0, 0.0]), np.array([0.0, 0.0, 0.001])
     send_twist_and_accel(probe, (body_v, body_w), (np.zeros(3), np.zeros(3)))
     stamp = probe.now_ns()
-    received = send_pose_until_setpoints(
+    received = send_pose_until_tracking(
         probe, pose_msg(POSITION, quaternion_from_matrix(rotation), stamp))
     r = matrix_from_quaternion(quaternion_from_matrix(rotation))
     target = Target(POSITION, r, ring_from_shield(r, body_v), ring_from_shield(r, body_w),
                     np.zeros(3), np.zeros(3))
     for msg in received:
-        assert_matches(msg, expected(target, stamp_ns(msg), stamp, PARAMS['max_extrapolation_s']))
-    # And it differs from reading the same numbers as ring-frame vectors.
+        assert_matches(msg, expected(target, msg, stamp, LONG['max_extrapolation_s']))
+    # And it differs from reading the same numbers as ring-frame vectors (by far more than the
+    # 1e-9 the setpoints agree to).
     ring_reading = Target(POSITION, r, body_v, body_w, np.zeros(3), np.zeros(3))
-    other = expected(ring_reading, stamp_ns(received[0]), stamp, PARAMS['max_extrapolation_s'])
-    assert np.max(np.abs(arrays(received[0])[1] - other.velocities)) > 1e-4
+    other = expected(ring_reading, received[0], stamp, LONG['max_extrapolation_s'])
+    assert np.max(np.abs(arrays(received[0])[1] - other.velocities)) > 1e-5
 
 
 @pytest.mark.parametrize('twist_frame', ['ring', 'shield'])
 def test_twist_derived_from_successive_poses(launch, twist_frame):
     # Derived from ring-frame poses, the twist is in {A} whatever twist_frame says.
-    proc, probe = launch({**PARAMS, 'derive_twist_from_poses': True, 'twist_frame': twist_frame})
+    proc, probe = launch({**LONG, 'derive_twist_from_poses': True, 'twist_frame': twist_frame})
     r0 = matrix_from_euler_zyx(0.0, 0.0, 0.0)
     r1 = matrix_from_euler_zyx(0.0, math.radians(-0.01), math.radians(0.02))
     p1 = POSITION + np.array([0.004, 0.0001, 0.0])
@@ -154,18 +200,19 @@ def test_twist_derived_from_successive_poses(launch, twist_frame):
     target1 = Target(p1, r1q, v, w, np.zeros(3), np.zeros(3))
     probe.setpoints.clear()
     msg1 = pose_msg(p1, q1, stamp1)
-    horizon = PARAMS['max_extrapolation_s']
-
-    def derived_seen():
-        return sum(np.allclose(arrays(m)[1], expected(target1, stamp_ns(m), stamp1,
-                                                      horizon).velocities, rtol=0, atol=1e-12)
-                   for m in probe.setpoints) >= 20
-    assert probe.spin_until(derived_seen, every=lambda: probe.pose_pub.publish(msg1))
-    # From the first setpoint that uses the second pose on, every one equals the core's value.
-    use = [m for m in probe.setpoints if np.any(arrays(m)[1] != 0.0)]
+    horizon = LONG['max_extrapolation_s']
+    # The second pose sets the stream moving (a transition from rest); from the first tracking
+    # report after that on, every setpoint equals the core's value with the derived twist.
+    assert probe.spin_until(lambda: any(np.any(arrays(m)[1] != 0.0) for m in probe.setpoints),
+                            every=lambda: probe.pose_pub.publish(msg1))
+    since = probe.wait_for_tracking(every=lambda: probe.pose_pub.publish(msg1))
+    assert since, 'the node never reported tracking'
+    assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= 20)
+    use = [m for m in probe.setpoints if stamp_ns(m) > since]
     for msg in use:
-        assert_matches(msg, expected(target1, stamp_ns(msg), stamp1, horizon))
+        assert_matches(msg, expected(target1, msg, stamp1, horizon))
     assert np.linalg.norm(v) > 0.03
+    assert not stream_faults(probe.setpoints, MACHINE)
 
 
 def test_best_effort_publisher_feeds_the_inputs(launch):
@@ -175,4 +222,4 @@ def test_best_effort_publisher_feeds_the_inputs(launch):
     target = Target(POSITION, matrix_from_quaternion(QUATERNION), np.zeros(3), np.zeros(3),
                     np.zeros(3), np.zeros(3))
     for msg in received:
-        assert_matches(msg, expected(target, stamp_ns(msg), stamp, PARAMS['max_extrapolation_s']))
+        assert_matches(msg, expected(target, msg, stamp, PARAMS['max_extrapolation_s']))
