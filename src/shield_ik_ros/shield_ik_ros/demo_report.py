@@ -1,10 +1,13 @@
 """Summary and plot of a recorded demo run (``python -m shield_ik_ros.demo_report FILE PNG``).
 
 Reads the .npz written by ``record_setpoints`` while ``fake_guidance`` played the paper's Eq. 37
-run ``--time-scale`` times faster, prints the final stroke per group, the largest stroke velocity
-and acceleration with their cylinders, the rejected inputs and the achieved rate, compares the
-final strokes with the core's offline solution, and writes the plot (group mean strokes and
-cylinders 4, 11, 18, 25 over trajectory time). matplotlib is needed for the plot only.
+run ``--time-scale`` times faster and ``fake_hydraulics`` closed the loop. Prints the final
+stroke per group, the largest stroke velocity and acceleration with their cylinders, the
+largest following error (setpoint minus measured, matched in time), the rejected inputs and the
+achieved rate, compares the final strokes (setpoint and measured) with the core's offline
+solution, and writes the plot: group mean strokes, cylinders 4, 11, 18, 25 (setpoints and
+measured) and their following error over trajectory time. matplotlib is needed for the plot
+only. :func:`following_error` is also used by the closed-loop test (test/test_closed_loop.py).
 """
 
 import argparse
@@ -14,7 +17,8 @@ import sys
 import numpy as np
 from shield_ik_core import load_machine, paper_trajectory
 
-__all__ = ['summarize', 'plot', 'main']
+__all__ = ['summarize', 'plot', 'main', 'setpoint_times_ns', 'measured_in_order',
+           'interpolate_stream', 'following_error']
 
 PLOTTED_CYLINDERS = (4, 11, 18, 25)
 
@@ -26,16 +30,135 @@ def _load(path):
     return data
 
 
+def setpoint_times_ns(data):
+    """The time each recorded setpoint is for: ``stamp_ns + time_from_start_ns`` (ns, (N,)).
+
+    The node stamps a message with its tick and computes its point for the tick plus
+    ``trajectory_lead_s`` (its ``time_from_start``); the cylinders are due there.
+    """
+    lead = data['time_from_start_ns'] if 'time_from_start_ns' in data else 0
+    return np.asarray(data['stamp_ns'], np.int64) + lead
+
+
+def measured_in_order(data):
+    """(stamps ns (M,), positions (M, n)) of ``joint_states``, columns in setpoint joint order.
+
+    None when nothing was measured (a recording without feedback) or a cylinder is missing.
+    """
+    if 'measured_stamp_ns' not in data or len(data['measured_stamp_ns']) == 0:
+        return None
+    names = [str(n) for n in data['measured_joint_names']]
+    index = {name: i for i, name in enumerate(names)}
+    try:
+        order = [index[str(n)] for n in data['joint_names']]
+    except KeyError:
+        return None
+    return np.asarray(data['measured_stamp_ns'], np.int64), data['measured_positions'][:, order]
+
+
+def interpolate_stream(times, positions, velocities, at):
+    """The setpoint stream at the times ``at``: cubic Hermite between consecutive setpoints.
+
+    Consecutive setpoints carry their strokes and velocities, and the stream rules make the
+    stroke step agree with them, so the cubic through both ends is the stream's own motion
+    between two ticks (exact for strokes up to cubic in time; linear interpolation would err by
+    up to a dt^2 / 8).
+
+    Parameters
+    ----------
+    times : array_like, shape (N,)
+        Setpoint times, s, strictly increasing.
+    positions, velocities : array_like, shape (N, n)
+        Strokes (m) and stroke velocities (m/s).
+    at : array_like, shape (M,)
+        Times within ``[times[0], times[-1]]``, s.
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, n)
+        Strokes at ``at``, m.
+    """
+    t = np.asarray(times, float)
+    x, v = np.asarray(positions, float), np.asarray(velocities, float)
+    at = np.asarray(at, float)
+    i = np.clip(np.searchsorted(t, at, side='right') - 1, 0, len(t) - 2)
+    h = (t[i + 1] - t[i])[:, None]
+    s = ((at - t[i])[:, None]) / h
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * x[i] + (s3 - 2 * s2 + s) * h * v[i]
+            + (-2 * s3 + 3 * s2) * x[i + 1] + (s3 - s2) * h * v[i + 1])
+
+
+def following_error(times, positions, velocities, measured_times, measured_positions):
+    """Setpoint minus measured stroke, each measurement compared with the setpoint for its time.
+
+    A measurement stamped t is compared with the setpoint stream interpolated at t
+    (:func:`interpolate_stream`); measurements outside the stream's span are left out.
+
+    Parameters
+    ----------
+    times : array_like, shape (N,)
+        Setpoint times, s (the time each setpoint is for).
+    positions, velocities : array_like, shape (N, n)
+        Setpoint strokes (m) and velocities (m/s).
+    measured_times : array_like, shape (M,)
+        Measurement stamps, s, on the same clock and origin as ``times``.
+    measured_positions : array_like, shape (M, n)
+        Measured strokes, m, columns in the setpoints' order.
+
+    Returns
+    -------
+    at : numpy.ndarray, shape (K,)
+        The measurement times inside the stream's span, s.
+    errors : numpy.ndarray, shape (K, n)
+        Setpoint minus measured, m.
+    """
+    t = np.asarray(times, float)
+    mt = np.asarray(measured_times, float)
+    inside = (mt >= t[0]) & (mt <= t[-1])
+    at = mt[inside]
+    if len(t) < 2 or not len(at):
+        return at, np.zeros((0, np.shape(positions)[1]))
+    setpoints = interpolate_stream(t, positions, velocities, at)
+    return at, setpoints - np.asarray(measured_positions, float)[inside]
+
+
+def motion_origin_ns(data):
+    """The time of the last setpoint at rest before the stream first moves (ns).
+
+    The node publishes the measured strokes at rest until the first target arrives; the Eq. 37
+    run starts there (trajectory time 0). The first setpoint's time if the stream never moves.
+    """
+    due = setpoint_times_ns(data)
+    moving = np.flatnonzero(np.any(data['velocities'] != 0.0, axis=1))
+    return int(due[max(moving[0] - 1, 0)]) if len(moving) else int(due[0])
+
+
+def _closed_loop(data, origin):
+    """(measured times s, measured (M, n), error times s, errors (K, n)); times from origin."""
+    measured = measured_in_order(data)
+    if measured is None:
+        return None
+    stamps, positions = measured
+    t = (setpoint_times_ns(data) - origin) * 1e-9
+    mt = (stamps - origin) * 1e-9
+    at, errors = following_error(t, data['positions'], data['velocities'], mt, positions)
+    return mt, positions, at, errors
+
+
 def summarize(path, machine, time_scale):
     """Summary lines (list of str) of a recording."""
     data = _load(path)
     stamps = data['stamp_ns']
-    t = (stamps - stamps[0]) * 1e-9
+    origin = motion_origin_ns(data)
+    t = (setpoint_times_ns(data) - origin) * 1e-9
     positions, velocities, accelerations = (data[k] for k in ('positions', 'velocities',
                                                               'accelerations'))
     names = [str(n) for n in data['joint_names']]
-    lines = [f'recorded {len(t)} setpoints over {t[-1]:.2f} s ({t[-1] * time_scale:.1f} s of '
-             f'trajectory time at {time_scale:g}x)']
+    lines = [f'recorded {len(t)} setpoints over {t[-1] - t[0]:.2f} s: {-t[0]:.2f} s at rest '
+             f'(the measured strokes, waiting for guidance), then {t[-1]:.2f} s '
+             f'({t[-1] * time_scale:.1f} s of trajectory time at {time_scale:g}x); times below '
+             'are trajectory times from the first move']
     final = positions[-1]
     groups = ', '.join(f'{g} {np.mean(final[np.array(m) - 1]):.4f} m'
                        for g, m in machine.groups.items())
@@ -51,6 +174,24 @@ def summarize(path, machine, time_scale):
     reference = paper_trajectory([50.0], machine.retracted_position()).solve(machine)
     lines.append("final strokes vs the core's offline Eq. 37 solution at 50 s: max |difference| "
                  f'{np.max(np.abs(final - reference.strokes[0])):.2e} m')
+    loop = _closed_loop(data, origin)
+    if loop is None:
+        lines.append('measured joint_states: none recorded (no closed loop)')
+    else:
+        mt, measured, at, errors = loop
+        rate = (len(mt) - 1) / (mt[-1] - mt[0]) if len(mt) > 1 else 0.0
+        lines.append(f'measured joint_states: {len(mt)} ({rate:.1f} Hz), {len(at)} of them '
+                     'during the setpoint stream')
+        if len(at):
+            size = np.abs(errors)
+            i, k = np.unravel_index(np.argmax(size), size.shape)
+            lines.append(
+                f'largest following error (setpoint at each measurement stamp minus measured): '
+                f'{size[i, k] * 1e3:.3f} mm on {names[k]} at {at[i] * time_scale:.1f} s; '
+                f'99th percentile {np.percentile(size.max(axis=1), 99) * 1e3:.3f} mm, '
+                f'RMS {np.sqrt(np.mean(errors ** 2)) * 1e3:.3f} mm')
+        lines.append('final measured strokes vs the offline solution: max |difference| '
+                     f'{np.max(np.abs(measured[-1] - reference.strokes[0])):.2e} m')
     span = (stamps[-1] - stamps[0]) * 1e-9
     gaps = np.diff(stamps)
     lines.append(f'achieved rate (setpoint stamps): {(len(stamps) - 1) / span:.2f} Hz; '
@@ -68,30 +209,70 @@ def summarize(path, machine, time_scale):
                          f"{kv.get('compute p50 us')}/{kv.get('compute p99 us')} us")
         elif status['name'].endswith(': feasibility'):
             lines.append(f"feasibility: {status['message']}")
+            if 'following error max m' in kv:
+                lines.append("node's own last following error (its latest setpoint minus the "
+                             "latest measurement, not matched in time): "
+                             f"{float(kv['following error max m']) * 1e3:.3f} mm")
     return lines
 
 
 def plot(path, png, machine, time_scale):
-    """Group mean strokes and cylinders 4, 11, 18, 25 over trajectory time."""
+    """Group mean strokes, cylinders 4, 11, 18, 25 and their following error over trajectory
+    time: setpoints as lines, measured strokes (when recorded) as wide light lines beneath."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     data = _load(path)
-    tau = (data['stamp_ns'] - data['stamp_ns'][0]) * 1e-9 * time_scale
-    positions = data['positions']
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    for g, members in machine.groups.items():
-        top.plot(tau, positions[:, np.array(members) - 1].mean(axis=1), label=f'group {g}')
+    origin = motion_origin_ns(data)
+    due = setpoint_times_ns(data)
+    loop = _closed_loop(data, origin)
+    # From 1 s of trajectory time before the first move (the wait at rest is not interesting).
+    shown_sp = due >= origin - 1e9 / time_scale
+    tau = (due[shown_sp] - origin) * 1e-9 * time_scale
+    positions = data['positions'][shown_sp]
+    panels = 3 if loop is not None else 2
+    fig, axes = plt.subplots(panels, 1, figsize=(9, 3.1 * panels + 0.6), sharex=True)
+    top, middle = axes[0], axes[1]
+    colors = plt.rcParams['axes.prop_cycle'].by_key()['color']
+    if loop is not None:
+        mt, measured, at, errors = loop
+        shown = (mt * time_scale >= tau[0]) & (mt * time_scale <= tau[-1] + 0.5)
+        measured = measured[shown]
+        mtau = mt[shown] * time_scale
+        shown_err = at * time_scale >= tau[0]
+        at, errors = at[shown_err], errors[shown_err]
+    for j, (g, members) in enumerate(machine.groups.items()):
+        cols = np.array(members) - 1
+        c = colors[j % len(colors)]
+        if loop is not None:
+            top.plot(mtau, measured[:, cols].mean(axis=1), color=c, lw=5, alpha=0.3)
+        top.plot(tau, positions[:, cols].mean(axis=1), color=c, lw=1.3, label=f'group {g}')
     top.set_ylabel('group mean stroke (m)')
-    top.set_title(f'shield_ik_node setpoints, Eq. 37 played at {time_scale:g}x')
-    top.legend()
-    for c in PLOTTED_CYLINDERS:
-        bottom.plot(tau, positions[:, c - 1], label=f'cylinder {c}')
-    bottom.set_ylabel('stroke (m)')
-    bottom.set_xlabel('trajectory time (s)')
-    bottom.legend()
-    for ax in (top, bottom):
+    what = 'setpoints (lines) and measured strokes (wide, light)' if loop is not None else \
+        'setpoints'
+    top.set_title(f'Eq. 37 played at {time_scale:g}x: shield_ik_node {what}', fontsize=11)
+    top.legend(loc='upper left', fontsize=9)
+    for j, c in enumerate(PLOTTED_CYLINDERS):
+        color = colors[(j + 4) % len(colors)]
+        if loop is not None:
+            middle.plot(mtau, measured[:, c - 1], color=color, lw=5, alpha=0.3)
+        middle.plot(tau, positions[:, c - 1], color=color, lw=1.3, label=f'cylinder {c}')
+    middle.set_ylabel('stroke (m)')
+    middle.legend(loc='upper left', fontsize=9)
+    if loop is not None:
+        bottom = axes[2]
+        size = np.abs(errors)
+        bottom.plot(at * time_scale, size.max(axis=1) * 1e3, color='0.2', lw=1.0,
+                    label='largest |error| of the 27 cylinders')
+        for j, c in enumerate(PLOTTED_CYLINDERS):
+            bottom.plot(at * time_scale, errors[:, c - 1] * 1e3, color=colors[(j + 4) % len(
+                colors)], lw=0.9, label=f'cylinder {c}')
+        bottom.axhline(0.0, color='0.6', lw=0.6)
+        bottom.set_ylabel('following error (mm)\nsetpoint - measured')
+        bottom.legend(loc='upper right', fontsize=8, ncol=3)
+    axes[-1].set_xlabel(f'trajectory time (s); wall-clock time x {time_scale:g}')
+    for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(png, dpi=110)

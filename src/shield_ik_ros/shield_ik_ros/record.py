@@ -1,8 +1,14 @@
-"""``record_setpoints``: records cylinder_setpoints (and the node's diagnostics) to a .npz file.
+"""``record_setpoints``: records cylinder_setpoints, the measured joint_states and the node's
+diagnostics to a .npz file.
 
 Used by scripts/demo.sh and to record the output examples in msg_examples/. It writes on
-shutdown (SIGINT/SIGTERM) or after ``stop_after_s``. The file holds ``stamp_ns`` (N,),
-``receive_ns`` (N,), ``positions``/``velocities``/``accelerations`` (N, n), ``joint_names``, and
+shutdown (SIGINT/SIGTERM) or after ``stop_after_s``. The file holds, for the setpoints,
+``stamp_ns`` (N,), ``time_from_start_ns`` (N,; a point is for ``stamp_ns + time_from_start_ns``),
+``receive_ns`` (N,), ``positions``/``velocities``/``accelerations`` (N, n), ``joint_names``; for
+the measured strokes on ``joint_states`` (the hydraulic layer's sensors, e.g. fake_hydraulics),
+``measured_stamp_ns`` (M,), ``measured_receive_ns`` (M,), ``measured_positions`` and
+``measured_velocities`` (M, m; velocities NaN when a message has none), ``measured_joint_names``
+(m; a message with other names is skipped and counted in ``measured_skipped``); and
 ``diagnostics`` (JSON of the last DiagnosticArray from shield_ik_node).
 """
 
@@ -22,7 +28,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from .msg_yaml import message_to_dict
-from .qos import SETPOINT_QOS
+from .qos import INPUT_QOS, SETPOINT_QOS
 
 __all__ = ['SetpointRecorder', 'main']
 
@@ -45,8 +51,11 @@ class SetpointRecorder(Node):
         self._examples_dir = self.get_parameter('examples_dir').value
         stop_after_s = self.get_parameter('stop_after_s').value
         self.done = False
-        self._stamps, self._receive, self._rows = [], [], []
+        self._stamps, self._leads, self._receive, self._rows = [], [], [], []
         self._joint_names = []
+        self._measured_stamps, self._measured_receive, self._measured_rows = [], [], []
+        self._measured_names = None
+        self._measured_skipped = 0
         self._diagnostics = None
         self._examples = {}
         self.create_subscription(JointTrajectory, 'cylinder_setpoints', self.on_setpoints,
@@ -54,6 +63,11 @@ class SetpointRecorder(Node):
         # Best effort on purpose: shows that such a subscriber matches the node's publisher too.
         self.create_subscription(JointState, 'cylinder_joint_states', self.on_joint_states,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        # The measured strokes, with the node's own subscription QoS (matches publishers of either
+        # reliability), deeper so that a slow spin loses none.
+        measured_qos = QoSProfile(depth=100, reliability=INPUT_QOS.reliability,
+                                  durability=INPUT_QOS.durability)
+        self.create_subscription(JointState, 'joint_states', self.on_measured, measured_qos)
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
         if stop_after_s > 0:
             self.create_timer(stop_after_s, self._stop)
@@ -64,7 +78,12 @@ class SetpointRecorder(Node):
     def on_setpoints(self, msg):
         """Keep one row per message."""
         point = msg.points[0]
+        if not self._stamps:
+            # scripts/demo.sh waits for this line: node, feedback and recorder are connected.
+            self.get_logger().info('first setpoint received')
         self._stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        self._leads.append(point.time_from_start.sec * 1_000_000_000
+                           + point.time_from_start.nanosec)
         self._receive.append(self.get_clock().now().nanoseconds)
         self._rows.append((np.array(point.positions), np.array(point.velocities),
                            np.array(point.accelerations)))
@@ -79,6 +98,23 @@ class SetpointRecorder(Node):
         if example is not None and 'joint_state' not in self._examples \
                 and msg.header.stamp == example.header.stamp:
             self._examples['joint_state'] = msg
+
+    def on_measured(self, msg):
+        """Keep one row per measured joint state (the names of the first one)."""
+        names = list(msg.name)
+        if self._measured_names is None:
+            self._measured_names = names
+        n = len(names)
+        if names != self._measured_names or len(msg.position) != n \
+                or len(msg.velocity) not in (0, n):
+            self._measured_skipped += 1
+            return
+        self._measured_stamps.append(msg.header.stamp.sec * 1_000_000_000
+                                     + msg.header.stamp.nanosec)
+        self._measured_receive.append(self.get_clock().now().nanoseconds)
+        self._measured_rows.append((np.array(msg.position, float),
+                                    np.array(msg.velocity, float) if len(msg.velocity)
+                                    else np.full(n, np.nan)))
 
     def on_diagnostics(self, msg):
         """Keep the latest report of shield_ik_node (all three statuses)."""
@@ -96,12 +132,22 @@ class SetpointRecorder(Node):
         directory = os.path.dirname(self._output)
         if directory:
             os.makedirs(directory, exist_ok=True)
+        m = len(self._measured_names or [])
+        measured = [np.array([r[k] for r in self._measured_rows]).reshape(
+            len(self._measured_rows), m) for k in range(2)]
         np.savez(self._output, stamp_ns=np.array(self._stamps, np.int64),
+                 time_from_start_ns=np.array(self._leads, np.int64),
                  receive_ns=np.array(self._receive, np.int64), positions=arrays[0],
                  velocities=arrays[1], accelerations=arrays[2],
                  joint_names=np.array(self._joint_names),
+                 measured_stamp_ns=np.array(self._measured_stamps, np.int64),
+                 measured_receive_ns=np.array(self._measured_receive, np.int64),
+                 measured_positions=measured[0], measured_velocities=measured[1],
+                 measured_joint_names=np.array(self._measured_names or [], dtype=str),
+                 measured_skipped=self._measured_skipped,
                  diagnostics=json.dumps(self._diagnostics))
-        self.get_logger().info(f'wrote {len(rows)} setpoints to {self._output}')
+        self.get_logger().info(f'wrote {len(rows)} setpoints and {len(self._measured_rows)} '
+                               f'measured joint states to {self._output}')
         if self._examples_dir:
             self._write_examples()
 
