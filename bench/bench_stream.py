@@ -5,8 +5,8 @@ Measures, in one run, on the paper's 27-cylinder machine (0.1 m/s, 0.02 m/s^2) a
 
 (a) ``step()`` in TRACKING mode: the Eq. 37 run's exact IK targets, the generator on them;
 (b) ``step()`` in TRANSITION after a 50 mm jump of the target while tracking: the first tick
-    (coarse pass of the search), the second (fine pass), the following ticks (warm start: the
-    last plan re-solved against the newest target), and all ticks of the transition together;
+    (the search of the plan), the second and the following ticks (warm start: the last plan
+    re-solved against the newest target), and all ticks of the transition together;
 (c) ``stop()`` from motion, per tick;
 (d) baselines in the same rounds: a copy baseline (the three target arrays copied into a
     result, what any generator must do at least) and Ruckig (community version, compiled)
@@ -204,7 +204,7 @@ def ruckig_duration(error, error_velocity, vmax, amax, vt):
 
 
 def duration_ratios(kind, count, seed):
-    """Planned transition time (second tick) / Ruckig's time-synchronised duration."""
+    """Planned transition time (first tick) / Ruckig's time-synchronised duration."""
     rng = np.random.default_rng(seed)
     ratios = []
     while len(ratios) < count:
@@ -227,9 +227,8 @@ def duration_ratios(kind, count, seed):
         dt = duration / 500             # 500 ticks: the ramps cost ~0.6 %
         gen = SetpointGenerator(vmax, amax, -100.0, 100.0)     # Ruckig knows no stroke range
         gen.reset(np.zeros(n), v0)
-        gen.step(dt, jump + vt * dt, vt, np.zeros(n))
-        s = gen.step(dt, jump + vt * 2 * dt, vt, np.zeros(n))     # after the fine pass
-        ratios.append((2 * dt + s.remaining_s) / duration)
+        s = gen.step(dt, jump + vt * dt, vt, np.zeros(n))
+        ratios.append((dt + s.remaining_s) / duration)
     return np.array(ratios)
 
 
@@ -272,8 +271,8 @@ def main(argv=None):
             res[f'ruckig {name}'] += r.samples(per_round)
     rows = [
         ('(a) step(), tracking (the identity)', res['tracking']),
-        ('(b) step(), transition: first tick (coarse search)', res['first']),
-        ('(b) step(), transition: second tick (fine search)', res['second']),
+        ('(b) step(), transition: first tick (search)', res['first']),
+        ('(b) step(), transition: second tick (warm start)', res['second']),
         ('(b) step(), transition: later ticks (warm start)', res['warm']),
         ('(b) step(), transition: every tick of it', res['transition']),
         ('(c) stop(), per tick', res['stop']),
@@ -307,7 +306,7 @@ def main(argv=None):
             f'second ticks).')
     text = '\n'.join(['# Setpoint generator benchmark', '', head, '', '## Per-tick cost', ''] +
                      table + ['', '## Transition time against Ruckig', '',
-                              'Planned transition time of the generator (second tick, 500 '
+                              'Planned transition time of the generator (first tick, 500 '
                               'ticks per transition) / Ruckig\'s time-synchronised duration '
                               '(infinite jerk, the same limits).', ''] + ratio_rows) + '\n'
     print(text)

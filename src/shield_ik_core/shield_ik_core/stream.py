@@ -324,7 +324,6 @@ class SetpointGenerator:
         self._mode = StreamMode.STOPPED
         self._plan = None        # the remainder (n1, n2, n3) of the last tick's plan
         self._plan_dt = None     # its tick
-        self._refine = None      # (lo, hi) phase-1 lengths for the fine pass on the next tick
         self._expect = None      # its next knot's error acceleration (n,)
         self._inv_speed = 1.0 / (self.max_speed * (1 + _PLAN_TOL))
         self._inv_accel = 1.0 / (self.max_accel * (1 + _PLAN_TOL))
@@ -399,7 +398,7 @@ class SetpointGenerator:
         if accelerations is not None:
             a = np.clip(self._checked('accelerations', accelerations), self._neg_accel,
                         self.max_accel)
-        self._plan = self._refine = None
+        self._plan = None
         return self._set(x, v, a,
                          StreamMode.STOPPING if v.any() or a.any() else StreamMode.STOPPED)
 
@@ -460,7 +459,7 @@ class SetpointGenerator:
             np.abs(b, out=b)
             b *= inv
             if b.max() <= 1.0:
-                self._plan = self._refine = None
+                self._plan = None
                 return self._set(np.minimum(np.maximum(xt, self.stroke_min), self.stroke_max),
                                  np.minimum(np.maximum(vt, self._neg_speed), self.max_speed),
                                  np.minimum(np.maximum(at, self._neg_accel), self.max_accel),
@@ -496,7 +495,7 @@ class SetpointGenerator:
             raise RuntimeError('SetpointGenerator: call reset(strokes) before step() or stop()')
         if not 0.0 < dt < math.inf:
             raise ValueError(f'dt = {dt!r}: expected a positive finite time step (s)')
-        self._plan = self._refine = None
+        self._plan = None
         zero = np.zeros(self.n)
         if self._mode is StreamMode.STOPPED or not (self._v.any() or self._a.any()):
             return self._set(self._x, zero, zero, StreamMode.STOPPED)
@@ -637,31 +636,22 @@ class SetpointGenerator:
         return a1, (ticks - 1.0) * dt, scale          # after this tick's knot
 
     def _plan_toward(self, dt, xt, vt, at):
-        """Re-plan toward the target model; (knot acceleration a1, planned ticks) or None.
-
-        The search is spread over two ticks: a coarse pass on the first, which gives a feasible
-        plan within a grid step of the best, and the fine pass around it on the next, which
-        replaces the plan when it finds a shorter one. That halves the cost of a transition's
-        first tick.
-        """
+        """Re-plan toward the target model; (knot acceleration a1, planned ticks) or None."""
         accel = bool(at.any())
-        warm = self._plan is not None and self._plan_dt == dt
-        bracket, self._refine = self._refine, None
-        if warm and bracket is None:
+        if self._plan is not None and self._plan_dt == dt:
             result = self._warm(dt, xt, vt, at, accel)
             if result is not None:
                 return result
         err = _Errors(self, dt, xt, vt, at, accel)
-        if warm and bracket is not None:
-            # The second tick: the last plan's remainder against the fine pass (the brackets
-            # were one tick longer).
-            cand, _ = self._search(err, (bracket[0] - 1.0, bracket[1] - 1.0))
-            cand = np.concatenate([np.array([self._plan]), cand])
-        else:
-            cand, self._refine = self._search(err)
+        cand, bracket = self._search(err)
+        if bracket is not None:
+            fine, _ = self._search(err, bracket)
+            # The short plans, the coarse best (and its n3 + 1), the fine candidates.
+            k = len(self._small)
+            cand = np.concatenate([cand[:k + 1], cand[k + 3:k + 4], fine[k:]])
         ok, p, q, ticks = self._evaluate(err, cand[:, 0:1], cand[:, 1:2], cand[:, 2:3])
         if not ok.any():
-            self._plan = self._refine = None
+            self._plan = None
             return None
         j = int(np.argmin(np.where(ok, ticks, np.inf)))
         self._keep(dt, cand[j], p[j], q[j])
