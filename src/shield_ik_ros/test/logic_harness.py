@@ -2,13 +2,15 @@
 
 The default machine, node clock times, poses on it, and the objects built as ``node.py`` builds
 them: :class:`~shield_ik_ros.inputs.GuidanceInputs` and a
-:class:`~shield_ik_ros.setpoints.SetpointDecider` writing into ``np.zeros(n)`` outputs.
+:class:`~shield_ik_ros.setpoints.SetpointDecider` writing into ``np.zeros(n)`` outputs; a
+:class:`StreamRecord` of what a decider publishes, checked with the core's stream rules.
 """
 
 import math
 
 import numpy as np
 from shield_ik_core import default_machine, MACHINE_PARAMETERS, machine_from_parameters
+from shield_ik_core.stream import stream_violations
 
 from shield_ik_ros.settings import NodeSettings
 from shield_ik_ros.setpoints import SetpointDecider
@@ -44,3 +46,48 @@ def make_decider(settings=None, machine=MACHINE):
     n = machine.cylinder_count
     return SetpointDecider(machine, settings or NodeSettings(), np.zeros(n), np.zeros(n),
                            np.zeros(n))
+
+
+def started_decider(settings=None, strokes=None, velocities=None, machine=MACHINE):
+    """A decider started (as on the first joint_states) at ``strokes`` (default 0.5 m each)."""
+    d = make_decider(settings, machine)
+    d.start(np.full(machine.cylinder_count, 0.5) if strokes is None else strokes, velocities)
+    return d
+
+
+class StreamRecord:
+    """What a decider published, tick by tick, and the stream rules over every consecutive pair.
+
+    ``rows`` holds one (stamp ns, strokes, velocities, accelerations, state) per published tick
+    (copies of the decider's output arrays); ``states`` one state per tick, published or not.
+    """
+
+    def __init__(self, decider):
+        self.decider = decider
+        self.rows = []
+        self.states = []
+
+    def tick(self, tick_ns, target, target_stamp_ns, period_ns, stop=None):
+        d = self.decider
+        published = d.tick(tick_ns, target, target_stamp_ns, period_ns, stop)
+        self.states.append(d.state)
+        if published:
+            self.rows.append((tick_ns, d.strokes.copy(), d.velocities.copy(),
+                              d.accelerations.copy(), d.state))
+        return published
+
+    def arrays(self, start=0, stop=None):
+        """(times s, strokes, velocities, accelerations) of rows[start:stop]: (N,), (N, n)."""
+        rows = self.rows[start:stop]
+        times = np.array([(r[0] - T0) * 1e-9 for r in rows])
+        return (times,) + tuple(np.array([r[k] for r in rows]) for k in (1, 2, 3))
+
+    def violations(self, bounds=None, start=0, stop=None):
+        """Every broken stream rule (shield_ik_core.stream.stream_violations) of the rows."""
+        b = bounds or self.decider.machine.limit_bounds
+        return stream_violations(*self.arrays(start, stop), b.max_speed, b.max_accel,
+                                 b.stroke_min, b.stroke_max)
+
+    def where(self, state):
+        """Indices of the rows published in ``state``."""
+        return [k for k, row in enumerate(self.rows) if row[4] is state]

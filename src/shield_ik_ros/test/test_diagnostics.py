@@ -5,11 +5,14 @@ import math
 import numpy as np
 import pytest
 from shield_ik_core import rotation_exp, strokes, Target
+from shield_ik_core.stream import StreamMode
 
 import shield_ik_ros.setpoints as setpoints
-from logic_harness import feasible_position, IDENTITY, MACHINE, make_decider, MS, N, SEC, T0
+from logic_harness import (feasible_position, IDENTITY, MACHINE, make_decider, MS, N, SEC,
+                           started_decider, T0)
 from shield_ik_ros.diagnostics import DiagnosticsReporter, Level, Report
-from shield_ik_ros.feedback import FEEDBACK_REJECT_REASONS, PoseFromStrokes, StrokeFeedback
+from shield_ik_ros.feedback import (FEEDBACK_REJECT_REASONS, FollowingError, PoseFromStrokes,
+                                    StrokeFeedback)
 from shield_ik_ros.inputs import GuidanceInputs, HeldPose, REJECT_REASONS, TOPICS
 from shield_ik_ros.settings import NodeSettings
 from shield_ik_ros.setpoints import TickState
@@ -143,61 +146,123 @@ def target(advance=0.5, v=(0.0, 0.0, 0.0), lateral=0.0):
 
 
 def tracking(settings=None):
-    d = make_decider(settings)
-    assert d.tick(T0, target(), T0, PERIOD) and d.state is TickState.TRACKING
+    """A decider started at rest on target() (as on the first joint_states), then tracking."""
+    d = started_decider(settings, strokes(MACHINE, P0, IDENTITY))
+    assert d.tick(T0, target(), T0, PERIOD) and d.state is TickState.TRANSITION   # the start
+    assert d.tick(T0 + PERIOD, target(), T0 + PERIOD, PERIOD)
+    assert d.state is TickState.TRACKING
     return d
 
 
-def feasibility(decider):
-    r = DiagnosticsReporter.feasibility(decider)
+def feasibility(decider, following=None, lifecycle='active'):
+    r = DiagnosticsReporter.feasibility(decider, following, lifecycle)
     check_report(r, 'feasibility')
     return r, keys(r)
 
 
-def test_feasibility_waiting_is_warn():
+FEASIBILITY_TESTED = set()
+
+
+def tested(*states):
+    FEASIBILITY_TESTED.update(states)
+
+
+def test_feasibility_waiting_for_feedback_is_warn():
     r, v = feasibility(make_decider())
+    assert (r.level, r.message) == (Level.WARN, TickState.WAITING_FEEDBACK.text)
+    assert v == {'lifecycle': 'active', 'state': TickState.WAITING_FEEDBACK.text,
+                 'unreachable_policy': 'hold'}
+    tested(TickState.WAITING_FEEDBACK)
+
+
+def test_feasibility_waiting_for_a_target_is_warn():
+    d = make_decider(NodeSettings(require_feedback=False))
+    r, v = feasibility(d)
     assert (r.level, r.message) == (Level.WARN, TickState.WAITING.text)
-    assert v == {'state': TickState.WAITING.text, 'unreachable_policy': 'hold'}
+    assert v == {'lifecycle': 'active', 'state': TickState.WAITING.text,
+                 'unreachable_policy': 'hold'}
+    # Started at the measured strokes, no target yet: holding them at rest, said so.
+    d = started_decider()
+    assert d.tick(T0, None, 0, PERIOD)
+    r, v = feasibility(d)
+    assert (r.level, r.message) == (Level.WARN, TickState.WAITING.text)
+    assert v['stream'] == StreamMode.STOPPED.value and v['strokes m'].split() == ['0.5000'] * N
+    tested(TickState.WAITING)
 
 
 def test_feasibility_tracking_is_ok_with_the_strokes():
     d = tracking()
     r, v = feasibility(d)
     assert (r.level, r.message) == (Level.OK, 'all limits hold')
-    assert v['state'] == 'tracking'
+    assert v['state'] == 'tracking' and v['lifecycle'] == 'active'
+    assert v['stream'] == StreamMode.TRACKING.value
     assert v['strokes m'] == ' '.join(f'{x:.4f}' for x in d.strokes)
     assert v['strokes m'].split() == ['0.5000'] * N
     assert 'violations' not in v and 'held strokes m' not in v
+    assert 'stream time to go s' not in v and 'following error max m' not in v
+    tested(TickState.TRACKING)
+
+
+def test_feasibility_transition_is_ok_with_the_time_to_go():
+    d = tracking()
+    d.tick(T0 + 2 * PERIOD, target(advance=0.55), T0 + 2 * PERIOD, PERIOD)
+    assert d.state is TickState.TRANSITION
+    go = d.sample.remaining_s
+    assert 2.0 < go < 4.0                       # 50 mm at 0.02 m/s^2: about 3.2 s
+    r, v = feasibility(d)
+    assert (r.level, r.message) == (Level.OK, f'{TickState.TRANSITION.text} ({go:.2f} s to go)')
+    assert v['stream'] == StreamMode.TRANSITION.value
+    assert v['stream time to go s'] == f'{go:.3f}'
+    assert 'strokes m' in v
+    tested(TickState.TRANSITION)
 
 
 def test_feasibility_unreachable_is_error_naming_cylinders_and_limits():
     d = tracking()
-    d.tick(T0 + PERIOD, target(advance=3.0), T0 + PERIOD, PERIOD)
+    d.tick(T0 + 2 * PERIOD, target(advance=3.0), T0 + 2 * PERIOD, PERIOD)
     r, v = feasibility(d)
     assert r.level is Level.ERROR
     assert r.message.startswith(TickState.HOLD_UNREACHABLE.text + ': cylinder 1: stroke_max 3 m '
                                 'beyond 2.15 m by 0.85; cylinder 2:')
     assert r.message.endswith(f'; and {N - 4} more')
     assert v['held strokes m'].split() == ['0.5000'] * N
+    assert v['stream'] == StreamMode.STOPPED.value       # it was at rest: stopped at once
     assert v['cylinders at fault'] == ' '.join(str(i) for i in range(1, N + 1))
     assert v['limits at fault'] == 'stroke_max'
     assert v['violations'].count('stroke_max') == N and 'more' not in v['violations']
-    d.tick(T0 + 2 * PERIOD, target(lateral=0.3), T0 + 2 * PERIOD, PERIOD)
+    d.tick(T0 + 3 * PERIOD, target(lateral=0.3), T0 + 3 * PERIOD, PERIOD)
     r, v = feasibility(d)
     assert v['limits at fault'] == 'ring_sway shield_sway'
+    tested(TickState.HOLD_UNREACHABLE)
 
 
-def test_feasibility_stale_is_error():
+def test_feasibility_stopping_reports_the_time_to_standstill():
     d = tracking()
+    for k in range(2, 100):                          # moving at about 0.02 m/s
+        d.tick(T0 + k * PERIOD, target(advance=0.6), T0 + k * PERIOD, PERIOD)
+    assert d.state is TickState.TRANSITION
+    d.tick(T0 + 100 * PERIOD, target(advance=3.0), T0 + 100 * PERIOD, PERIOD)
+    r, v = feasibility(d)
+    assert r.level is Level.ERROR and d.state is TickState.HOLD_UNREACHABLE
+    assert v['stream'] == StreamMode.STOPPING.value
+    assert 0.5 < float(v['stream time to go s']) < 1.1   # v / max_accel
+    assert 'held strokes m' in v
+
+
+def test_feasibility_stale_is_error_without_an_earlier_stops_reasons():
+    d = tracking()
+    d.tick(T0 + 2 * PERIOD, target(lateral=0.3), T0 + 2 * PERIOD, PERIOD)
+    assert d.state is TickState.HOLD_UNREACHABLE
     d.tick(T0 + SEC, target(), T0, PERIOD)
     r, v = feasibility(d)
     assert (r.level, r.message) == (Level.ERROR, TickState.HOLD_STALE.text)
     assert 'held strokes m' in v and 'violations' not in v
+    tested(TickState.HOLD_STALE)
 
 
 def test_feasibility_scaled_is_warn_with_the_factor():
     d = tracking(NodeSettings(unreachable_policy='scale_speed'))
-    d.tick(T0 + PERIOD, target(advance=0.55, v=(0.3, 0.0, 0.0)), T0 + PERIOD, PERIOD)
+    d.tick(T0 + 2 * PERIOD, target(advance=0.55, v=(0.3, 0.0, 0.0)), T0 + 2 * PERIOD, PERIOD)
     assert d.state is TickState.SCALED
     r, v = feasibility(d)
     assert r.level is Level.WARN
@@ -205,6 +270,7 @@ def test_feasibility_scaled_is_warn_with_the_factor():
     assert v['scale factor'] == f'{d.scale:.6g}' and v['unreachable_policy'] == 'scale_speed'
     assert v['limits at fault'] == 'speed'
     assert 'strokes m' in v
+    tested(TickState.SCALED)
 
 
 def test_feasibility_guard_is_error_with_the_refusal(monkeypatch):
@@ -212,7 +278,7 @@ def test_feasibility_guard_is_error_with_the_refusal(monkeypatch):
     monkeypatch.setattr(setpoints, 'solve', lambda *a, **k: type('S', (), dict(
         feasible=True, violations=[], strokes=np.full(N, np.inf), velocities=np.zeros(N),
         accelerations=np.zeros(N)))())
-    d.tick(T0 + PERIOD, target(), T0 + PERIOD, PERIOD)
+    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD)
     assert d.state is TickState.HOLD_GUARD
     r, v = feasibility(d)
     assert r.level is Level.ERROR
@@ -220,6 +286,7 @@ def test_feasibility_guard_is_error_with_the_refusal(monkeypatch):
                                 'stroke inf; cylinder 2 stroke inf')
     assert v['output guard'] == d.guard_reason and v['output guard'].endswith('and 19 more')
     assert 'violations' not in v
+    tested(TickState.HOLD_GUARD)
 
 
 def test_feasibility_fault_is_error_with_the_exception(monkeypatch):
@@ -229,18 +296,74 @@ def test_feasibility_fault_is_error_with_the_exception(monkeypatch):
         raise ValueError('math domain error')
 
     monkeypatch.setattr(setpoints, 'extrapolate', boom)
-    d.tick(T0 + PERIOD, target(), T0 + PERIOD, PERIOD)
+    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD)
     r, v = feasibility(d)
     assert (r.level, r.message) == (
         Level.ERROR, TickState.HOLD_FAULT.text + ': ValueError: math domain error')
     assert v['internal error'] == 'ValueError: math domain error'
     assert 'held strokes m' in v
+    tested(TickState.HOLD_FAULT)
+
+
+@pytest.mark.parametrize('stop, reason', [
+    (TickState.HOLD_FOLLOWING, 'following error cylinder_03 +25.00 mm (max 0.02 m)'),
+    (TickState.HOLD_FEEDBACK, 'joint_states 0.600 s old > feedback_timeout_s 0.5')])
+def test_feasibility_external_stop_is_error_with_its_reason(stop, reason):
+    d = tracking()
+    d.stop_reason = reason
+    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD, stop)
+    r, v = feasibility(d)
+    assert (r.level, r.message) == (Level.ERROR, f'{stop.text}: {reason}')
+    assert v['stop reason'] == reason and 'held strokes m' in v
+    tested(stop)
+
+
+def test_feasibility_deactivating_is_ok_then_the_lifecycle_state_is_reported():
+    d = tracking()
+    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD, TickState.INACTIVE)
+    r, v = feasibility(d, lifecycle='deactivating')
+    assert (r.level, r.message) == (Level.OK, TickState.INACTIVE.text)
+    assert v['lifecycle'] == 'deactivating' and v['state'] == TickState.INACTIVE.text
+    # Inactive (or unconfigured): OK, publishing nothing, whatever the decider last did.
+    for lifecycle in ('inactive', 'unconfigured'):
+        r, v = feasibility(d, lifecycle=lifecycle)
+        assert (r.level, r.message) == (
+            Level.OK, f'{lifecycle} (lifecycle): publishing no setpoints')
+        assert v['lifecycle'] == lifecycle
+    d.tick(T0 + 3 * PERIOD, target(advance=3.0), T0 + 3 * PERIOD, PERIOD)
+    assert feasibility(d, lifecycle='inactive')[0].level is Level.OK
+    assert feasibility(d)[0].level is Level.ERROR
+    tested(TickState.INACTIVE)
+
+
+def test_feasibility_reports_the_following_error_and_warns_beyond_the_warn_level():
+    d = tracking()
+    following = FollowingError(MACHINE.cylinder_names)
+    r, v = feasibility(d, following)
+    assert 'following error max m' not in v            # no measurement compared yet
+    measured_strokes = d.held.copy()
+    measured_strokes[4] -= 0.001
+    following.update(d.held, measured_strokes, 0.005, 0.02)
+    r, v = feasibility(d, following)
+    assert (r.level, r.message) == (Level.OK, 'all limits hold')
+    assert v['following error max m'] == '0.001000'
+    assert v['following error m'].split() == ['0.00000'] * 4 + ['0.00100'] + ['0.00000'] * 22
+    assert 'following error beyond warn' not in v
+    measured_strokes[4] = d.held[4] + 0.0075
+    following.update(d.held, measured_strokes, 0.005, 0.02)
+    r, v = feasibility(d, following)
+    assert (r.level, r.message) == (
+        Level.WARN, 'following error beyond warn: cylinder_05 -7.50 mm')
+    assert v['following error beyond warn'] == 'cylinder_05 -7.50 mm'
+    assert v['following error max m'] == '0.007500'
+    # A stop beats the warning.
+    d.tick(T0 + 2 * PERIOD, target(advance=3.0), T0 + 2 * PERIOD, PERIOD)
+    assert feasibility(d, following)[0].level is Level.ERROR
 
 
 def test_feasibility_covers_every_state():
-    tested = {TickState.WAITING, TickState.TRACKING, TickState.HOLD_UNREACHABLE,
-              TickState.HOLD_STALE, TickState.SCALED, TickState.HOLD_GUARD, TickState.HOLD_FAULT}
-    assert tested == set(TickState)
+    # Runs after the tests above (pytest keeps the file's order).
+    assert FEASIBILITY_TESTED == set(TickState)
 
 
 # ---------------------------------------------------------------- timing

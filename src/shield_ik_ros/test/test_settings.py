@@ -23,6 +23,8 @@ def test_defaults_are_the_table_defaults_with_their_derived_nanoseconds():
     assert s.timeout_ns == 500_000_000
     assert s.max_future_ns == 500_000_000
     assert s.twist_in_shield is False and s.scale_speed is False
+    assert s.feedback_timeout_ns == 500_000_000 and s.lead_ns == 20_000_000
+    assert s.require_feedback is True and s.autostart is True and s.output == 'trajectory'
 
 
 def test_derived_values_follow_the_parameters():
@@ -33,6 +35,8 @@ def test_derived_values_follow_the_parameters():
     assert s.max_future_ns == 1
     assert s.twist_in_shield is True and s.scale_speed is True
     assert NodeSettings(rate_hz=2000.0).period_ns == 500_000
+    s = NodeSettings(feedback_timeout_s=0.0015, trajectory_lead_s=0.0)
+    assert (s.feedback_timeout_ns, s.lead_ns) == (1_500_000, 0)
     assert all(isinstance(getattr(s, f), int) for f in ('period_ns', 'timeout_ns',
                                                         'max_future_ns'))
 
@@ -46,6 +50,21 @@ def test_from_parameters_keeps_defaults_for_missing_names_and_ignores_others():
     s = NodeSettings.from_parameters({'rate_hz': 250.0, 'limits.max_speed_m_s': 0.2,
                                       'use_sim_time': False})
     assert s.rate_hz == 250.0 and s.input_timeout_s == 0.5
+
+
+def consistent(name, value):
+    """Keyword arguments setting ``name`` to ``value``, the following-error pair kept ordered.
+
+    (NodeSettings refuses following_error_warn_m > following_error_max_m, tested on its own.)
+    """
+    kwargs = {name: value}
+    if name == 'following_error_warn_m':
+        kwargs['following_error_max_m'] = max(value,
+                                              NODE_PARAMETERS['following_error_max_m'].default)
+    elif name == 'following_error_max_m':
+        kwargs['following_error_warn_m'] = min(value,
+                                               NODE_PARAMETERS['following_error_warn_m'].default)
+    return kwargs
 
 
 def _refused(name, value):
@@ -65,8 +84,8 @@ def test_numeric_ranges_are_inclusive_and_strict(name):
     else:
         # The next float beyond a bound is refused: no tolerance (rclpy's is 1e-6 relative).
         below, above = math.nextafter(low, -math.inf), math.nextafter(high, math.inf)
-    assert getattr(NodeSettings(**{name: type(spec.default)(low)}), name) == low
-    assert getattr(NodeSettings(**{name: type(spec.default)(high)}), name) == high
+    assert getattr(NodeSettings(**consistent(name, type(spec.default)(low))), name) == low
+    assert getattr(NodeSettings(**consistent(name, type(spec.default)(high))), name) == high
     assert repr(below) in _refused(name, below)
     assert repr(above) in _refused(name, above)
     assert spec.constraints() in _refused(name, above)
@@ -94,10 +113,22 @@ def test_bools_are_refused_for_numbers(name, value):
                                   if math.ceil(NODE_PARAMETERS[n].low) <= NODE_PARAMETERS[n].high])
 def test_integers_for_floats_are_coerced_to_float(name):
     value = math.ceil(NODE_PARAMETERS[name].low)
-    s = NodeSettings(**{name: value})
+    s = NodeSettings(**consistent(name, value))
     assert getattr(s, name) == value and type(getattr(s, name)) is float
-    changed = NodeSettings().changed({name: value})
+    changed = NodeSettings().changed(consistent(name, value))
     assert type(getattr(changed, name)) is float
+
+
+def test_following_error_warn_level_above_the_maximum_is_refused_naming_it():
+    with pytest.raises(SettingsError) as info:
+        NodeSettings(following_error_warn_m=0.03, following_error_max_m=0.02)
+    assert info.value.parameter == 'following_error_warn_m'
+    assert str(info.value) == ('following_error_warn_m = 0.03: expected at most '
+                               'following_error_max_m = 0.02')
+    with pytest.raises(SettingsError):
+        NodeSettings().changed({'following_error_max_m': 0.001})     # below the warn default
+    s = NodeSettings(following_error_warn_m=0.02, following_error_max_m=0.02)    # equal: fine
+    assert s.following_error_warn_m == s.following_error_max_m == 0.02
 
 
 def test_integer_parameter_refuses_floats_and_keeps_ints():
@@ -158,7 +189,8 @@ def test_machine_ranges_are_inclusive_and_strict(name):
         below, above = low - 1, high + 1
     else:
         below, above = math.nextafter(low, -math.inf), math.nextafter(high, math.inf)
-    assert validate_machine_parameter_range(name, low) is None
+    # The speed and acceleration limits: the range's low end (0) is refused, see below.
+    assert validate_machine_parameter_range(name, PHYSICAL_MINIMUM.get(name, (low,))[0]) is None
     assert validate_machine_parameter_range(name, high) is None
     for value in (below, above, math.nan, math.inf, -math.inf):
         reason = validate_machine_parameter_range(name, value)
@@ -172,10 +204,13 @@ def test_speed_limit_upper_bound_is_strict():
 
 
 @pytest.mark.parametrize('name', sorted(PHYSICAL_MINIMUM))
-def test_physical_lower_bounds_refuse_tiny_limits_and_accept_zero_as_no_limit(name):
+def test_physical_lower_bounds_refuse_zero_and_tiny_limits(name):
     minimum, unit = PHYSICAL_MINIMUM[name]
-    assert validate_machine_parameter_range(name, 0.0) is None
-    assert validate_machine_parameter_range(name, 0) is None
+    # 0 is the core's "no limit": the node's setpoint stream needs a finite one.
+    for zero in (0.0, 0, -0.0):
+        reason = validate_machine_parameter_range(name, zero)
+        assert reason == (f"{name} = 0: expected a limit of at least {minimum:g} {unit}; the "
+                          "node's setpoint stream needs a finite limit (0 means none)")
     assert validate_machine_parameter_range(name, minimum) is None
     for value in (5e-324, 1e-300, 1e-6, math.nextafter(minimum, 0.0)):
         reason = validate_machine_parameter_range(name, value)
