@@ -31,11 +31,11 @@ MACHINE = default_machine()
 SHARE = INSTALL / 'shield_ik_ros' / 'share' / 'shield_ik_ros'
 HYDRAULICS_EXE = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_hydraulics'
 SCALE = 10.0
-#: Measured on the shared 2-core VM (README, the node section): largest 0.32 mm, 99th percentile
-#: 0.16-0.18 mm, in the start and end transients (the stream's acceleration steps; the cylinders
-#: extrapolate the newest setpoint back over trajectory_lead_s). The bound leaves room for a
-#: loaded machine: a setpoint arriving 50 ms late in a transient costs about a dt^2 / 2 = 2.5 mm.
-FOLLOWING_ERROR_BOUND_M = 0.005
+#: Measured on the shared 2-core VM (README, the node section): 0.19-0.44 mm in 13 of 15 runs,
+#: 0.75 and 2.7 mm in the other two, in the start transient (the stream's acceleration steps;
+#: the cylinders extrapolate the newest setpoint) with node ticks missed there. The bound leaves
+#: room for a loaded machine: a 70 ms stall at an acceleration step of 4 m/s^2 costs 10 mm.
+FOLLOWING_ERROR_BOUND_M = 0.01
 #: A gap in the setpoints or the measurements longer than this is a stall, s.
 STALL_S = 0.1
 #: After a stall the cylinders catch up (at 1.5 m/s, then the 0.1 s position loop), s.
