@@ -8,12 +8,10 @@
     limits:
       max_speed_m_s: 1.0
       max_accel_m_s2: 2.0
-    # The node's following error is its latest setpoint (for now + trajectory_lead_s) minus the
-    # latest measurement, not matched in time: exact tracking reads v x (lead + the
-    # measurement's age), 0.03 s x 0.47-0.85 m/s = 14-26 mm at 10x, and a 0.3 s stall of a
-    # process on a loaded machine (seen on the shared 2-core VM) 0.25 m. The warning is scaled by
-    # 10 as the speeds are (0.005 -> 0.05 m); the stop is set at 0.5 m so that such a stall does
-    # not end the demo (its report measures the error matched in time).
+    # The following error (the setpoint for each measurement's time minus the measurement) is
+    # scaled by 10 as the speeds are (warn 0.005 -> 0.05 m, stop 0.02 -> 0.2 m). A process stall
+    # of about 0.3 s, seen on a loaded shared 2-core VM, moves a 10x-fast setpoint 0.15-0.25 m:
+    # the stop is set at 0.5 m so that such a stall does not end the demo.
     following_error_warn_m: 0.05
     following_error_max_m: 0.5
     # Reports twice a second, so the summary sees one taken before guidance stops.

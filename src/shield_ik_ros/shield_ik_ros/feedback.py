@@ -16,7 +16,7 @@ from shield_ik_core import (ForwardEstimator, ForwardKinematicsError, ForwardSet
 from shield_ik_core.machine import STROKE_TOLERANCE_M
 
 __all__ = ['FEEDBACK_REJECT_REASONS', 'FollowingError', 'Measurement', 'PoseFromStrokes',
-           'StrokeFeedback']
+           'SetpointHistory', 'StrokeFeedback']
 
 #: Why a joint_states message is refused, each counted separately.
 FEEDBACK_REJECT_REASONS = ('missing_cylinder', 'malformed', 'non_finite', 'out_of_range',
@@ -184,11 +184,46 @@ class PoseFromStrokes:
         return float(position), math.degrees(float(angle))
 
 
+class SetpointHistory:
+    """The last published setpoints, to compare a measurement with the setpoint for its time.
+
+    A measurement is stamped when it was taken; the latest setpoint is for a later time (its
+    stamp plus the trajectory lead, and the measurement's own delay), so comparing the two
+    would read speed x (lead + delay) as following error.
+    """
+
+    def __init__(self, n, capacity=256):
+        self._times = np.full(capacity, np.iinfo(np.int64).min, dtype=np.int64)
+        self._strokes = np.zeros((capacity, n))
+        self._velocities = np.zeros((capacity, n))
+        self._k = 0
+
+    def record(self, for_ns, strokes, velocities):
+        """A published setpoint: the time it is for (ns), strokes and velocities (n,)."""
+        i = self._k % len(self._times)
+        self._times[i] = for_ns
+        self._strokes[i] = strokes
+        self._velocities[i] = velocities
+        self._k += 1
+
+    def at(self, time_ns, within_ns):
+        """The setpoint stream at ``time_ns`` (the nearest setpoint moved on with its velocity),
+        or None if no setpoint lies within ``within_ns`` of it."""
+        if not self._k:
+            return None
+        i = int(np.argmin(np.abs(self._times - time_ns)))
+        offset = time_ns - int(self._times[i])
+        if abs(offset) > within_ns:
+            return None
+        return self._strokes[i] + self._velocities[i] * (offset * 1e-9)
+
+
 class FollowingError:
     """Setpoint minus measured stroke per cylinder, and the latched following-error fault.
 
     As a CNC controller does: beyond ``max_m`` on any cylinder the fault latches (the node makes
-    a controlled stop) until :meth:`clear` (re-activation).
+    a controlled stop) until :meth:`clear` (re-activation). Each measurement is compared with
+    the setpoint stream at the measurement's own time (:class:`SetpointHistory`).
     """
 
     def __init__(self, names):

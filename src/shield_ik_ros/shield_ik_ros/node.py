@@ -39,7 +39,7 @@ from shield_ik_core import ConfigError, MACHINE_PARAMETERS, machine_from_paramet
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .diagnostics import DiagnosticsReporter, Level
-from .feedback import FollowingError, PoseFromStrokes, StrokeFeedback
+from .feedback import FollowingError, PoseFromStrokes, SetpointHistory, StrokeFeedback
 from .inputs import GuidanceInputs
 from .parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter, FLOAT_PARAMETERS,
                          MACHINE_PARAMETER_RANGES, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
@@ -154,6 +154,8 @@ class ShieldIkNode(LifecycleNode):
         self._reporter = DiagnosticsReporter()
         self._feedback = StrokeFeedback(self._machine, s.feedback_stroke_margin_m)
         self._following = FollowingError(self._machine.cylinder_names)
+        self._history = SetpointHistory(self._machine.cylinder_count)
+        self._compared = None         # the measurement last compared with the setpoints
         self._estimate = PoseFromStrokes(self._machine, s.sensor_sigma_m, s.sensor_alpha,
                                          stroke_margin_m=s.feedback_stroke_margin_m,
                                          window=s.sensor_window) \
@@ -589,9 +591,15 @@ class ShieldIkNode(LifecycleNode):
                                        f'{s.feedback_timeout_s:g}')
         if decider.tick(for_ns, inputs.target, inputs.target_stamp_ns, grid.period_ns, stop):
             self._send(stamp_ns, for_ns)
-            if measured is not None:
-                self._following.update(decider.held, measured.strokes,
-                                       s.following_error_warn_m, s.following_error_max_m)
+            self._history.record(for_ns, decider.strokes, decider.velocities)
+            if measured is not None and measured is not self._compared:
+                # Against the setpoint for the time the measurement was taken.
+                self._compared = measured
+                setpoint = self._history.at(measured.stamp_ns or measured.receive_ns,
+                                            2 * grid.period_ns + s.lead_ns)
+                if setpoint is not None:
+                    self._following.update(setpoint, measured.strokes,
+                                           s.following_error_warn_m, s.following_error_max_m)
         if self._deactivating and decider.stopped:
             self._deactivating = False               # stopped: silence from now on
             decider.restart()

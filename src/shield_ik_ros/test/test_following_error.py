@@ -84,3 +84,18 @@ def test_clear_forgets_the_fault_and_the_errors():
     # A new fault after clear() is the new one.
     assert f.update(SETPOINT, measured_with({26: -0.03}), WARN, MAX) == \
         'cylinder_27 -30.00 mm (max 0.02 m)'
+
+
+def test_setpoint_history_gives_the_stream_at_the_measurements_time():
+    from shield_ik_ros.feedback import SetpointHistory
+    history = SetpointHistory(3, capacity=8)
+    assert history.at(0, 10) is None
+    period = 10_000_000
+    for k in range(20):                       # more than the capacity: a ring
+        t = k * period
+        history.record(t, np.full(3, 0.1 * k), np.full(3, 10.0))
+    # Between two setpoints: the nearest one moved on with its velocity.
+    np.testing.assert_allclose(history.at(17 * period + 3_000_000, period), 1.7 + 0.03)
+    np.testing.assert_allclose(history.at(18 * period - 2_000_000, period), 1.8 - 0.02)
+    assert history.at(40 * period, period) is None          # no setpoint that recent
+    assert history.at(5 * period, period) is None           # older than the ring holds
