@@ -96,6 +96,7 @@ class SetpointDecider:
         self._start_unsent = False    # the start sample is the next setpoint (bumpless)
         self._rest = np.zeros(len(strokes))
         self._rest.flags.writeable = False
+        self._next_guard = None       # new limits the stream is not within yet
         self.set_machine(machine)
 
     @property
@@ -104,13 +105,31 @@ class SetpointDecider:
         return self.generator.strokes is not None
 
     def set_machine(self, machine):
-        """Use a new machine (same cylinders, new limits); the stream goes on from where it is."""
+        """Use a new machine (same cylinders, new limits); the stream goes on from where it is.
+
+        Targets are judged by the new limits at once. A stream moving faster than a new speed
+        limit (or accelerating beyond a new max_accel) cannot meet it without a velocity jump:
+        it keeps its previous limits until a tick finds its velocities and accelerations within
+        the new ones (:attr:`limits_pending`), decelerating within the previous max_accel.
+        """
         self.machine = machine
-        self.guard = OutputGuard(machine)
-        b = self.guard.bounds
-        old = self.generator
+        self._next_guard = OutputGuard(machine)
+        self._change_limits()
+
+    @property
+    def limits_pending(self):
+        """True while the stream still runs on the previous limits (see :meth:`set_machine`)."""
+        return self._next_guard is not None
+
+    def _change_limits(self):
+        guard, old = self._next_guard, self.generator
+        started = old is not None and old.strokes is not None
+        if started and not guard.admits(old.strokes, old.velocities, old.accelerations):
+            return
+        self.guard, self._next_guard = guard, None
+        b = guard.bounds
         self.generator = SetpointGenerator(b.max_speed, b.max_accel, b.stroke_min, b.stroke_max)
-        if old is not None and old.strokes is not None:
+        if started:
             # With the accelerations: the next step must agree with the published ones.
             self.generator.reset(old.strokes, old.velocities, old.accelerations)
 
@@ -122,6 +141,8 @@ class SetpointDecider:
 
     def restart(self):
         """Forget the stream (deactivated and silent): the next activation starts anew."""
+        if self._next_guard is not None:
+            self.guard, self._next_guard = self._next_guard, None
         b = self.guard.bounds
         self.generator = SetpointGenerator(b.max_speed, b.max_accel, b.stroke_min, b.stroke_max)
         self.sample = None
@@ -179,6 +200,8 @@ class SetpointDecider:
                 return False
             self.start(first.strokes)
         dt = self._dt(tick_ns, period_ns)
+        if self._next_guard is not None:
+            self._change_limits()
         if stop is not None:
             return self._stop(stop, dt)
         if target is None:
@@ -209,7 +232,7 @@ class SetpointDecider:
         those). The generator then moves the strokes toward the scaled target's within the
         limits; they catch up with the target once it slows down.
         """
-        bounds = self.guard.bounds
+        bounds = (self._next_guard or self.guard).bounds      # the new limits, if pending
         with np.errstate(divide='ignore', invalid='ignore'):
             k_v = np.min(bounds.max_speed / np.abs(sol.velocities))
             k_a = math.sqrt(np.min(bounds.max_accel / np.abs(sol.accelerations)))
@@ -227,7 +250,7 @@ class SetpointDecider:
     def _follow(self, strokes, velocities, accelerations, dt, state, frozen=False):
         if frozen:
             velocities = accelerations = self._rest
-        guard = self.guard
+        guard = self._next_guard or self.guard               # the target meets the new limits
         if not guard.admits(strokes, velocities, accelerations):
             self.infeasible = None
             self.guard_reason = guard.refusal(strokes, velocities, accelerations)

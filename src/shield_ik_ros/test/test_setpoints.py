@@ -628,14 +628,27 @@ def test_set_machine_applies_new_limits_and_the_stream_goes_on():
     assert record.violations() == [] and d.state is TickState.TRANSITION
     run(record, STEADY, 1000, start_tick=340)
     assert record.violations() == [] and d.state is TickState.TRACKING
-    # A speed limit below the target's: unreachable, a controlled stop under the new limits.
+    # A speed limit below the stream's speed: the target is unreachable at once, and the
+    # stream decelerates under the limits it runs on (no velocity jump, the pair across the
+    # change included) until it is within the new ones, which then take over.
+    old = d.machine.limit_bounds
     d.set_machine(machine_with(max_speed_m_s=0.005))
     first = len(record.rows)
     run(record, STEADY, 10, start_tick=1340)
     assert d.state is TickState.HOLD_UNREACHABLE and 'speed' in d.state_text()
+    assert d.limits_pending and (d.generator.max_speed == VMAX).all()
+    switched = None
+    for k in range(1350, 4350):
+        run(record, STEADY, 1, start_tick=k)
+        if switched is None and not d.limits_pending:
+            switched = len(record.rows) - 1
+    assert switched is not None
     assert (d.guard.bounds.max_speed == 0.005).all()
     assert (d.generator.max_speed == 0.005).all()
-    assert d.started and record.violations(start=first) == []
+    # The old limits' rules through the change and the deceleration, the new ones after.
+    assert d.started and record.violations(bounds=old, start=first - 1) == []
+    assert record.violations(start=switched) == []
+    assert np.abs(record.arrays(switched)[2]).max() <= 0.005 * (1 + 1e-9)
 
 
 def test_set_machine_refuses_limits_the_stream_cannot_use():
