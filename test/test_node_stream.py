@@ -43,7 +43,8 @@ def closed_loop(launch, tmp_path):
 
     def start(node_params=None, **hydraulics):
         # A controller refuses a point that is due before it arrives: the lead must exceed the
-        # worst publish-to-arrival latency, which on a shared, loaded test machine has passed 100 ms.
+        # worst publish-to-arrival latency, which on a shared, loaded test machine has passed
+        # 100 ms.
         proc, probe = launch({'require_feedback': True, 'diagnostics_period_s': 0.1,
                               'input_timeout_s': 1.0, 'trajectory_lead_s': 0.25,
                               **(node_params or {})})
