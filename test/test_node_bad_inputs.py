@@ -17,16 +17,16 @@ NAN, INF = math.nan, math.inf
 
 
 def bad_poses(now_ns):
-    """(reason counter, message) for every bad target_pose case."""
+    """(reason counter, message): one bad target_pose per reason, the wiring of each counter.
+
+    Every variant of each reason (NaN and inf in each field, zero and non-unit quaternions, an
+    empty frame_id, ...) is covered without DDS in src/shield_ik_ros/test/test_inputs.py.
+    """
     far = POSITION + [0.3, 0.0, 0.0]     # valid geometry: only the defect may cause rejection
     return [
-        ('non_finite', pose_msg((NAN, 0.0, 0.0), IDENTITY, now_ns)),
-        ('non_finite', pose_msg((INF, 0.0, 0.0), IDENTITY, now_ns)),
         ('non_finite', pose_msg(far, (0.0, 0.0, NAN, 1.0), now_ns)),
-        ('bad_quaternion', pose_msg(far, (0.0, 0.0, 0.0, 0.0), now_ns)),
         ('bad_quaternion', pose_msg(far, (0.0, 0.0, 0.0, 1.5), now_ns)),
         ('wrong_frame_id', pose_msg(far, IDENTITY, now_ns, frame_id='map')),
-        ('wrong_frame_id', pose_msg(far, IDENTITY, now_ns, frame_id='')),
         ('future_stamp', pose_msg(far, IDENTITY, now_ns + int(10e9))),
         ('older_than_held', pose_msg(far, IDENTITY, now_ns - int(1e9))),
     ]
