@@ -337,16 +337,34 @@ def setpoint_time_ns(msg):
     return stamp_ns(msg) + d.sec * 1_000_000_000 + d.nanosec
 
 
-def stream_faults(messages, machine):
-    """Every broken stream rule over consecutive setpoints (shield_ik_core.stream_violations)."""
+def stream_faults(messages, machine, max_gaps=0.5):
+    """Every broken stream rule over consecutive setpoints (shield_ik_core.stream_violations).
+
+    Checked over each run of consecutive ticks (stamps one period apart). A gap in the received
+    stamps is a tick the node missed or a message this process lost (a reliable writer keeps
+    only its last 10 for a reader that lags): the rules of the pair around a lost message do
+    not apply, so gaps split the runs. More than ``max_gaps`` of the pairs (generous: a loaded
+    machine misses ticks) would leave too little checked, and is a fault itself.
+    """
     from shield_ik_core.stream import stream_violations
     if len(messages) < 2:
         return []
     b = machine.limit_bounds
     times = np.array([setpoint_time_ns(m) for m in messages], dtype=np.int64)
     x, v, a = (np.array([arrays(m)[k] for m in messages]) for k in range(3))
-    return stream_violations((times - times[0]) * 1e-9, x, v, a, b.max_speed, b.max_accel,
-                             b.stroke_min, b.stroke_max)
+    steps = np.diff(times)
+    period = steps[steps > 0].min() if np.any(steps > 0) else 1
+    cuts = np.flatnonzero(steps != period) + 1
+    faults = []
+    if len(cuts) > max_gaps * len(steps):
+        faults.append(f'{len(cuts)} gaps in {len(steps)} consecutive setpoints')
+    for run in np.split(np.arange(len(times)), cuts):
+        if len(run) >= 2:
+            t = (times[run] - times[run[0]]) * 1e-9
+            faults += [f'from message {run[0]}: {f}' for f in stream_violations(
+                t, x[run], v[run], a[run], b.max_speed, b.max_accel, b.stroke_min,
+                b.stroke_max)]
+    return faults
 
 
 def standstill_from(messages):
