@@ -28,7 +28,8 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from .hydraulics import Fault, FaultKind, HydraulicCylinders, HydraulicsError
-from .process import init_with_stop_signals, spin_until_stopped
+from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns, \
+    StartupError
 from .qos import SETPOINT_QOS
 
 __all__ = ['FakeHydraulics', 'PARAMETERS', 'main', 'EXIT_CONFIG_ERROR']
@@ -63,18 +64,6 @@ PARAMETERS = {
     'fault_start_s': (0.0, 'time after start at which the fault begins, s'),
 }
 _FLOATS = {name for name, (default, _) in PARAMETERS.items() if isinstance(default, float)}
-
-
-class StartupError(ValueError):
-    """An invalid start-up parameter."""
-
-    def __init__(self, parameter, message):
-        self.parameter = parameter
-        super().__init__(f'{parameter}: {message}')
-
-
-def _ns(stamp):
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def cylinder_names(count):

@@ -44,7 +44,8 @@ from .inputs import GuidanceInputs
 from .parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter, FLOAT_PARAMETERS,
                          MACHINE_PARAMETER_RANGES, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS,
                          validate_machine_parameter_range)
-from .process import init_with_stop_signals, spin_until_stopped
+from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns, \
+    StartupError
 from .qos import INPUT_QOS, SETPOINT_QOS
 from .realtime import lock_memory, set_fifo_priority, sleep_until_realtime_ns
 from .settings import NodeSettings, SettingsError
@@ -57,18 +58,6 @@ __all__ = ['ShieldIkNode', 'StartupError', 'main', 'EXIT_CONFIG_ERROR']
 EXIT_CONFIG_ERROR = 2
 _LEVEL_BYTES = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
                 Level.ERROR: DiagnosticStatus.ERROR}
-
-
-class StartupError(ValueError):
-    """An invalid start-up configuration that is not a machine parameter."""
-
-    def __init__(self, parameter, message):
-        self.parameter = parameter
-        super().__init__(f'{parameter}: {message}')
-
-
-def _ns(stamp):
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class ShieldIkNode(LifecycleNode):

@@ -1,4 +1,4 @@
-"""What the executables share: a stop on SIGINT/SIGTERM and a spin loop that ends on it.
+"""What the executables share: a stop on SIGINT/SIGTERM, a spin loop that ends on it, errors.
 
 rclpy's own signal handlers are not installed (``SignalHandlerOptions.NO``): they shut the
 context down at once, possibly in the middle of a tick whose publish would then fail. Here a
@@ -12,9 +12,23 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['init_with_stop_signals', 'spin_until_stopped', 'stop_requested']
+__all__ = ['init_with_stop_signals', 'spin_until_stopped', 'stamp_ns', 'StartupError',
+           'stop_requested']
 
 _stop = {'requested': False}
+
+
+class StartupError(ValueError):
+    """An invalid start-up parameter of an executable (exit status 2); names the parameter."""
+
+    def __init__(self, parameter, message):
+        self.parameter = parameter
+        super().__init__(f'{parameter}: {message}')
+
+
+def stamp_ns(stamp):
+    """A builtin_interfaces Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _interrupt(signum, frame):
