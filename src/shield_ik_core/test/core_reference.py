@@ -4,6 +4,9 @@ Nothing here calls the library's rotation or kinematics code, so a test that com
 with these helpers compares two independent computations.
 """
 
+import io
+import sys
+
 import numpy as np
 
 
@@ -153,3 +156,16 @@ def uneven_layout(seed=7, n=9):
     shield = np.stack([rng.uniform(-0.1, 0.1, n), 2.3 * np.sin(beta + 0.05),
                        2.3 * np.cos(beta + 0.05)], 1)
     return ring, shield, rng.uniform(2.0, 2.6, n)
+
+
+def run_cli(argv):
+    """Run the ``shield-ik`` CLI in-process; returns (exit code, stdout, stderr)."""
+    from shield_ik_core.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    old = sys.stderr
+    sys.stderr = err
+    try:
+        code = main(argv, out)
+    finally:
+        sys.stderr = old
+    return code, out.getvalue(), err.getvalue()

@@ -1,7 +1,6 @@
 """The ``shield-ik`` command-line tool: results match the library, errors are one clear line."""
 
 import csv
-import io
 import json
 import os
 import subprocess
@@ -11,22 +10,10 @@ import numpy as np
 import pytest
 
 from shield_ik_core import default_machine, matrix_from_euler_zyx, paper_trajectory, solve
-from shield_ik_core.cli import main
+from core_reference import run_cli as run
 from shield_ik_core.trajectory_csv import write_trajectory_csv
 
 CORE_SRC = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def run(argv):
-    """Run the CLI in-process; returns (exit code, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    old = sys.stderr
-    sys.stderr = err
-    try:
-        code = main(argv, out)
-    finally:
-        sys.stderr = old
-    return code, out.getvalue(), err.getvalue()
 
 
 def test_solve_prints_json_equal_to_library_result():

@@ -6,20 +6,17 @@ from core_reference's plain per-cylinder loop.
 
 import csv
 import importlib
-import io
 import json
 import math
-import sys
 
 import numpy as np
 import pytest
 
-from core_reference import stroke_reference
+from core_reference import run_cli as run, stroke_reference
 from shield_ik_core import (chi_square_quantile, chi_square_survival, default_machine, DOF_NAMES,
                             forward, forward_batch, ForwardEstimator, ForwardKinematicsError,
                             ForwardSettings, Machine, matrix_from_euler_zyx, paper_trajectory,
                             quaternion_from_matrix, rotation_exp, rotation_log, strokes)
-from shield_ik_core.cli import main
 
 SIGMA = 1e-4
 # The module (the package's attribute of that name is the function).
@@ -504,15 +501,6 @@ def test_to_dict_is_json(machine):
 
 
 # --------------------------------------------------------------------------- CLI
-def run(argv):
-    out, err = io.StringIO(), io.StringIO()
-    old = sys.stderr
-    sys.stderr = err
-    try:
-        code = main(argv, out)
-    finally:
-        sys.stderr = old
-    return code, out.getvalue(), err.getvalue()
 
 
 def _pose_args(position, rotation):
