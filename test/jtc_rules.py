@@ -158,8 +158,8 @@ def jtc_faults(messages, receive_ns, joint_names, **rules):
     ----------
     messages : sequence of JointTrajectory
     receive_ns : sequence of int
-        Arrival time of each message on the controller's clock, ns (in a test: the receiving
-        process's clock in its callback, a little later than DDS delivery, so conservative).
+        Arrival time of each message on the controller's clock, ns (test_node_stream.py: the
+        node's write time plus a transport allowance).
     joint_names : sequence of str
     **rules
         Keyword arguments of :func:`jtc_rejection`.

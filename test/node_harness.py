@@ -165,6 +165,7 @@ class Probe:
         self.accel_pub = self.node.create_publisher(Accel, 'target_accel', qos)
         self.setpoints = []        # JointTrajectory, reliable subscription
         self.setpoints_rx_ns = []  # their reception times (middleware, system clock)
+        self.setpoints_tx_ns = []  # their source times (the node's write, system clock)
         self.setpoints_best_effort = []
         self.joint_states = []
         self.diagnostics = []      # lists of DiagnosticStatus of this node's reports
@@ -175,7 +176,7 @@ class Probe:
             'cylinder_setpoints', 'cylinder_setpoints (best effort)', 'cylinder_joint_states')]
         for store, check, msg_type, topic, qos, times in (
                 (self.setpoints, self.stamp_checks[0], JointTrajectory, 'cylinder_setpoints',
-                 reliable, self.setpoints_rx_ns),
+                 reliable, (self.setpoints_rx_ns, self.setpoints_tx_ns)),
                 (self.setpoints_best_effort, self.stamp_checks[1], JointTrajectory,
                  'cylinder_setpoints', best_effort, None),
                 (self.joint_states, self.stamp_checks[2], JointState, 'cylinder_joint_states',
@@ -194,9 +195,11 @@ class Probe:
             return record
 
         def record_with_info(msg, info):
-            # The middleware's reception time (system clock), as a controller's callback would
-            # see it: this process may run its callbacks later, in batches.
-            times.append(info['received_timestamp'])
+            # The middleware's reception time and the writer's source time (system clock). This
+            # Python process may take messages late and in batches under load; the source time
+            # is when the node wrote them.
+            times[0].append(info['received_timestamp'])
+            times[1].append(info['source_timestamp'])
             check(msg)
             store.append(msg)
         return record_with_info

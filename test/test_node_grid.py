@@ -32,3 +32,38 @@ def test_stamps_stay_on_the_grid_through_injected_pauses(launch):
     status = probe.wait_for_status('timing', lambda s: int(values(s)['missed ticks total']) > 0)
     assert status is not None and status.level == DiagnosticStatus.WARN
     assert not probe.stamp_faults()
+
+
+def test_setpoints_written_after_stamp_plus_lead_are_counted_and_warned(launch):
+    # A lead of 0: every setpoint is due at its stamp, so it is written after it is due, and a
+    # joint_trajectory_controller would refuse it. The node says so, naming the parameter.
+    proc, probe = launch({'trajectory_lead_s': 0.0, 'input_timeout_s': 60.0,
+                          'diagnostics_period_s': 0.2})
+    msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
+                   probe.now_ns())
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    status = probe.wait_for_status(
+        'timing', lambda s: int(values(s)['overdue setpoints in window']) > 0
+        and 'trajectory_lead_s (0 s)' in s.message)
+    assert status is not None and status.level == DiagnosticStatus.WARN
+    # What the node counts is what a receiver sees: written (source time) after the stamp.
+    tx = np.array(probe.setpoints_tx_ns[:50])
+    assert np.all(tx > np.array([stamp_ns(m) for m in probe.setpoints[:50]]))
+
+
+def test_a_tick_paused_beyond_the_lead_writes_overdue_setpoints_counted(launch):
+    # 100 Hz, lead 20 ms, a 30 ms pause inside every 5th tick: those setpoints are overdue.
+    proc, probe = launch({'input_timeout_s': 60.0, 'diagnostics_period_s': 0.2,
+                          'debug_tick_pause_s': 0.03, 'debug_tick_pause_every': 5})
+    msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
+                   probe.now_ns())
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    status = probe.wait_for_status('timing',
+                                   lambda s: int(values(s)['overdue setpoints total']) > 0)
+    assert status is not None and status.level == DiagnosticStatus.WARN
+    probe.spin_for_messages(probe.setpoints, 30)
+    count = len(probe.setpoints)
+    late = np.array(probe.setpoints_tx_ns[:count]) - np.array(
+        [stamp_ns(m) for m in probe.setpoints[:count]])
+    assert np.any(late > 20_000_000)                 # the receiver sees them overdue too
+    assert not probe.stamp_faults()

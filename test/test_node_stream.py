@@ -43,8 +43,7 @@ def closed_loop(launch, tmp_path):
 
     def start(node_params=None, **hydraulics):
         # A controller refuses a point that is due before it arrives: the lead must exceed the
-        # worst publish-to-arrival latency, which on a shared, loaded test machine has passed
-        # 100 ms.
+        # node's write latency plus transport (see TRANSPORT_ALLOWANCE_NS).
         proc, probe = launch({'require_feedback': True, 'diagnostics_period_s': 0.1,
                               'input_timeout_s': 1.0, 'trajectory_lead_s': 0.25,
                               **(node_params or {})})
@@ -67,11 +66,30 @@ def state(probe):
     return None if status is None else values(status)['state']
 
 
+# The controller's clock on arrival, for its acceptance rules: the node's write time
+# (source_timestamp) plus this much transport. Not this process's reception time: with a CPU hog
+# beside the suite, this Python process was measured taking setpoints in batches up to 0.32 s
+# after the node wrote them (the node itself wrote each within 16 ms of its stamp), which says
+# nothing about a controller. trajectory_lead_s (0.25 s here) must cover both on a real system.
+TRANSPORT_ALLOWANCE_NS = 50_000_000
+
+
+def lateness(probe):
+    """Where arrival time went, ms: node (write - stamp) and this process (reception - write)."""
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                       for m in probe.setpoints], dtype=np.int64)
+    tx = np.array(probe.setpoints_tx_ns, dtype=np.int64)
+    rx = np.array(probe.setpoints_rx_ns, dtype=np.int64)
+    node, reception = (tx - stamps) * 1e-6, (rx - tx) * 1e-6
+    return f'node write - stamp max {node.max():.1f} ms, reception - write max {reception.max():.1f} ms'
+
+
 def assert_stream_safe(probe):
     faults = stream_faults(probe.setpoints, MACHINE)
     assert not faults, '\n'.join(faults)
-    refused = jtc_faults(probe.setpoints, probe.setpoints_rx_ns, MACHINE.cylinder_names)
-    assert not refused, refused[:5]
+    arrival = [tx + TRANSPORT_ALLOWANCE_NS for tx in probe.setpoints_tx_ns]
+    refused = jtc_faults(probe.setpoints, arrival, MACHINE.cylinder_names)
+    assert not refused, (refused[:5], lateness(probe))
 
 
 def test_nothing_before_feedback_then_the_first_setpoint_is_the_measured_strokes(launch,

@@ -219,8 +219,13 @@ class DiagnosticsReporter:
                       _strings(values))
 
     @staticmethod
-    def timing(stats, rate_hz):
-        """The 'timing' report of a :class:`~shield_ik_ros.timing.TickStats` window."""
+    def timing(stats, rate_hz, lead_s=None):
+        """The 'timing' report of a :class:`~shield_ik_ros.timing.TickStats` window.
+
+        ``lead_s`` is ``trajectory_lead_s`` when ``cylinder_setpoints`` is published (None
+        otherwise): setpoints written after stamp + lead are then a WARN, as a
+        joint_trajectory_controller refuses them.
+        """
         w = stats.take_window()
         values = [('rate_hz', f'{rate_hz:g}')]
         level, message = Level.OK, 'on time'
@@ -243,8 +248,15 @@ class DiagnosticsReporter:
                 level = Level.WARN
                 message = (f'achieved {w.achieved_rate_hz:.2f} Hz of {rate_hz:g} Hz, '
                            f'{w.missed} ticks missed')
+        if lead_s is not None and w.overdue and level is Level.OK:
+            level = Level.WARN
+            message = (f'{w.overdue} setpoints written after stamp + trajectory_lead_s '
+                       f'({lead_s:g} s): a joint_trajectory_controller refuses them as ending '
+                       'in the past; raise trajectory_lead_s')
         values += [('ticks total', stats.ticks_total), ('missed ticks total', stats.missed_total),
                    ('late ticks total', stats.late_total),
+                   ('overdue setpoints in window', w.overdue),
+                   ('overdue setpoints total', stats.overdue_total),
                    ('gc collections in window', w.gc_collections),
                    ('gc max pause in window us', f'{w.gc_max_pause_us:.1f}')]
         return Report('timing', level, message, _strings(values))

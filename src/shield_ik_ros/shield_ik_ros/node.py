@@ -580,6 +580,8 @@ class ShieldIkNode(LifecycleNode):
                                        f'{s.feedback_timeout_s:g}')
         if decider.tick(for_ns, inputs.target, inputs.target_stamp_ns, grid.period_ns, stop):
             self._send(stamp_ns, for_ns)
+            # Write time without a second clock read: now_ns was read just after start.
+            self._stats.written(now_ns + time.perf_counter_ns() - start, for_ns)
             self._history.record(for_ns, decider.strokes, decider.velocities)
             if measured is not None and measured is not self._compared:
                 # Against the setpoint for the time the measurement was taken.
@@ -695,7 +697,9 @@ class ShieldIkNode(LifecycleNode):
         reporter = self._reporter
         reports = (reporter.inputs(self._inputs, self._decider.state, now.nanoseconds),
                    reporter.feasibility(self._decider, self._following, self._lifecycle()),
-                   reporter.timing(self._stats, self._settings.rate_hz),
+                   reporter.timing(self._stats, self._settings.rate_hz,
+                                   self._settings.trajectory_lead_s
+                                   if self._settings.output != 'commands' else None),
                    reporter.sensors(self._feedback, self._estimate, self._settings,
                                     now.nanoseconds))
         msg = DiagnosticArray()

@@ -68,6 +68,7 @@ class TimingWindow:
     latency_p50_us: float = None
     latency_p99_us: float = None
     latency_max_us: float = None
+    overdue: int = 0              # setpoints written after the time they are for
 
 
 class TickStats:
@@ -78,17 +79,17 @@ class TickStats:
         self.latency_ns = np.zeros(STATS_CAPACITY, np.int64)  # start - grid stamp
         self.compute_ns = np.zeros(STATS_CAPACITY, np.int64)  # callback duration
         self.count = 0
-        self.ticks_total = self.missed_total = self.late_total = 0
+        self.ticks_total = self.missed_total = self.late_total = self.overdue_total = 0
         self.gc_pauses = []         # (generation, duration ns); GC runs are rare
         self._gc_start_ns = 0
         self._window_first = 0
-        self._window_missed = self._window_late = 0
+        self._window_missed = self._window_late = self._window_overdue = 0
         self._gc_window_count = self._gc_window_max_ns = 0
 
     def reset_window(self):
         """Start a new statistics window (after a rate change)."""
         self._window_first = self.count
-        self._window_missed = self._window_late = 0
+        self._window_missed = self._window_late = self._window_overdue = 0
 
     def tick_started(self, now_ns, stamp_ns, missed, period_ns):
         """Record a tick that started at ``now_ns`` for grid point ``stamp_ns``."""
@@ -104,6 +105,16 @@ class TickStats:
         if latency > (period_ns >> 1):
             self._window_late += 1
             self.late_total += 1
+
+    def written(self, written_ns, due_ns):
+        """Record a publish at ``written_ns`` of a setpoint due at ``due_ns`` (stamp + lead).
+
+        A written-after-due setpoint "ends in the past" for a joint_trajectory_controller even
+        before any transport delay, and is refused.
+        """
+        if written_ns > due_ns:
+            self._window_overdue += 1
+            self.overdue_total += 1
 
     def tick_done(self, compute_ns):
         """Record the compute time of the tick recorded last."""
@@ -142,9 +153,10 @@ class TickStats:
                 latency_p50_us=float(lat50), latency_p99_us=float(lat99),
                 latency_max_us=float(latency.max()))
         window = TimingWindow(len(idx), self._window_missed, self._window_late,
-                              self._gc_window_count, self._gc_window_max_ns * 1e-3, **figures)
+                              self._gc_window_count, self._gc_window_max_ns * 1e-3,
+                              overdue=self._window_overdue, **figures)
         self._window_first = last
-        self._window_missed = self._window_late = 0
+        self._window_missed = self._window_late = self._window_overdue = 0
         self._gc_window_count = self._gc_window_max_ns = 0
         return window
 

@@ -406,6 +406,40 @@ def test_timing_rate_off_by_more_than_one_percent_is_warn():
     assert DiagnosticsReporter.timing(stats_with(99.1, 200), 100.0).level is Level.OK
 
 
+def test_timing_setpoints_written_after_stamp_plus_lead_are_warn_naming_the_parameter():
+    stats = stats_with(100.0, 101)
+    due = T0 + 20_000_000
+    stats.written(due, due)                      # exactly at the due time: accepted
+    stats.written(due + 1, due)                  # one ns after: a controller refuses it
+    stats.written(due + 5_000_000, due)
+    r = DiagnosticsReporter.timing(stats, 100.0, 0.02)
+    assert (r.level, r.message) == (
+        Level.WARN, '2 setpoints written after stamp + trajectory_lead_s (0.02 s): a '
+        'joint_trajectory_controller refuses them as ending in the past; raise '
+        'trajectory_lead_s')
+    v = keys(r)
+    assert (v['overdue setpoints in window'], v['overdue setpoints total']) == ('2', '2')
+    # The next window starts from zero; the total stays.
+    stats.tick_started(T0 + 101 * PERIOD, T0 + 101 * PERIOD, 0, PERIOD)
+    stats.tick_started(T0 + 102 * PERIOD, T0 + 102 * PERIOD, 0, PERIOD)
+    r = DiagnosticsReporter.timing(stats, 100.0, 0.02)
+    assert r.level is Level.OK and keys(r)['overdue setpoints total'] == '2'
+
+
+def test_timing_overdue_setpoints_are_not_a_warn_without_a_trajectory_output():
+    stats = stats_with(100.0, 101)
+    stats.written(T0 + 1, T0)
+    r = DiagnosticsReporter.timing(stats, 100.0, None)      # output 'commands': no stamps
+    assert r.level is Level.OK and keys(r)['overdue setpoints in window'] == '1'
+
+
+def test_timing_missed_ticks_outrank_overdue_setpoints():
+    stats = stats_with(100.0, 101, missed_every=50)
+    stats.written(T0 + 1, T0)
+    r = DiagnosticsReporter.timing(stats, 100.0, 0.02)
+    assert r.message == 'achieved 100.00 Hz of 100 Hz, 2 ticks missed'
+
+
 def test_timing_before_the_first_tick_is_ok_without_figures():
     r = DiagnosticsReporter.timing(TickStats(), 100.0)
     assert (r.level, r.message) == (Level.OK, 'on time')
