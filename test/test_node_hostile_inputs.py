@@ -121,3 +121,10 @@ def test_a_10khz_burst_of_mixed_inputs_keeps_the_rate_and_is_counted(launch):
     assert status is not None, probe.latest_status('inputs')
     assert int(values(status)['received target_pose']) > 100
     track(probe, START + [0.01, 0.0, 0.0])
+    # Each reason is logged at most once a second, saying how many it did not log: a flood
+    # of refused inputs must not cost the tick a log call each (docs/node.md, logging).
+    log = proc.output()
+    lines = [line for line in log.splitlines() if 'rejected target_pose: bad_quaternion' in line]
+    elapsed_s = time.monotonic() - start
+    assert 1 <= len(lines) <= elapsed_s + 2, (len(lines), elapsed_s)
+    assert 'more not logged since the last such line' in log

@@ -31,6 +31,7 @@ from .hydraulics import Fault, FaultKind, HydraulicCylinders, HydraulicsError
 from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns, \
     StartupError
 from .qos import SETPOINT_QOS
+from .throttle import LogThrottle, suppressed_text
 
 __all__ = ['FakeHydraulics', 'PARAMETERS', 'main', 'EXIT_CONFIG_ERROR']
 
@@ -78,6 +79,7 @@ class FakeHydraulics(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self._logger = self.get_logger()
+        self._throttle = LogThrottle(1.0)
         self._clock = self.get_clock()
         values = self._declare_parameters()
         self._input = values['input']
@@ -183,8 +185,8 @@ class FakeHydraulics(Node):
 
     def _refuse(self, reason):
         self._rejected += 1
-        self._logger.warning(f'setpoint refused: {reason} ({self._rejected} so far)',
-                             throttle_duration_sec=1.0)
+        if self._throttle('refused') is not None:     # its count is in the line already
+            self._logger.warning(f'setpoint refused: {reason} ({self._rejected} so far)')
 
     def _adopt(self, names):
         """The first setpoint names other joints than cylinder_count gave: take its names."""
@@ -195,8 +197,9 @@ class FakeHydraulics(Node):
             self._make_cylinders(names, [self._initial_stroke] * len(names))
         except StartupError as exc:          # e.g. fault_cylinder beyond the new count
             self._cylinders, self._names, self._index, self._msg = previous
-            self._logger.error(f'cannot take {len(names)} cylinders from the first setpoint: '
-                               f'{exc}', throttle_duration_sec=1.0)
+            if (n := self._throttle('cylinders')) is not None:
+                self._logger.error(f'cannot take {len(names)} cylinders from the first '
+                                   f'setpoint: {exc}{suppressed_text(n)}')
             return False
         self._logger.info(f'{len(names)} cylinders named by the first setpoint '
                           f'({names[0]} ...)')

@@ -50,6 +50,7 @@ from .qos import INPUT_QOS, SETPOINT_QOS
 from .realtime import lock_memory, set_fifo_priority, sleep_until_realtime_ns
 from .settings import NodeSettings, SettingsError
 from .setpoints import SetpointDecider, TickState
+from .throttle import LogThrottle, suppressed_text
 from .timing import TickGrid, TickStats
 
 __all__ = ['ShieldIkNode', 'StartupError', 'main', 'EXIT_CONFIG_ERROR']
@@ -66,6 +67,7 @@ class ShieldIkNode(LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self._logger = self.get_logger()
+        self._throttle = LogThrottle(1.0)    # not rclpy's throttle: ~0.3 ms per call, see there
         self._clock = self.get_clock()
         self._configured = False
         self._active = False
@@ -484,7 +486,9 @@ class ShieldIkNode(LifecycleNode):
     # ------------------------------------------------------------------ inputs
     def _rejected(self, rejection):
         if rejection is not None:
-            self._logger.warning(f'rejected {rejection}', throttle_duration_sec=1.0)
+            if (n := self._throttle(('rejected', rejection.topic, rejection.reason))) \
+                    is not None:
+                self._logger.warning(f'rejected {rejection}{suppressed_text(n)}')
 
     def on_target_pose(self, msg):
         """A target pose: validated and held (see docs/node.md, bad input)."""
@@ -512,14 +516,16 @@ class ShieldIkNode(LifecycleNode):
         problem = feedback.on_joint_state(msg.name, msg.position, msg.velocity,
                                           _ns(msg.header.stamp), now_ns)
         if problem is not None:
-            self._logger.warning(f'rejected {problem}', throttle_duration_sec=1.0)
+            if (n := self._throttle(('rejected', 'joint_states'))) is not None:
+                self._logger.warning(f'rejected {problem}{suppressed_text(n)}')
             return
         if self._estimate is None:
             return
         result = self._estimate.update(feedback.latest.strokes, self._inputs.pose)
         if result is None:
-            self._logger.warning(f'no pose estimate: {self._estimate.error}',
-                                 throttle_duration_sec=1.0)
+            if (n := self._throttle('no pose estimate')) is not None:
+                self._logger.warning(f'no pose estimate: {self._estimate.error}'
+                                     f'{suppressed_text(n)}')
             return
         out = self._estimate_msg
         out.header.stamp = msg.header.stamp if feedback.latest.stamp_ns else \
@@ -559,7 +565,8 @@ class ShieldIkNode(LifecycleNode):
         inputs = self._inputs
         if inputs.expiry_ns is not None and for_ns > inputs.expiry_ns:
             for topic in inputs.expire(for_ns):
-                self._logger.warning(f'{topic} stale: using zero', throttle_duration_sec=1.0)
+                if (n := self._throttle(('stale', topic))) is not None:
+                    self._logger.warning(f'{topic} stale: using zero{suppressed_text(n)}')
         decider = self._decider
         measured = self._feedback.latest
         if measured is not None and now_ns - measured.receive_ns > s.feedback_timeout_ns:
@@ -647,8 +654,9 @@ class ShieldIkNode(LifecycleNode):
             except Exception as exc:  # noqa: BLE001 - the tick thread must not die
                 if self._stop_thread or not self.context.ok():
                     break
-                self._logger.error(f'tick thread: {type(exc).__name__}: {exc}',
-                                   throttle_duration_sec=1.0)
+                if (n := self._throttle('tick thread')) is not None:
+                    self._logger.error(f'tick thread: {type(exc).__name__}: {exc}'
+                                       f'{suppressed_text(n)}')
 
     @staticmethod
     def _collect_in_slack(next_deadline_ns, period_ns):
@@ -685,10 +693,11 @@ class ShieldIkNode(LifecycleNode):
         decider = self._decider
         self._last_logged_state = decider.state
         # Throttled: a target on the edge of a limit can flip the state every tick.
-        if decider.state.is_hold:
-            self._logger.error(decider.state_text(), throttle_duration_sec=1.0)
-        else:
-            self._logger.info(decider.state_text(), throttle_duration_sec=1.0)
+        hold = decider.state.is_hold
+        if (n := self._throttle(('state', hold))) is None:
+            return
+        (self._logger.error if hold else self._logger.info)(
+            decider.state_text() + suppressed_text(n))
 
     # ------------------------------------------------------------------ diagnostics
     def on_diagnostics_timer(self):

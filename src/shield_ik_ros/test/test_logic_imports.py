@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 LOGIC_MODULES = ('settings', 'parameters', 'inputs', 'setpoints', 'guard', 'timing',
-                 'diagnostics')
+                 'diagnostics', 'throttle')
 
 
 def test_logic_modules_do_not_import_rclpy():
