@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """Per-tick cost of the node from two installs, interleaved in one run (before/after a change).
 
-    . scripts/env.sh && python bench/bench_tick_cost.py --baseline /tmp/old/install
+    . scripts/env.sh && python bench/bench_tick_cost.py --baseline /tmp/old/install \
+        --param require_feedback:=false
 
 Builds nothing: give it a second colcon install tree (for example of an earlier commit:
 ``git worktree add /tmp/old <commit> && cd /tmp/old && colcon build --base-paths src``).
-Each round starts the node of each install at ``--rate`` Hz in timer mode, fed by this tree's
-``fake_guidance`` (Eq. 37, 10 Hz, looping), for ``--seconds``; the node's own ``stats_file``
+Each round starts the node of each install at ``--rate`` Hz in its default tick mode, fed by
+this tree's ``fake_guidance`` (Eq. 37, 10 Hz, looping), for ``--seconds``; the node's own ``stats_file``
 gives the callback compute time of every tick (first 2 s dropped). Prints medians and p99 of
 the pooled rounds and the ratio after / before.
 """
@@ -57,13 +58,17 @@ def main():
     parser.add_argument('--current-param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a -p argument for the current node only (e.g. '
                         'require_feedback:=false when the baseline predates it)')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a -p argument for both nodes (e.g. require_feedback:=false, '
+                        'without which a node with no joint_states publishes nothing)')
     args = parser.parse_args()
     guidance = Path(args.current) / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_guidance'
     pooled = {'before': [], 'after': []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.rounds):
-            for name, install, extra in (('before', args.baseline, ()),
-                                         ('after', args.current, args.current_param)):
+            for name, install, extra in (('before', args.baseline, args.param),
+                                         ('after', args.current,
+                                          args.param + args.current_param)):
                 pooled[name].append(_run(install, args.rate, args.seconds,
                                          Path(tmp) / f'{name}{r}.npz', guidance, extra))
     stats = {k: np.percentile(np.concatenate(v), [50, 99]) for k, v in pooled.items()}
