@@ -68,9 +68,10 @@ def state(probe):
 
 # The controller's clock on arrival, for its acceptance rules: the node's write time
 # (source_timestamp) plus this much transport. Not this process's reception time: with a CPU hog
-# beside the suite, this Python process was measured taking setpoints in batches up to 0.32 s
-# after the node wrote them (the node itself wrote each within 16 ms of its stamp), which says
-# nothing about a controller. trajectory_lead_s (0.25 s here) must cover both on a real system.
+# beside the suite, the middleware of this Python process reported receiving setpoints in
+# batches up to 0.32 s after the node wrote them (the node itself wrote each within 16 ms of its
+# stamp), which says nothing about a controller. On a real system trajectory_lead_s (0.25 s
+# here) must cover both; the node counts the setpoints it writes too late (timing report).
 TRANSPORT_ALLOWANCE_NS = 50_000_000
 
 
