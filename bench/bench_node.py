@@ -7,6 +7,8 @@ Run after building, in the project environment::
     python bench/bench_node.py --quick                          # about 3 minutes, a short look
     python bench/bench_node.py --list                           # the configurations
     python bench/bench_node.py --configs '*-1k,*-1k-hog'        # only those (fnmatch patterns)
+    python bench/bench_node.py --configs 'timer-1k,deadline-1k,deadline-100' \
+        --without-stream /tmp/nostream/install --output bench/results_stream_cost.md
 
 Configurations, each ``--seconds`` in total (default 30), run in ``--rounds`` interleaved rounds
 (default 3) so that a noisy spell of the shared machine hits all of them alike; at 1 kHz, each
@@ -28,7 +30,10 @@ input-to-output latency of each mode at 1 kHz and 100 Hz: this script steps the 
 the tick grid and times the first setpoint that moves toward it (seen from this process, so the
 number includes this process's own receive latency: an upper bound). The node runs open loop
 (``require_feedback:=false`` when it has that parameter: no joint_states), as fed by guidance
-alone.
+alone. With ``--without-stream INSTALL`` (a build of commit 2d82c4e, the node before the
+motion-safe stream of issue 8), the node of that install runs beside each of the rows 'node
+timer 1 kHz', 'node deadline 1 kHz' and 'node deadline 100 Hz' that is chosen, in the same
+rounds: the stream generator's per-tick cost, as compute with / without it.
 
 The node writes its raw per-tick timing (tick start on the node clock, start latency after its
 grid stamp, compute time) and every garbage-collector pause to ``stats_file`` at shutdown; the
@@ -65,6 +70,7 @@ def install_paths(install):
 
 
 LIB, PARAMS = install_paths(ROOT / 'install')      # --install changes both
+BASELINE = None                                     # --without-stream
 WARMUP_S = 2.0
 FIFO_PRIORITY = 50
 LATENCY_STEP_M = 1e-5           # target steps of the latency runs (see run_latency)
@@ -85,6 +91,26 @@ def env():
     return e
 
 
+def install_env(install):
+    """:func:`env` with PYTHONPATH led by ``install``'s packages, checked.
+
+    An installed executable is an entry-point script that imports the first ``shield_ik_ros``
+    on the path: run from this tree's environment, another install's executable would run this
+    tree's code.
+    """
+    install = Path(install).resolve()
+    e = env()
+    paths = sorted(str(p) for p in install.glob('*/lib/python3*/site-packages'))
+    e['PYTHONPATH'] = os.pathsep.join(paths + [e.get('PYTHONPATH', '')]).rstrip(os.pathsep)
+    where = subprocess.run(
+        [sys.executable, '-c', 'import shield_ik_ros, shield_ik_core; '
+         'print(shield_ik_ros.__file__); print(shield_ik_core.__file__)'],
+        env=e, capture_output=True, text=True, check=True).stdout.split()
+    if not all(Path(w).resolve().is_relative_to(install) for w in where):
+        raise SystemExit(f'{install}: its packages are not the ones imported ({where})')
+    return e
+
+
 @dataclass(frozen=True)
 class Config:
     """One measured configuration: ``kind`` 'bare timer', 'bare deadline', 'node' or 'latency'."""
@@ -98,6 +124,7 @@ class Config:
     subscriber: bool = False
     gc_freeze: bool = True
     default: bool = True
+    baseline: bool = False          # the --without-stream install's node
 
 
 def _configs():
@@ -121,6 +148,13 @@ def _configs():
             Config('deadline-100', 'node deadline 100 Hz', 'node', 100.0, 'deadline'),
             Config('timer-1k-nofreeze', 'node timer 1 kHz, gc_freeze false', 'node', 1000.0,
                    gc_freeze=False, default=False)]
+    # The node before the motion-safe stream (--without-stream), against the rows above of
+    # the same mode and rate: the stream generator's per-tick cost.
+    out += [Config(f'nostream-{key}', f'node without the stream, {mode} {rate}', 'node',
+                   1000.0 if rate == '1 kHz' else 100.0, mode, default=False, baseline=True)
+            for key, mode, rate in (('timer-1k', 'timer', '1 kHz'),
+                                    ('deadline-1k', 'deadline', '1 kHz'),
+                                    ('deadline-100', 'deadline', '100 Hz'))]
     for rate, tag in ((1000.0, '1k'), (100.0, '100')):
         for mode in ('timer', 'deadline'):
             out.append(Config(f'latency-{mode}-{tag}', f'node {mode} {rate:g} Hz', 'latency',
@@ -311,12 +345,15 @@ def run_node(config, seconds, tmp, tag):
         recorder = subprocess.Popen(
             [str(LIB / 'record_setpoints'), '--ros-args', '-p', f'output:={tmp / "rec.npz"}'],
             env=env(), stdout=log, stderr=subprocess.STDOUT)
+    lib, params = install_paths(BASELINE) if config.baseline else (LIB, PARAMS)
     node = subprocess.Popen(
-        [str(LIB / 'shield_ik_node'), '--ros-args', '--params-file', str(PARAMS),
+        [str(lib / 'shield_ik_node'), '--ros-args', '--params-file', str(params),
          '-p', f'rate_hz:={config.rate_hz}', '-p', f'stats_file:={out}',
-         '-p', f'gc_freeze:={"true" if config.gc_freeze else "false"}'] + open_loop_args()
+         '-p', f'gc_freeze:={"true" if config.gc_freeze else "false"}']
+        + ([] if config.baseline else open_loop_args())      # it has no feedback: open loop
         + (DEADLINE_ARGS if config.mode == 'deadline' else []),
-        env=env(), stdout=log, stderr=subprocess.STDOUT)
+        env=install_env(BASELINE) if config.baseline else env(), stdout=log,
+        stderr=subprocess.STDOUT)
     guidance = subprocess.Popen(
         [str(LIB / 'fake_guidance'), '--ros-args', '-p', 'loop:=true',
          '-p', 'wait_for_subscribers:=1'], env=env(), stdout=log, stderr=subprocess.STDOUT)
@@ -514,6 +551,14 @@ def goal_lines(by):
             lines.append(f"  - under the CPU hog: missed {hog['missed_pct']:.3f} % = "
                          f"{hog['missed_pct']:.2f}x the goal 1 %: "
                          f"{_verdict(hog['missed_pct'] <= 1.0)}.")
+    for key in ('timer-1k', 'deadline-1k', 'deadline-100'):
+        node, before = by.get(key), by.get(f'nostream-{key}')
+        if node is None or before is None:
+            continue
+        (a50, a99), (b50, b99) = node['compute_us'][:2], before['compute_us'][:2]
+        lines.append(f'- the stream generator\'s per-tick cost, {key}: compute p50 / p99 '
+                     f'{b50:.0f} / {b99:.0f} us without it, {a50:.0f} / {a99:.0f} us with it '
+                     f'= {_ratio(a50, b50):.2f}x / {_ratio(a99, b99):.2f}x.')
     if floor is not None and bare is not None:
         lines.append(
             f"- the floor, bare deadline thread: missed {floor['missed_pct']:.3f} % "
@@ -592,6 +637,10 @@ def main():
     parser.add_argument('--install', default=str(ROOT / 'install'),
                         help='colcon install prefix to run (source its setup.bash first), for '
                         'example a copy that a rebuild cannot change during the run')
+    parser.add_argument('--without-stream', metavar='INSTALL', default=None,
+                        help='install prefix of the node before the motion-safe stream (a build '
+                        'of commit 2d82c4e): adds its nostream-* rows, same mode and rate as '
+                        'the rows they are compared with')
     parser.add_argument('--bare', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
                         help=argparse.SUPPRESS)
     parser.add_argument('--bare-deadline', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
@@ -612,8 +661,9 @@ def main():
     args.latency_samples = quick[2] if args.latency_samples is None else args.latency_samples
     args.argv = [a for i, a in enumerate(argv)       # the command, minus where it wrote
                  if not a.startswith('--output') and (i == 0 or argv[i - 1] != '--output')]
-    global LIB, PARAMS
+    global LIB, PARAMS, BASELINE
     LIB, PARAMS = install_paths(args.install)
+    BASELINE = args.without_stream
     if not (LIB / 'shield_ik_node').exists():
         raise SystemExit(f'{LIB}/shield_ik_node missing: build first (. scripts/env.sh)')
     import shield_ik_ros
@@ -622,6 +672,13 @@ def main():
                          f'{args.install}: source {args.install}/setup.bash')
     results = {'ticks': [], 'latency': []}
     chosen = select(args.configs)
+    if BASELINE is not None:
+        install_env(BASELINE)               # fails early if its packages would not be used
+        keys = {c.key for c in chosen}
+        chosen = [c for c in CONFIGS if c in chosen
+                  or (c.baseline and c.key.removeprefix('nostream-') in keys)]
+    elif any(c.baseline for c in chosen):
+        raise SystemExit('nostream-* rows need --without-stream INSTALL')
     ticks = [c for c in chosen if c.kind != 'latency']
     latency = [c for c in chosen if c.kind == 'latency']
     started = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M')

@@ -6,14 +6,14 @@
 
 Builds nothing: give it a second colcon install tree (for example of an earlier commit:
 ``git worktree add /tmp/old <commit> && cd /tmp/old && colcon build --base-paths src``).
-Each round starts the node of each install at ``--rate`` Hz in its default tick mode, fed by
-this tree's ``fake_guidance`` (Eq. 37, 10 Hz, looping), for ``--seconds``; the node's own ``stats_file``
-gives the callback compute time of every tick (first 2 s dropped). Prints medians and p99 of
-the pooled rounds and the ratio after / before.
+Each round starts the node of each install (its own packages first on PYTHONPATH) at
+``--rate`` Hz in its default tick mode, fed by this tree's ``fake_guidance`` (Eq. 37, 10 Hz,
+looping), for ``--seconds``; the node's own ``stats_file`` gives the callback compute time of
+every tick (first 2 s dropped). Prints medians and p99 of the pooled rounds and the ratio
+after / before.
 """
 
 import argparse
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -23,6 +23,8 @@ import time
 
 import numpy as np
 
+from bench_node import env as bench_env, install_env   # (this script's directory is on the path)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -30,14 +32,14 @@ def _run(install, rate_hz, seconds, out, guidance_exe, extra=()):
     lib = Path(install) / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
     params = Path(install) / 'shield_ik_ros' / 'share' / 'shield_ik_ros' / 'config' / \
         'paper_machine.yaml'
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    env.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
+    env = install_env(install)      # else both would import this tree's shield_ik_ros
     procs = [subprocess.Popen([str(lib / 'shield_ik_node'), '--ros-args', '--params-file',
                                str(params), '-p', f'rate_hz:={rate_hz}', '-p',
                                f'stats_file:={out}'] + [x for p in extra for x in ('-p', p)],
                               env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL),
-             subprocess.Popen([str(guidance_exe), '--ros-args', '-p', 'loop:=true'], env=env,
+             subprocess.Popen([str(guidance_exe), '--ros-args', '-p', 'loop:=true'],
+                              env=bench_env(),
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     time.sleep(seconds)
     for p in reversed(procs):
