@@ -98,16 +98,19 @@ def install_env(install):
     on the path: run from this tree's environment, another install's executable would run this
     tree's code.
     """
-    install = Path(install).resolve()
+    install = Path(os.path.abspath(install))     # not resolved: a symlink install stays put
     e = env()
     paths = sorted(str(p) for p in install.glob('*/lib/python3*/site-packages'))
     e['PYTHONPATH'] = os.pathsep.join(paths + [e.get('PYTHONPATH', '')]).rstrip(os.pathsep)
-    where = subprocess.run(
+    done = subprocess.run(
         [sys.executable, '-c', 'import shield_ik_ros, shield_ik_core; '
          'print(shield_ik_ros.__file__); print(shield_ik_core.__file__)'],
-        env=e, capture_output=True, text=True, check=True).stdout.split()
-    if not all(Path(w).resolve().is_relative_to(install) for w in where):
-        raise SystemExit(f'{install}: its packages are not the ones imported ({where})')
+        env=e, capture_output=True, text=True)
+    where = done.stdout.split()
+    if done.returncode or not all(Path(os.path.abspath(w)).is_relative_to(install)
+                                  for w in where):
+        raise SystemExit(f'{install}: its shield_ik_ros and shield_ik_core are not the ones '
+                         f'imported ({where or done.stderr.strip()[-300:]})')
     return e
 
 
@@ -166,15 +169,19 @@ CONFIGS = _configs()
 
 
 def select(patterns):
-    """The configurations matching comma-separated fnmatch ``patterns`` ('default': the rest)."""
+    """The configurations matching comma-separated fnmatch ``patterns`` ('default': the rest).
+
+    Never the nostream-* rows: --without-stream adds those beside the rows they compare with.
+    """
+    pool = [c for c in CONFIGS if not c.baseline]
     if patterns in (None, '', 'default'):
-        return [c for c in CONFIGS if c.default]
+        return [c for c in pool if c.default]
     chosen = []
     for pattern in patterns.split(','):
-        hits = [c for c in CONFIGS if fnmatch.fnmatch(c.key, pattern.strip())]
+        hits = [c for c in pool if fnmatch.fnmatch(c.key, pattern.strip())]
         if not hits:
             raise SystemExit(f'--configs: {pattern!r} matches none of '
-                             f'{", ".join(c.key for c in CONFIGS)}')
+                             f'{", ".join(c.key for c in pool)}')
         chosen += [c for c in hits if c not in chosen]
     return [c for c in CONFIGS if c in chosen]      # in the table's order
 
@@ -677,8 +684,6 @@ def main():
         keys = {c.key for c in chosen}
         chosen = [c for c in CONFIGS if c in chosen
                   or (c.baseline and c.key.removeprefix('nostream-') in keys)]
-    elif any(c.baseline for c in chosen):
-        raise SystemExit('nostream-* rows need --without-stream INSTALL')
     ticks = [c for c in chosen if c.kind != 'latency']
     latency = [c for c in chosen if c.kind == 'latency']
     started = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M')

@@ -2,15 +2,16 @@
 """Per-tick cost of the node from two installs, interleaved in one run (before/after a change).
 
     . scripts/env.sh && python bench/bench_tick_cost.py --baseline /tmp/old/install \
-        --param require_feedback:=false
+        --param require_feedback:=false --param tick_mode:=timer
 
 Builds nothing: give it a second colcon install tree (for example of an earlier commit:
 ``git worktree add /tmp/old <commit> && cd /tmp/old && colcon build --base-paths src``).
 Each round starts the node of each install (its own packages first on PYTHONPATH) at
-``--rate`` Hz in its default tick mode, fed by this tree's ``fake_guidance`` (Eq. 37, 10 Hz,
-looping), for ``--seconds``; the node's own ``stats_file`` gives the callback compute time of
-every tick (first 2 s dropped). Prints medians and p99 of the pooled rounds and the ratio
-after / before.
+``--rate`` Hz in its default tick mode (the default changed at 2d82c4e: give ``--param
+tick_mode:=...`` to compare like with like), fed by the ``--current`` install's
+``fake_guidance`` (Eq. 37, 10 Hz, looping), for ``--seconds``; the node's own ``stats_file``
+gives the callback compute time of every tick (first 2 s dropped). Prints medians and p99 of
+the pooled rounds and the ratio after / before.
 """
 
 import argparse
@@ -23,12 +24,12 @@ import time
 
 import numpy as np
 
-from bench_node import env as bench_env, install_env   # (this script's directory is on the path)
+from bench_node import install_env     # (this script's directory is on the path)
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(install, rate_hz, seconds, out, guidance_exe, extra=()):
+def _run(install, rate_hz, seconds, out, guidance_install, extra=()):
     lib = Path(install) / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
     params = Path(install) / 'shield_ik_ros' / 'share' / 'shield_ik_ros' / 'config' / \
         'paper_machine.yaml'
@@ -38,8 +39,10 @@ def _run(install, rate_hz, seconds, out, guidance_exe, extra=()):
                                f'stats_file:={out}'] + [x for p in extra for x in ('-p', p)],
                               env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL),
-             subprocess.Popen([str(guidance_exe), '--ros-args', '-p', 'loop:=true'],
-                              env=bench_env(),
+             subprocess.Popen([str(Path(guidance_install) / 'shield_ik_ros' / 'lib' /
+                                   'shield_ik_ros' / 'fake_guidance'), '--ros-args', '-p',
+                                   'loop:=true'],
+                              env=install_env(guidance_install),
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     time.sleep(seconds)
     for p in reversed(procs):
@@ -64,7 +67,6 @@ def main():
                         help='a -p argument for both nodes (e.g. require_feedback:=false, '
                         'without which a node with no joint_states publishes nothing)')
     args = parser.parse_args()
-    guidance = Path(args.current) / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_guidance'
     pooled = {'before': [], 'after': []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.rounds):
@@ -72,7 +74,8 @@ def main():
                                          ('after', args.current,
                                           args.param + args.current_param)):
                 pooled[name].append(_run(install, args.rate, args.seconds,
-                                         Path(tmp) / f'{name}{r}.npz', guidance, extra))
+                                         Path(tmp) / f'{name}{r}.npz', args.current,
+                                         extra))
     stats = {k: np.percentile(np.concatenate(v), [50, 99]) for k, v in pooled.items()}
     for name, (p50, p99) in stats.items():
         print(f'{name:6s} compute p50 {p50:7.1f} us  p99 {p99:7.1f} us  '

@@ -209,6 +209,11 @@ class Probe:
         for check in self.stamp_checks:
             check.expect_rate(rate_hz)
 
+    def clear_setpoints(self):
+        """Forget the setpoints received so far, with their reception and source times."""
+        for store in (self.setpoints, self.setpoints_rx_ns, self.setpoints_tx_ns):
+            store.clear()
+
     def stamp_faults(self):
         """Every stamp fault seen on any output so far."""
         return [f for check in self.stamp_checks for f in check.faults]

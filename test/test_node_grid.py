@@ -42,13 +42,16 @@ def test_setpoints_written_after_stamp_plus_lead_are_counted_and_warned(launch):
     msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
                    probe.now_ns())
     assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    # A window after one that already had overdue setpoints: it lies wholly after the start.
     status = probe.wait_for_status(
-        'timing', lambda s: int(values(s)['overdue setpoints in window']) > 0
-        and 'trajectory_lead_s (0 s)' in s.message)
+        'timing', lambda s: 'ticks in window' in values(s)
+        and 0 < int(values(s)['overdue setpoints in window'])
+        < int(values(s)['overdue setpoints total']))
     assert status is not None and status.level == DiagnosticStatus.WARN
-    # What the node counts is what a receiver sees: written (source time) after the stamp.
-    tx = np.array(probe.setpoints_tx_ns[:50])
-    assert np.all(tx > np.array([stamp_ns(m) for m in probe.setpoints[:50]]))
+    assert 'setpoints written after stamp + trajectory_lead_s (0 s)' in status.message
+    # Every setpoint of the window was (each tick published one, after its stamp).
+    v = values(status)
+    assert int(v['overdue setpoints in window']) >= int(v['ticks in window']) - 1, v
 
 
 def test_a_tick_paused_beyond_the_lead_writes_overdue_setpoints_counted(launch):
@@ -59,8 +62,12 @@ def test_a_tick_paused_beyond_the_lead_writes_overdue_setpoints_counted(launch):
                    probe.now_ns())
     assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
     status = probe.wait_for_status('timing',
-                                   lambda s: int(values(s)['overdue setpoints total']) > 0)
+                                   lambda s: int(values(s)['overdue setpoints in window']) > 0)
     assert status is not None and status.level == DiagnosticStatus.WARN
+    assert 'setpoints written after stamp + trajectory_lead_s (0.02 s)' in status.message
+    # Only the paused ticks' setpoints (1 in 5), not the others.
+    v = values(status)
+    assert int(v['overdue setpoints in window']) <= int(v['ticks in window']) // 2, v
     probe.spin_for_messages(probe.setpoints, 30)
     count = len(probe.setpoints)
     late = np.array(probe.setpoints_tx_ns[:count]) - np.array(

@@ -122,9 +122,16 @@ def test_a_10khz_burst_of_mixed_inputs_keeps_the_rate_and_is_counted(launch):
     assert int(values(status)['received target_pose']) > 100
     track(probe, START + [0.01, 0.0, 0.0])
     # Each reason is logged at most once a second, saying how many it did not log: a flood
-    # of refused inputs must not cost the tick a log call each (docs/node.md, logging).
-    log = proc.output()
-    lines = [line for line in log.splitlines() if 'rejected target_pose: bad_quaternion' in line]
+    # of refused inputs must not cost the tick a log call each (docs/node.md, Bad input).
+    # A second later one more refused quaternion is logged, with the count of the burst's.
+    bad = pose_msg(START, (0.0, 0.0, 0.0, 0.0), probe.now_ns())
+    probe.spin_until(lambda: time.monotonic() > start + burst_s + 1.1)
+
+    def lines():
+        return [line for line in proc.output().splitlines()
+                if 'rejected target_pose: bad_quaternion' in line]
+    assert probe.spin_until(lambda: len(lines()) >= 2, every=lambda: probe.pose_pub.publish(bad),
+                            period_s=0.2)
     elapsed_s = time.monotonic() - start
-    assert 1 <= len(lines) <= elapsed_s + 2, (len(lines), elapsed_s)
-    assert 'more not logged since the last such line' in log
+    assert len(lines()) <= elapsed_s + 2, (len(lines()), elapsed_s)
+    assert 'more not logged since the last such line' in lines()[1], lines()[:2]

@@ -82,7 +82,8 @@ def lateness(probe):
     tx = np.array(probe.setpoints_tx_ns, dtype=np.int64)
     rx = np.array(probe.setpoints_rx_ns, dtype=np.int64)
     node, reception = (tx - stamps) * 1e-6, (rx - tx) * 1e-6
-    return f'node write - stamp max {node.max():.1f} ms, reception - write max {reception.max():.1f} ms'
+    return (f'node write - stamp max {node.max():.1f} ms, '
+            f'reception - write max {reception.max():.1f} ms')
 
 
 def assert_stream_safe(probe):
@@ -148,6 +149,8 @@ def test_jump_unreachable_recovery_and_stale_guidance_keep_the_stream_safe(close
     assert probe.spin_until(lambda: np.all(arrays(probe.setpoints[-1])[1] == 0.0))
     assert_stream_safe(probe)
     assert len(probe.setpoints) > 100
+    # The log's last state line names the state the node is in (throttled, never lost).
+    assert probe.spin_until(lambda: 'controlled stop: guidance stale' in proc.output())
 
 
 def test_a_stalled_cylinder_trips_the_following_error_stop_named(closed_loop):

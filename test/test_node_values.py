@@ -67,7 +67,7 @@ def send_twist_and_accel(probe, twist, accel):
 
 def send_pose_until_setpoints(probe, msg, count=40):
     """Publish one pose (same stamp, repeated until seen) and collect ``count`` setpoints."""
-    probe.setpoints.clear()
+    probe.clear_setpoints()
     assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
     return probe.spin_for_messages(probe.setpoints, count)
 
@@ -76,7 +76,7 @@ def send_pose_until_tracking(probe, msg, count=40):
     """Publish one pose (same stamp, repeated) until the node reports tracking; returns the
     ``count`` setpoints stamped after that report (exact, as long as the target stays within
     the limits)."""
-    probe.setpoints.clear()
+    probe.clear_setpoints()
     since = probe.wait_for_tracking(every=lambda: probe.pose_pub.publish(msg))
     assert since, 'the node never reported tracking'
     assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= count)
@@ -198,7 +198,7 @@ def test_twist_derived_from_successive_poses(launch, twist_frame):
     r1q = matrix_from_quaternion(q1)
     v, w = twist_from_poses(POSITION, r0q, p1, r1q, 0.1)
     target1 = Target(p1, r1q, v, w, np.zeros(3), np.zeros(3))
-    probe.setpoints.clear()
+    probe.clear_setpoints()
     msg1 = pose_msg(p1, q1, stamp1)
     horizon = LONG['max_extrapolation_s']
     # The second pose sets the stream moving (a transition from rest); from the first tracking

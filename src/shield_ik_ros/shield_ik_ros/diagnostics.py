@@ -248,11 +248,13 @@ class DiagnosticsReporter:
                 level = Level.WARN
                 message = (f'achieved {w.achieved_rate_hz:.2f} Hz of {rate_hz:g} Hz, '
                            f'{w.missed} ticks missed')
-        if lead_s is not None and w.overdue and level is Level.OK:
-            level = Level.WARN
-            message = (f'{w.overdue} setpoints written after stamp + trajectory_lead_s '
+        if lead_s is not None and w.overdue and level is not Level.ERROR:
+            # Also beside a rate WARN: under load is when setpoints go overdue.
+            overdue = (f'{w.overdue} setpoints written after stamp + trajectory_lead_s '
                        f'({lead_s:g} s): a joint_trajectory_controller refuses them as ending '
                        'in the past; raise trajectory_lead_s')
+            message = overdue if level is Level.OK else f'{message}; {overdue}'
+            level = Level.WARN
         values += [('ticks total', stats.ticks_total), ('missed ticks total', stats.missed_total),
                    ('late ticks total', stats.late_total),
                    ('overdue setpoints in window', w.overdue),

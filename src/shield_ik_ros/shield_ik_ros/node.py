@@ -152,7 +152,7 @@ class ShieldIkNode(LifecycleNode):
                                          window=s.sensor_window) \
             if s.estimate_pose else None
         self._stats = TickStats()
-        self._last_logged_state = self._decider.state
+        self._last_logged_state = self._previous_state = self._decider.state
         self._pause_countdown = s.debug_tick_pause_every
         self._deadline = s.tick_mode == 'deadline'
         if s.lock_memory:
@@ -516,7 +516,9 @@ class ShieldIkNode(LifecycleNode):
         problem = feedback.on_joint_state(msg.name, msg.position, msg.velocity,
                                           _ns(msg.header.stamp), now_ns)
         if problem is not None:
-            if (n := self._throttle(('rejected', 'joint_states'))) is not None:
+            # problem is 'joint_states: <reason>: <detail>' (StrokeFeedback.last_rejection).
+            reason = problem.split(': ', 2)[1] if problem.count(': ') >= 2 else problem
+            if (n := self._throttle(('rejected', 'joint_states', reason))) is not None:
                 self._logger.warning(f'rejected {problem}{suppressed_text(n)}')
             return
         if self._estimate is None:
@@ -601,8 +603,10 @@ class ShieldIkNode(LifecycleNode):
         if self._deactivating and decider.stopped:
             self._deactivating = False               # stopped: silence from now on
             decider.restart()
+        changed = decider.state is not self._previous_state
+        self._previous_state = decider.state
         if decider.state is not self._last_logged_state:
-            self._log_state()
+            self._log_state(changed)
         self._stats.tick_done(time.perf_counter_ns() - start)
         return stamp_ns
 
@@ -689,13 +693,15 @@ class ShieldIkNode(LifecycleNode):
         for publisher, msg in self._publishers_out:
             publisher.publish(msg)
 
-    def _log_state(self):
+    def _log_state(self, changed):
         decider = self._decider
-        self._last_logged_state = decider.state
-        # Throttled: a target on the edge of a limit can flip the state every tick.
+        # Throttled: a target on the edge of a limit can flip the state every tick. A change
+        # not logged stays pending (retried each tick, a dict lookup, counted once), so the
+        # last line always names the state the node ended in.
         hold = decider.state.is_hold
-        if (n := self._throttle(('state', hold))) is None:
+        if (n := self._throttle(('state', hold), count=changed)) is None:
             return
+        self._last_logged_state = decider.state
         (self._logger.error if hold else self._logger.info)(
             decider.state_text() + suppressed_text(n))
 

@@ -31,13 +31,16 @@ class LogThrottle:
         self._next_ns = {}
         self._suppressed = {}
 
-    def __call__(self, key):
+    def __call__(self, key, count=True):
         """None to suppress this line; else how many of ``key`` were suppressed before it.
 
         Parameters
         ----------
         key : hashable
             What makes lines "the same", e.g. ``('rejected', topic, reason)``.
+        count : bool
+            Count this call if it is suppressed (False for a retry of a line already
+            counted).
 
         Returns
         -------
@@ -46,7 +49,8 @@ class LogThrottle:
         """
         now = self._clock_ns()
         if now < self._next_ns.get(key, now):
-            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            if count:
+                self._suppressed[key] = self._suppressed.get(key, 0) + 1
             return None
         self._next_ns[key] = now + self.period_ns
         return self._suppressed.pop(key, 0)

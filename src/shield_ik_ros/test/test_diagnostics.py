@@ -433,11 +433,14 @@ def test_timing_overdue_setpoints_are_not_a_warn_without_a_trajectory_output():
     assert r.level is Level.OK and keys(r)['overdue setpoints in window'] == '1'
 
 
-def test_timing_missed_ticks_outrank_overdue_setpoints():
+def test_timing_missed_ticks_and_overdue_setpoints_are_both_in_the_warn():
     stats = stats_with(100.0, 101, missed_every=50)
     stats.written(T0 + 1, T0)
     r = DiagnosticsReporter.timing(stats, 100.0, 0.02)
-    assert r.message == 'achieved 100.00 Hz of 100 Hz, 2 ticks missed'
+    assert (r.level, r.message) == (
+        Level.WARN, 'achieved 100.00 Hz of 100 Hz, 2 ticks missed; 1 setpoints written after '
+        'stamp + trajectory_lead_s (0.02 s): a joint_trajectory_controller refuses them as '
+        'ending in the past; raise trajectory_lead_s')
 
 
 def test_timing_before_the_first_tick_is_ok_without_figures():

@@ -1,4 +1,4 @@
-"""LogThrottle: one line per key per period, the suppressed ones counted; cheap when it suppresses."""
+"""LogThrottle: one line per key per period, the suppressed ones counted."""
 
 from shield_ik_ros.throttle import LogThrottle, suppressed_text
 
@@ -50,3 +50,13 @@ def test_suppressed_text():
     assert suppressed_text(0) == ''
     assert suppressed_text(3) == ' (3 more not logged since the last such line)'
 
+
+def test_a_retry_is_not_counted_twice():
+    clock = Clock()
+    throttle = LogThrottle(1.0, clock)
+    assert throttle('state') == 0
+    assert throttle('state') is None                    # a change, suppressed: counted
+    for _ in range(5):
+        assert throttle('state', count=False) is None   # the same change, retried each tick
+    clock.ns += SEC
+    assert throttle('state', count=False) == 1
