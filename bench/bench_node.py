@@ -8,7 +8,8 @@ Run after building, in the project environment::
     python bench/bench_node.py --list                           # the configurations
     python bench/bench_node.py --configs '*-1k,*-1k-hog'        # only those (fnmatch patterns)
     python bench/bench_node.py --configs 'timer-1k,deadline-1k,deadline-100' \
-        --without-stream /tmp/nostream/install --output bench/results_stream_cost.md
+        --baseline /tmp/nostream/install --baseline-name 'without the stream (2d82c4e)' \
+        --output bench/results_stream_cost.md
 
 Configurations, each ``--seconds`` in total (default 30), run in ``--rounds`` interleaved rounds
 (default 3) so that a noisy spell of the shared machine hits all of them alike; at 1 kHz, each
@@ -30,10 +31,10 @@ input-to-output latency of each mode at 1 kHz and 100 Hz: this script steps the 
 the tick grid and times the first setpoint that moves toward it (seen from this process, so the
 number includes this process's own receive latency: an upper bound). The node runs open loop
 (``require_feedback:=false`` when it has that parameter: no joint_states), as fed by guidance
-alone. With ``--without-stream INSTALL`` (a build of commit 2d82c4e, the node before the
-motion-safe stream of issue 8), the node of that install runs beside each of the rows 'node
-timer 1 kHz', 'node deadline 1 kHz' and 'node deadline 100 Hz' that is chosen, in the same
-rounds: the stream generator's per-tick cost, as compute with / without it.
+alone. With ``--baseline INSTALL`` (another build, e.g. of an earlier commit), the node of
+that install runs beside each chosen row 'node timer 1 kHz', 'node timer 100 Hz', 'node
+deadline 1 kHz' and 'node deadline 100 Hz', in the same rounds, and the report states the
+per-tick compute of this install against it (``--baseline-name`` labels it).
 
 The node writes its raw per-tick timing (tick start on the node clock, start latency after its
 grid stamp, compute time) and every garbage-collector pause to ``stats_file`` at shutdown; the
@@ -43,6 +44,7 @@ grid point with no tick (from the gaps between the ticks' grid stamps), in % of 
 """
 
 import argparse
+import dataclasses
 from dataclasses import dataclass
 import datetime
 import fnmatch
@@ -70,7 +72,8 @@ def install_paths(install):
 
 
 LIB, PARAMS = install_paths(ROOT / 'install')      # --install changes both
-BASELINE = None                                     # --without-stream
+BASELINE = None                                     # --baseline
+BASELINE_NAME = 'baseline'
 WARMUP_S = 2.0
 FIFO_PRIORITY = 50
 LATENCY_STEP_M = 1e-5           # target steps of the latency runs (see run_latency)
@@ -127,7 +130,7 @@ class Config:
     subscriber: bool = False
     gc_freeze: bool = True
     default: bool = True
-    baseline: bool = False          # the --without-stream install's node
+    baseline: bool = False          # the --baseline install's node
 
 
 def _configs():
@@ -151,11 +154,12 @@ def _configs():
             Config('deadline-100', 'node deadline 100 Hz', 'node', 100.0, 'deadline'),
             Config('timer-1k-nofreeze', 'node timer 1 kHz, gc_freeze false', 'node', 1000.0,
                    gc_freeze=False, default=False)]
-    # The node before the motion-safe stream (--without-stream), against the rows above of
-    # the same mode and rate: the stream generator's per-tick cost.
-    out += [Config(f'nostream-{key}', f'node without the stream, {mode} {rate}', 'node',
+    # The --baseline install's node, beside the row of the same mode and rate (its name is
+    # completed by --baseline-name).
+    out += [Config(f'baseline-{key}', f'{mode} {rate}', 'node',
                    1000.0 if rate == '1 kHz' else 100.0, mode, default=False, baseline=True)
             for key, mode, rate in (('timer-1k', 'timer', '1 kHz'),
+                                    ('timer-100', 'timer', '100 Hz'),
                                     ('deadline-1k', 'deadline', '1 kHz'),
                                     ('deadline-100', 'deadline', '100 Hz'))]
     for rate, tag in ((1000.0, '1k'), (100.0, '100')):
@@ -171,7 +175,7 @@ CONFIGS = _configs()
 def select(patterns):
     """The configurations matching comma-separated fnmatch ``patterns`` ('default': the rest).
 
-    Never the nostream-* rows: --without-stream adds those beside the rows they compare with.
+    Never the baseline-* rows: --baseline adds those beside the rows they compare with.
     """
     pool = [c for c in CONFIGS if not c.baseline]
     if patterns in (None, '', 'default'):
@@ -342,6 +346,17 @@ def run_bare(config, seconds, tmp, tag):
     return out
 
 
+def baseline_open_loop_args(cache={}):
+    """open_loop_args() for the --baseline node: an older node refuses unknown parameters."""
+    if 'args' not in cache:
+        has = subprocess.run(
+            [sys.executable, '-c', 'from shield_ik_ros.parameters import NODE_PARAMETERS; '
+             "print('require_feedback' in NODE_PARAMETERS)"],
+            env=install_env(BASELINE), capture_output=True, text=True, check=True).stdout
+        cache['args'] = ['-p', 'require_feedback:=false'] if has.strip() == 'True' else []
+    return cache['args']
+
+
 def run_node(config, seconds, tmp, tag):
     out = tmp / f'{config.key}_{tag}.npz'
     log = open(tmp / f'{config.key}_{tag}.log', 'w')
@@ -357,7 +372,7 @@ def run_node(config, seconds, tmp, tag):
         [str(lib / 'shield_ik_node'), '--ros-args', '--params-file', str(params),
          '-p', f'rate_hz:={config.rate_hz}', '-p', f'stats_file:={out}',
          '-p', f'gc_freeze:={"true" if config.gc_freeze else "false"}']
-        + ([] if config.baseline else open_loop_args())      # it has no feedback: open loop
+        + (baseline_open_loop_args() if config.baseline else open_loop_args())
         + (DEADLINE_ARGS if config.mode == 'deadline' else []),
         env=install_env(BASELINE) if config.baseline else env(), stdout=log,
         stderr=subprocess.STDOUT)
@@ -558,14 +573,14 @@ def goal_lines(by):
             lines.append(f"  - under the CPU hog: missed {hog['missed_pct']:.3f} % = "
                          f"{hog['missed_pct']:.2f}x the goal 1 %: "
                          f"{_verdict(hog['missed_pct'] <= 1.0)}.")
-    for key in ('timer-1k', 'deadline-1k', 'deadline-100'):
-        node, before = by.get(key), by.get(f'nostream-{key}')
+    for key in ('timer-1k', 'timer-100', 'deadline-1k', 'deadline-100'):
+        node, before = by.get(key), by.get(f'baseline-{key}')
         if node is None or before is None:
             continue
         (a50, a99), (b50, b99) = node['compute_us'][:2], before['compute_us'][:2]
-        lines.append(f'- the stream generator\'s per-tick cost, {key}: compute p50 / p99 '
-                     f'{b50:.0f} / {b99:.0f} us without it, {a50:.0f} / {a99:.0f} us with it '
-                     f'= {_ratio(a50, b50):.2f}x / {_ratio(a99, b99):.2f}x.')
+        lines.append(f'- per-tick compute, {key}: p50 / p99 {a50:.0f} / {a99:.0f} us against '
+                     f'{b50:.0f} / {b99:.0f} us for the node {BASELINE_NAME} = '
+                     f'{_ratio(a50, b50):.2f}x / {_ratio(a99, b99):.2f}x.')
     if floor is not None and bare is not None:
         lines.append(
             f"- the floor, bare deadline thread: missed {floor['missed_pct']:.3f} % "
@@ -630,6 +645,7 @@ def report(results, args, started):
 
 
 def main():
+    global LIB, PARAMS, BASELINE, BASELINE_NAME, CONFIGS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=None,
                         help='measured seconds per configuration, all rounds (default 30)')
@@ -644,10 +660,13 @@ def main():
     parser.add_argument('--install', default=str(ROOT / 'install'),
                         help='colcon install prefix to run (source its setup.bash first), for '
                         'example a copy that a rebuild cannot change during the run')
-    parser.add_argument('--without-stream', metavar='INSTALL', default=None,
-                        help='install prefix of the node before the motion-safe stream (a build '
-                        'of commit 2d82c4e): adds its nostream-* rows, same mode and rate as '
-                        'the rows they are compared with')
+    parser.add_argument('--baseline', metavar='INSTALL', default=None,
+                        help='install prefix of another build of the node (e.g. of an earlier '
+                        'commit): adds its baseline-* rows beside the chosen rows of the same '
+                        'mode and rate')
+    parser.add_argument('--baseline-name', default='baseline',
+                        help="what the baseline is, for the report (e.g. 'without the stream "
+                        "(2d82c4e)')")
     parser.add_argument('--bare', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
                         help=argparse.SUPPRESS)
     parser.add_argument('--bare-deadline', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
@@ -668,9 +687,10 @@ def main():
     args.latency_samples = quick[2] if args.latency_samples is None else args.latency_samples
     args.argv = [a for i, a in enumerate(argv)       # the command, minus where it wrote
                  if not a.startswith('--output') and (i == 0 or argv[i - 1] != '--output')]
-    global LIB, PARAMS, BASELINE
     LIB, PARAMS = install_paths(args.install)
-    BASELINE = args.without_stream
+    BASELINE, BASELINE_NAME = args.baseline, args.baseline_name
+    CONFIGS = [dataclasses.replace(c, name=f'node {BASELINE_NAME}, {c.name}') if c.baseline
+               else c for c in CONFIGS]
     if not (LIB / 'shield_ik_node').exists():
         raise SystemExit(f'{LIB}/shield_ik_node missing: build first (. scripts/env.sh)')
     import shield_ik_ros
@@ -683,7 +703,7 @@ def main():
         install_env(BASELINE)               # fails early if its packages would not be used
         keys = {c.key for c in chosen}
         chosen = [c for c in CONFIGS if c in chosen
-                  or (c.baseline and c.key.removeprefix('nostream-') in keys)]
+                  or (c.baseline and c.key.removeprefix('baseline-') in keys)]
     ticks = [c for c in chosen if c.kind != 'latency']
     latency = [c for c in chosen if c.kind == 'latency']
     started = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M')
