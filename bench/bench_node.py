@@ -52,6 +52,7 @@ import gc
 import os
 from pathlib import Path
 import platform
+import shlex
 import signal
 import subprocess
 import sys
@@ -591,7 +592,7 @@ def goal_lines(by):
 
 
 def report(results, args, started):
-    cmd = ' '.join(['python bench/bench_node.py'] + args.argv)
+    cmd = shlex.join(['python', 'bench/bench_node.py'] + args.argv)
     lines = [
         '# shield_ik_node tick benchmark',
         '',
