@@ -500,6 +500,20 @@ class SetpointGenerator:
         if self._mode is StreamMode.STOPPED or not (self._v.any() or self._a.any()):
             return self._set(self._x, zero, zero, StreamMode.STOPPED)
         with np.errstate(all='ignore'):
+            v0, a0 = self._v, self._a
+            half = v0 + (0.5 * dt) * a0
+            if self._mode is StreamMode.STOPPING and (
+                    (v0 * half < 0.0) & (np.abs(half) > 1e-9 * self._accel_min * dt)).any():
+                # A stop under way, on a tick longer than the last (missed ticks; with equal
+                # ticks its ramp never flips half): the braking a0 alone carries v through
+                # zero, and the common ramp from half would reverse the stop (by up to
+                # amax dt^2 / 6 in this tick and more after it). The knot a1 = -a0
+                # instead keeps v1 = v0 and moves each stroke by v0 dt + a0 dt^2 / 6, the
+                # farthest along v0 any knot within max_accel goes without speeding up; the
+                # stop then goes on from there. (In a common-scaled stop v0 and a0 share one
+                # direction, and so does a1.)
+                x, v, a = self._advance(dt, -a0)
+                return self._set(x, v, a, StreamMode.STOPPING, dt)
             a1, ticks = self._stop_knot(dt)
             x, v, a = self._advance(dt, a1)
         if ticks == 0:

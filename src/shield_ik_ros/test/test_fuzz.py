@@ -286,9 +286,9 @@ def check_stop(decider, previous, direction, dt, last_dt):
     scaling), never faster than the tick before once the stop has begun. Returns the
     direction (the half-tick velocity when the stop began), None when not checked.
 
-    The direction is checked while the ticks keep their length: on a tick longer than the one
-    before (missed ticks, a lower rate) the generator's stop may reverse the velocities
-    (test_setpoints.py, test_a_stop_over_a_longer_tick_does_not_reverse, xfail).
+    The direction is checked while the ticks keep their length: a tick longer than the one
+    before (missed ticks, a lower rate) changes the knots (test_setpoints.py,
+    test_a_stop_over_a_longer_tick_does_not_reverse).
     """
     v, a = decider.velocities, decider.accelerations
     amax = decider.guard.bounds.max_accel

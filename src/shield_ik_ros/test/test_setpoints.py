@@ -494,9 +494,6 @@ def test_external_stops_decelerate_and_say_why(stop, reason):
     assert record.violations() == [] and d.state is TickState.TRACKING
 
 
-@pytest.mark.xfail(strict=True, reason='stream.py (SetpointGenerator.stop): the stop knot is '
-                   'planned from v0 + a0 dt / 2; on a tick longer than the last (missed ticks, a '
-                   'lower rate) that flips sign near standstill and the stop reverses')
 @pytest.mark.parametrize('gap_ticks, speed', [(2, 2e-4), (142, 0.005)])
 def test_a_stop_over_a_longer_tick_does_not_reverse(gap_ticks, speed):
     d, record = tracked(ticks=300)
@@ -506,12 +503,23 @@ def test_a_stop_over_a_longer_tick_does_not_reverse(gap_ticks, speed):
     while np.abs(d.velocities).max() > speed:               # braking at max_accel
         record.tick(T0 + k * PERIOD, jumped, T0 + k * PERIOD, PERIOD, TickState.INACTIVE)
         k += 1
-    v0 = d.velocities.copy()
+    v0, x0, a0 = d.velocities.copy(), d.strokes.copy(), d.accelerations.copy()
     record.tick(T0 + (k + gap_ticks) * PERIOD, jumped, T0 + (k + gap_ticks) * PERIOD, PERIOD,
                 TickState.INACTIVE)
     assert record.violations() == []                        # the stream rules hold: dt is long
-    # ... but a stop never reverses: every velocity keeps its sign, none grows.
+    # ... and a stop never reverses: every velocity keeps its sign, none grows, and no stroke
+    # moves back by more than the knot model forces on any knot within max_accel after a0
+    # (x1 - x0 = v0 dt + (2 a0 + a1) dt^2 / 6 with a1 <= -a0: (|a0| dt^2 / 6 - |v0| dt)+).
     assert (d.velocities * v0 >= 0).all() and (np.abs(d.velocities) <= np.abs(v0)).all()
+    dt = (gap_ticks + 1) * PERIOD * 1e-9
+    forced = np.maximum(np.abs(a0) * dt * dt / 6 - np.abs(v0) * dt, 0.0)
+    assert ((d.strokes - x0) * np.sign(v0) >= -forced - 1e-12).all()
+    # Then it comes to rest along v0, without moving back at all.
+    for j in range(1, 200):
+        x1 = d.strokes.copy()
+        record.tick(T0 + (k + gap_ticks + j) * PERIOD, jumped, T0, PERIOD, TickState.INACTIVE)
+        assert (d.velocities * v0 >= 0).all() and ((d.strokes - x1) * v0 >= 0).all()
+    assert d.stopped and record.violations() == []
 
 
 def test_speed_violation_with_hold_policy_stops():
