@@ -702,8 +702,11 @@ class ShieldIkNode(LifecycleNode):
         if (n := self._throttle(('state', hold), count=changed)) is None:
             return
         self._last_logged_state = decider.state
-        (self._logger.error if hold else self._logger.info)(
-            decider.state_text() + suppressed_text(n))
+        # Two call sites: rclpy refuses one site logging at two severities (ValueError).
+        if hold:
+            self._logger.error(decider.state_text() + suppressed_text(n))
+        else:
+            self._logger.info(decider.state_text() + suppressed_text(n))
 
     # ------------------------------------------------------------------ diagnostics
     def on_diagnostics_timer(self):
