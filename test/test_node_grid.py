@@ -15,13 +15,18 @@ RATE_HZ = 250.0
 PERIOD_NS = 4_000_000
 
 
+def publish_until_setpoints(probe):
+    """A reachable target, published until the node's setpoints arrive."""
+    msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
+                   probe.now_ns())
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+
+
 def test_stamps_stay_on_the_grid_through_injected_pauses(launch):
     proc, probe = launch({'rate_hz': RATE_HZ, 'input_timeout_s': 60.0,
                           'diagnostics_period_s': 0.5, 'debug_tick_pause_s': 0.011,
                           'debug_tick_pause_every': 7})
-    msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
-                   probe.now_ns())
-    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    publish_until_setpoints(probe)
     received = probe.spin_for_messages(probe.setpoints, 300)
     stamps = np.array([stamp_ns(m) for m in received])
     gaps = np.diff(stamps)
@@ -39,9 +44,7 @@ def test_setpoints_written_after_stamp_plus_lead_are_counted_and_warned(launch):
     # joint_trajectory_controller would refuse it. The node says so, naming the parameter.
     proc, probe = launch({'trajectory_lead_s': 0.0, 'input_timeout_s': 60.0,
                           'diagnostics_period_s': 0.2})
-    msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
-                   probe.now_ns())
-    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    publish_until_setpoints(probe)
     # A window after one that already had overdue setpoints: it lies wholly after the start.
     status = probe.wait_for_status(
         'timing', lambda s: 'ticks in window' in values(s)
@@ -58,9 +61,7 @@ def test_a_tick_paused_beyond_the_lead_writes_overdue_setpoints_counted(launch):
     # 100 Hz, lead 20 ms, a 30 ms pause inside every 5th tick: those setpoints are overdue.
     proc, probe = launch({'input_timeout_s': 60.0, 'diagnostics_period_s': 0.2,
                           'debug_tick_pause_s': 0.03, 'debug_tick_pause_every': 5})
-    msg = pose_msg(default_machine().retracted_position() + [0.5, 0.0, 0.0], (0, 0, 0, 1),
-                   probe.now_ns())
-    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    publish_until_setpoints(probe)
     status = probe.wait_for_status('timing',
                                    lambda s: int(values(s)['overdue setpoints in window']) > 0)
     assert status is not None and status.level == DiagnosticStatus.WARN

@@ -57,6 +57,7 @@ class StrokeFeedback:
         self.received = 0
         self.rejected = dict.fromkeys(FEEDBACK_REJECT_REASONS, 0)
         self.last_rejection = None
+        self.last_reason = None        # the reason of last_rejection (one of its counters)
 
     @property
     def rejected_total(self):
@@ -77,6 +78,7 @@ class StrokeFeedback:
 
     def _reject(self, reason, detail):
         self.rejected[reason] += 1
+        self.last_reason = reason
         self.last_rejection = f'joint_states: {reason}: {detail}'
         return self.last_rejection
 

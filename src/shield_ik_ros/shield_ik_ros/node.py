@@ -516,9 +516,8 @@ class ShieldIkNode(LifecycleNode):
         problem = feedback.on_joint_state(msg.name, msg.position, msg.velocity,
                                           _ns(msg.header.stamp), now_ns)
         if problem is not None:
-            # problem is 'joint_states: <reason>: <detail>' (StrokeFeedback.last_rejection).
-            reason = problem.split(': ', 2)[1] if problem.count(': ') >= 2 else problem
-            if (n := self._throttle(('rejected', 'joint_states', reason))) is not None:
+            key = ('rejected', 'joint_states', feedback.last_reason)
+            if (n := self._throttle(key)) is not None:
                 self._logger.warning(f'rejected {problem}{suppressed_text(n)}')
             return
         if self._estimate is None:

@@ -406,6 +406,12 @@ def test_timing_rate_off_by_more_than_one_percent_is_warn():
     assert DiagnosticsReporter.timing(stats_with(99.1, 200), 100.0).level is Level.OK
 
 
+def overdue_text(count, lead_s):
+    return (f'{count} setpoints written after stamp + trajectory_lead_s ({lead_s} s): a '
+            'joint_trajectory_controller refuses them as ending in the past; raise '
+            'trajectory_lead_s')
+
+
 def test_timing_setpoints_written_after_stamp_plus_lead_are_warn_naming_the_parameter():
     stats = stats_with(100.0, 101)
     due = T0 + 20_000_000
@@ -413,10 +419,7 @@ def test_timing_setpoints_written_after_stamp_plus_lead_are_warn_naming_the_para
     stats.written(due + 1, due)                  # one ns after: a controller refuses it
     stats.written(due + 5_000_000, due)
     r = DiagnosticsReporter.timing(stats, 100.0, 0.02)
-    assert (r.level, r.message) == (
-        Level.WARN, '2 setpoints written after stamp + trajectory_lead_s (0.02 s): a '
-        'joint_trajectory_controller refuses them as ending in the past; raise '
-        'trajectory_lead_s')
+    assert (r.level, r.message) == (Level.WARN, overdue_text(2, 0.02))
     v = keys(r)
     assert (v['overdue setpoints in window'], v['overdue setpoints total']) == ('2', '2')
     # The next window starts from zero; the total stays.
@@ -438,9 +441,7 @@ def test_timing_missed_ticks_and_overdue_setpoints_are_both_in_the_warn():
     stats.written(T0 + 1, T0)
     r = DiagnosticsReporter.timing(stats, 100.0, 0.02)
     assert (r.level, r.message) == (
-        Level.WARN, 'achieved 100.00 Hz of 100 Hz, 2 ticks missed; 1 setpoints written after '
-        'stamp + trajectory_lead_s (0.02 s): a joint_trajectory_controller refuses them as '
-        'ending in the past; raise trajectory_lead_s')
+        Level.WARN, 'achieved 100.00 Hz of 100 Hz, 2 ticks missed; ' + overdue_text(1, 0.02))
 
 
 def test_timing_before_the_first_tick_is_ok_without_figures():
