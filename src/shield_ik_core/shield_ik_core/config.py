@@ -10,38 +10,58 @@ import importlib.resources
 import math
 
 from .machine import ConfigError, Machine
+from .schema import ParameterSpec
 
 __all__ = ['NODE_NAME', 'MACHINE_PARAMETERS', 'default_config_path', 'default_machine',
            'load_parameters', 'load_machine', 'machine_from_parameters', 'flatten']
 
 NODE_NAME = 'shield_ik_node'
 
-#: Machine parameters: name -> (default, description). Shared with the node's declarations.
+#: Machine parameters: name -> ParameterSpec, the one source of their defaults, accepted values
+#: and descriptions (the node declares them from it, narrowed where it is stricter). The limits
+#: accept 0 ("off"): the library may run without them; the node refuses that for speed, accel
+#: and condition number (shield_ik_ros.parameters).
 MACHINE_PARAMETERS = {
-    'geometry.layout': ('uniform', "'uniform' (Eq. 4, clock angles) or 'explicit' point lists"),
-    'geometry.cylinder_count': (27, 'number of thrust cylinders (uniform layout)'),
-    'geometry.ring_radius_m': (2.990, 'R0 of the circle of shoes on the segment ring, m'),
-    'geometry.shield_radius_m': (2.990, 'radius of the circle of front hinges on the '
-                                 'backplane, m'),
-    'geometry.first_cylinder_angle_deg': (0.0, "clock angle of cylinder 1 from 12 o'clock "
-                                          'toward the left (+y), deg'),
-    'geometry.numbering': ('counterclockwise', "'counterclockwise' or 'clockwise' as seen "
-                           'looking in the advance direction'),
-    'geometry.closed_length_m': (2.600, 'hinge-to-hinge length at zero stroke, m'),
-    'geometry.ring_points_m': (None, 'explicit layout: flat [x1, y1, z1, ...] ring points A_i, m'),
-    'geometry.shield_points_m': (None, 'explicit layout: flat [x1, y1, z1, ...] shield points '
-                                 'B_i, m'),
-    'geometry.closed_lengths_m': (None, 'explicit layout: one closed length per cylinder, m'),
-    'limits.stroke_min_m': (0.0, 'smallest stroke, m'),
-    'limits.stroke_max_m': (2.150, 'largest stroke, m'),
-    'limits.max_speed_m_s': (0.10, 'largest |stroke velocity|, m/s (0 disables)'),
-    'limits.max_accel_m_s2': (0.02, 'largest |stroke acceleration|, m/s^2 (0 disables)'),
-    'limits.max_sway_angle_deg': (5.0, 'largest sway angle of either spherical joint, deg '
-                                  '(0 disables)'),
-    'limits.max_condition_number': (1000.0, 'largest condition number of the steering Jacobian '
-                                    '(0 disables)'),
-    'groups.names': (['A', 'B', 'C', 'D'], 'pressure zone names; with no member lists, the '
-                     'sectors centred on top, left, bottom, right'),
+    'geometry.layout': ParameterSpec(
+        'uniform', "'uniform' (Eq. 4, clock angles) or 'explicit' point lists",
+        choices=('uniform', 'explicit')),
+    'geometry.cylinder_count': ParameterSpec(
+        27, 'number of thrust cylinders (uniform layout)', 3, 1000),
+    'geometry.ring_radius_m': ParameterSpec(
+        2.990, 'R0 of the circle of shoes on the segment ring, m', 0.01, 100.0),
+    'geometry.shield_radius_m': ParameterSpec(
+        2.990, 'radius of the circle of front hinges on the backplane, m', 0.01, 100.0),
+    'geometry.first_cylinder_angle_deg': ParameterSpec(
+        0.0, "clock angle of cylinder 1 from 12 o'clock toward the left (+y), deg",
+        -360.0, 360.0),
+    'geometry.numbering': ParameterSpec(
+        'counterclockwise', "'counterclockwise' or 'clockwise' as seen looking in the advance "
+        'direction', choices=('counterclockwise', 'clockwise')),
+    'geometry.closed_length_m': ParameterSpec(
+        2.600, 'hinge-to-hinge length at zero stroke, m', 0.01, 100.0),
+    'geometry.ring_points_m': ParameterSpec(
+        None, 'explicit layout: flat [x1, y1, z1, ...] ring points A_i, m', array='double_array'),
+    'geometry.shield_points_m': ParameterSpec(
+        None, 'explicit layout: flat [x1, y1, z1, ...] shield points B_i, m',
+        array='double_array'),
+    'geometry.closed_lengths_m': ParameterSpec(
+        None, 'explicit layout: one closed length per cylinder, m', array='double_array'),
+    # Ranges that leave room for the cross-check stroke_min < stroke_max at either end.
+    'limits.stroke_min_m': ParameterSpec(0.0, 'smallest stroke, m', -50.0, 99.0),
+    'limits.stroke_max_m': ParameterSpec(2.150, 'largest stroke, m', -49.0, 100.0),
+    'limits.max_speed_m_s': ParameterSpec(
+        0.10, 'largest |stroke velocity|, m/s (0 disables)', 1e-4, 10.0, off=0.0),
+    'limits.max_accel_m_s2': ParameterSpec(
+        0.02, 'largest |stroke acceleration|, m/s^2 (0 disables)', 1e-4, 100.0, off=0.0),
+    # 89 deg: a joint cone beyond it is no limit at all (the core's test needs < 90 deg).
+    'limits.max_sway_angle_deg': ParameterSpec(
+        5.0, 'largest sway angle of either spherical joint, deg (0 disables)', 0.0, 89.0),
+    'limits.max_condition_number': ParameterSpec(
+        1000.0, 'largest condition number of the steering Jacobian (0 disables)', 1.0, 1e12,
+        off=0.0),
+    'groups.names': ParameterSpec(
+        ['A', 'B', 'C', 'D'], 'pressure zone names; with no member lists, the sectors centred '
+        'on top, left, bottom, right'),
 }
 
 
@@ -139,7 +159,14 @@ def load_parameters(path, node_name=NODE_NAME):
 
 def _get(params, name):
     value = params.get(name)
-    return MACHINE_PARAMETERS[name][0] if value is None else value
+    spec = MACHINE_PARAMETERS[name]
+    if value is None:
+        return spec.default
+    value = spec.coerce(value)
+    expected = spec.expectation(value)
+    if expected:
+        raise ConfigError(name, value, expected)
+    return value
 
 
 def _is_unset(value):
@@ -190,15 +217,6 @@ def _check_names(params, group_names):
                               f'a group listed in groups.names = {list(group_names)}')
 
 
-def _single_limit(params, name):
-    value = _get(params, name)
-    # The node declares these as DOUBLE, so a file can only give one value for all cylinders.
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(name, value, 'a single non-negative number for all cylinders '
-                          '(0 disables the limit)')
-    return value
-
-
 def machine_from_parameters(params):
     """Build a :class:`Machine` from flat ROS-style parameters.
 
@@ -228,8 +246,8 @@ def machine_from_parameters(params):
         raise ConfigError('groups.names', names, 'distinct group names')
     _check_names(params, names)
     limits = {
-        'max_speed': _single_limit(params, 'limits.max_speed_m_s'),
-        'max_accel': _single_limit(params, 'limits.max_accel_m_s2'),
+        'max_speed': _get(params, 'limits.max_speed_m_s'),
+        'max_accel': _get(params, 'limits.max_accel_m_s2'),
         'max_sway_angle_deg': _get(params, 'limits.max_sway_angle_deg'),
         'max_condition_number': _get(params, 'limits.max_condition_number'),
     }

@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 
+from .schema import ParameterError
+
 __all__ = ['ConfigError', 'Machine', 'clock_angles_deg', 'uniform_points', 'DEFAULT_GROUP_NAMES',
            'MIN_CYLINDERS', 'STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'LimitBounds']
 
@@ -55,14 +57,13 @@ class LimitBounds:
                    vmax * (1.0 + RATE_TOLERANCE), amax * (1.0 + RATE_TOLERANCE))
 
 
-class ConfigError(ValueError):
+class ConfigError(ParameterError):
     """A machine description that cannot be built; names the parameter, value and expectation."""
 
     def __init__(self, parameter, value, expected):
-        self.parameter = parameter
         self.value = value
         self.expected = expected
-        super().__init__(f'{parameter} = {_short(value)}: expected {expected}')
+        super().__init__(parameter, f'{parameter} = {_short(value)}: expected {expected}')
 
 
 def _short(value):

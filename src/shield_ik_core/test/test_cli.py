@@ -77,7 +77,7 @@ def test_bad_config_value_names_the_parameter(tmp_path):
     code, _, err = run(['solve', '--config', str(cfg), '--pose', '3', '0', '0', '0', '0', '0',
                         '1'])
     assert code == 2
-    assert 'geometry.ring_radius_m = -1.0: expected a positive radius' in err
+    assert 'geometry.ring_radius_m = -1.0: expected a number in [0.01, 100]' in err
 
 
 def _write_rows(path, header, rows):

@@ -58,32 +58,32 @@ def test_default_file_parameters_cover_the_declared_machine_parameters():
     assert params['geometry.cylinder_count'] == 27
     assert set(params) <= set(MACHINE_PARAMETERS)
     for name, value in params.items():
-        assert value == MACHINE_PARAMETERS[name][0], name   # declared defaults match the file
+        assert value == MACHINE_PARAMETERS[name].default, name   # declared defaults match the file
 
 
 def good_params(**overrides):
-    params = {name: default for name, (default, _) in MACHINE_PARAMETERS.items()}
+    params = {name: spec.default for name, spec in MACHINE_PARAMETERS.items()}
     params.update(overrides)
     return params
 
 
 @pytest.mark.parametrize('overrides, parameter, expected', [
-    ({'geometry.cylinder_count': 2}, 'geometry.cylinder_count', 'at least|>= 3'),
+    ({'geometry.cylinder_count': 2}, 'geometry.cylinder_count', r'integer in \[3, 1000\]'),
     ({'geometry.cylinder_count': 2.5}, 'geometry.cylinder_count', 'integer'),
-    ({'geometry.ring_radius_m': 0.0}, 'geometry.ring_radius_m', 'positive'),
-    ({'geometry.ring_radius_m': -2.0}, 'geometry.ring_radius_m', 'positive'),
-    ({'geometry.shield_radius_m': -1.0}, 'geometry.shield_radius_m', 'positive'),
-    ({'geometry.ring_radius_m': math.nan}, 'geometry.ring_radius_m', 'nan: expected a positive'),
-    ({'geometry.closed_length_m': 0.0}, 'geometry.closed_length_m', 'positive'),
-    ({'geometry.closed_length_m': math.nan}, 'geometry.closed_length_m', 'finite'),
+    ({'geometry.ring_radius_m': 0.0}, 'geometry.ring_radius_m', r'number in \[0.01, 100\]'),
+    ({'geometry.ring_radius_m': -2.0}, 'geometry.ring_radius_m', r'number in \[0.01, 100\]'),
+    ({'geometry.shield_radius_m': -1.0}, 'geometry.shield_radius_m', r'number in \[0.01, 100\]'),
+    ({'geometry.ring_radius_m': math.nan}, 'geometry.ring_radius_m', 'nan: expected a number in'),
+    ({'geometry.closed_length_m': 0.0}, 'geometry.closed_length_m', r'number in \[0.01, 100\]'),
+    ({'geometry.closed_length_m': math.nan}, 'geometry.closed_length_m', 'nan: expected a number'),
     ({'limits.stroke_min_m': 2.15}, 'limits.stroke_max_m', 'greater than limits.stroke_min_m'),
     ({'limits.stroke_max_m': -1.0}, 'limits.stroke_max_m', 'greater than limits.stroke_min_m'),
-    ({'limits.stroke_min_m': math.nan}, 'limits.stroke_min_m', 'finite'),
-    ({'limits.max_speed_m_s': -0.1}, 'limits.max_speed_m_s', 'non-negative'),
-    ({'limits.max_accel_m_s2': math.inf}, 'limits.max_accel_m_s2', 'non-negative'),
-    ({'limits.max_sway_angle_deg': 95.0}, 'limits.max_sway_angle_deg', r'\[0, 90\)'),
-    ({'limits.max_condition_number': 0.5}, 'limits.max_condition_number', '>= 1'),
-    ({'geometry.layout': 'hexagonal'}, 'geometry.layout', "'uniform' or 'explicit'"),
+    ({'limits.stroke_min_m': math.nan}, 'limits.stroke_min_m', 'nan: expected a number'),
+    ({'limits.max_speed_m_s': -0.1}, 'limits.max_speed_m_s', r'0 \(off\) or \[0.0001, 10\]'),
+    ({'limits.max_accel_m_s2': math.inf}, 'limits.max_accel_m_s2', r'0 \(off\) or \[0.0001, 100\]'),
+    ({'limits.max_sway_angle_deg': 95.0}, 'limits.max_sway_angle_deg', r'\[0, 89\]'),
+    ({'limits.max_condition_number': 0.5}, 'limits.max_condition_number', r'0 \(off\) or \[1, 1e\+12\]'),
+    ({'geometry.layout': 'hexagonal'}, 'geometry.layout', "one of 'uniform' . 'explicit'"),
     ({'geometry.numbering': 'sideways'}, 'geometry.numbering', 'counterclockwise'),
     ({'groups.names': ['A', 'B'], 'groups.A': list(range(1, 15)),
       'groups.B': list(range(15, 29))}, 'groups.B', '28 does not exist'),
@@ -238,7 +238,7 @@ SQUARE_PARAMS = {'geometry.layout': 'explicit', 'geometry.ring_points_m': SQUARE
      'numeric'),
     ({**SQUARE_PARAMS, 'geometry.closed_lengths_m': [2.0, 2.0, 0.0, 2.0]},
      'geometry.closed_lengths_m', 'positive'),
-    ({'geometry.closed_length_m': [2.6] * 3}, 'geometry.closed_length_m', '27 values'),
+    ({'geometry.closed_length_m': [2.6] * 3}, 'geometry.closed_length_m', 'expected a number'),
 ])
 def test_wrongly_typed_parameter_raises_config_error_naming_it(overrides, parameter, expected):
     with pytest.raises(ConfigError) as info:
@@ -314,7 +314,7 @@ def test_speed_limit_list_in_the_file_is_refused_as_the_node_declares_a_double()
     with pytest.raises(ConfigError) as info:
         machine_from_parameters(good_params(**{'limits.max_speed_m_s': [0.1] * 27}))
     assert info.value.parameter == 'limits.max_speed_m_s'
-    assert 'a single non-negative number' in str(info.value)
+    assert 'expected a number in 0 (off) or [0.0001, 10]' in str(info.value)
 
 
 @pytest.mark.parametrize('name, section', [

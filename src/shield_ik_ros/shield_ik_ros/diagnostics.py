@@ -219,12 +219,13 @@ class DiagnosticsReporter:
                       _strings(values))
 
     @staticmethod
-    def timing(stats, rate_hz, lead_s=None):
+    def timing(stats, rate_hz, lead_s=None, in_force=None):
         """The 'timing' report of a :class:`~shield_ik_ros.timing.TickStats` window.
 
         ``lead_s`` is ``trajectory_lead_s`` when ``cylinder_setpoints`` is published (None
         otherwise): setpoints written after stamp + lead are then a WARN, as a
-        joint_trajectory_controller refuses them.
+        joint_trajectory_controller refuses them. ``in_force`` ({name: value}) are the
+        writable parameters the tick runs on, listed as ``parameter <name>``.
         """
         w = stats.take_window()
         values = [('rate_hz', f'{rate_hz:g}')]
@@ -261,6 +262,7 @@ class DiagnosticsReporter:
                    ('overdue setpoints total', stats.overdue_total),
                    ('gc collections in window', w.gc_collections),
                    ('gc max pause in window us', f'{w.gc_max_pause_us:.1f}')]
+        values += [(f'parameter {name}', value) for name, value in (in_force or {}).items()]
         return Report('timing', level, message, _strings(values))
 
 

@@ -15,6 +15,8 @@ from shield_ik_core import (ForwardEstimator, ForwardKinematicsError, ForwardSet
                             rotation_log)
 from shield_ik_core.machine import STROKE_TOLERANCE_M
 
+from .inputs import Rejection
+
 __all__ = ['FEEDBACK_REJECT_REASONS', 'FollowingError', 'Measurement', 'PoseFromStrokes',
            'SetpointHistory', 'StrokeFeedback']
 
@@ -46,18 +48,22 @@ class StrokeFeedback:
 
     def __init__(self, machine, margin_m):
         self._names = machine.cylinder_names
-        # From the rounded bounds (+-STROKE_TOLERANCE_M): 2.15 + 0.05 is 2.1999999999999997 in
-        # floats, which would refuse a reading of exactly the margin beyond the range.
-        bounds = machine.limit_bounds
-        self._lo = bounds.stroke_lo - margin_m
-        self._hi = bounds.stroke_hi + margin_m
-        self.margin_m = margin_m
+        self.set_margin(machine, margin_m)
         self._index_cache = (None, None)
         self.latest = None
         self.received = 0
         self.rejected = dict.fromkeys(FEEDBACK_REJECT_REASONS, 0)
         self.last_rejection = None
         self.last_reason = None        # the reason of last_rejection (one of its counters)
+
+    def set_margin(self, machine, margin_m):
+        """Judge the next measurements by ``machine``'s stroke range and this margin."""
+        # From the rounded bounds (+-STROKE_TOLERANCE_M): 2.15 + 0.05 is 2.1999999999999997 in
+        # floats, which would refuse a reading of exactly the margin beyond the range.
+        bounds = machine.limit_bounds
+        self._lo = bounds.stroke_lo - margin_m
+        self._hi = bounds.stroke_hi + margin_m
+        self.margin_m = margin_m
 
     @property
     def rejected_total(self):
@@ -69,7 +75,10 @@ class StrokeFeedback:
         return None if self.latest is None else (now_ns - self.latest.receive_ns) * 1e-9
 
     def on_joint_state(self, names, positions, velocities, stamp_ns, now_ns):
-        """A JointState (names, positions, velocities as sequences); None or the reason text."""
+        """A JointState (names, positions, velocities as sequences); None or the Rejection.
+
+        ``str()`` of the Rejection is the text logged and kept in :attr:`last_rejection`.
+        """
         self.received += 1
         try:
             return self._on_joint_state(names, positions, velocities, stamp_ns, now_ns)
@@ -79,8 +88,9 @@ class StrokeFeedback:
     def _reject(self, reason, detail):
         self.rejected[reason] += 1
         self.last_reason = reason
-        self.last_rejection = f'joint_states: {reason}: {detail}'
-        return self.last_rejection
+        rejection = Rejection('joint_states', reason, detail)
+        self.last_rejection = str(rejection)
+        return rejection
 
     def _index(self, names):
         key = tuple(names)
@@ -139,16 +149,26 @@ class PoseFromStrokes:
     """
 
     def __init__(self, machine, sigma_m, alpha, stroke_margin_m=None, window=1):
-        self._machine = machine
-        margin = {} if stroke_margin_m is None else {
-            'stroke_margin_m': stroke_margin_m + STROKE_TOLERANCE_M}   # as StrokeFeedback's
-        self._estimator = ForwardEstimator(machine, ForwardSettings(
-            sigma_m=sigma_m, alpha=alpha, window=window, **margin))
+        self._window = window
+        self.configure(machine, sigma_m, alpha, stroke_margin_m)
         self.result = None
         self.error = None
         self.disagreement = None      # (position m, angle deg) in the observed DOFs
         self.estimates = 0
         self.failures = 0
+
+    def configure(self, machine, sigma_m, alpha, stroke_margin_m=None):
+        """New sensor settings (or limits) from the next measurement on.
+
+        The estimator is rebuilt: its fault-test window starts anew, so that no mean mixes
+        residuals normalised by two sigmas. The last result stays until the next estimate.
+        """
+        self._machine = machine
+        margin = {} if stroke_margin_m is None else {
+            'stroke_margin_m': stroke_margin_m + STROKE_TOLERANCE_M}   # as StrokeFeedback's
+        self.sigma_m, self.alpha = sigma_m, alpha
+        self._estimator = ForwardEstimator(machine, ForwardSettings(
+            sigma_m=sigma_m, alpha=alpha, window=self._window, **margin))
 
     def update(self, strokes, guidance_pose=None):
         """Estimate from ``strokes`` (n,); the guidance HeldPose (or None) is the prior.

@@ -11,6 +11,7 @@ import signal
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from shield_ik_core.schema import ParameterError
 
 __all__ = ['init_with_stop_signals', 'spin_until_stopped', 'stamp_ns', 'StartupError',
            'stop_requested']
@@ -18,12 +19,8 @@ __all__ = ['init_with_stop_signals', 'spin_until_stopped', 'stamp_ns', 'StartupE
 _stop = {'requested': False}
 
 
-class StartupError(ValueError):
-    """An invalid start-up parameter of an executable (exit status 2); names the parameter."""
-
-    def __init__(self, parameter, message):
-        self.parameter = parameter
-        super().__init__(f'{parameter}: {message}')
+#: An invalid start-up parameter of an executable (exit status 2): the one ParameterError.
+StartupError = ParameterError
 
 
 def stamp_ns(stamp):
@@ -47,13 +44,19 @@ def stop_requested():
     return _stop['requested']
 
 
-def spin_until_stopped(node):
-    """Spin ``node`` until a stop signal (returns within 0.1 s of it) or rclpy shuts down."""
+def spin_until_stopped(node, after_each=None):
+    """Spin ``node`` until a stop signal (returns within 0.1 s of it) or rclpy shuts down.
+
+    ``after_each()`` runs after every executed callback: a parameter request is then complete,
+    whatever number of parameters it set one by one.
+    """
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         while not _stop['requested'] and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+            if after_each is not None:
+                after_each()
         node.get_logger().info('stopping')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -72,7 +72,8 @@ class SetpointDecider:
     Notes
     -----
     The stream starts with :meth:`start` (the measured strokes: bumpless) or, when
-    ``require_feedback`` is false, at the first target's strokes at rest. Every stop (stale
+    ``require_feedback`` is false, at the last published strokes at rest (after a
+    deactivation), or before anything was published at the first target's strokes at rest. Every stop (stale
     guidance, unreachable target, guard refusal, internal error, stale feedback, following
     error, deactivation) is the generator's controlled stop: all cylinders decelerate within
     max_accel on one common scaling, then hold at rest.
@@ -186,19 +187,24 @@ class SetpointDecider:
                 self.state = TickState.WAITING_FEEDBACK if s.require_feedback \
                     else TickState.WAITING
                 return False
-            if tick_ns - target_stamp_ns > s.timeout_ns:
+            if self.held is not None:
+                # A displacement-controlled cylinder stands where it was last commanded: after
+                # a silence (deactivation) the stream goes on from there, at rest.
+                self.start(self.held)
+            elif tick_ns - target_stamp_ns > s.timeout_ns:
                 self.state = TickState.HOLD_STALE       # no start at a stale target's strokes
                 return False
-            # No feedback by choice: assume the cylinders rest at the first target's strokes,
-            # once there is a reachable one (nothing is published before); under scale_speed
-            # one too fast for the limits will do (its strokes are reachable).
-            first = solve(self.machine, extrapolate(target, 0.0))
-            if not (first.feasible or (s.scale_speed and not {
-                    v.limit for v in first.violations} - {'speed', 'acceleration'})):
-                self.infeasible = first
-                self.state = TickState.HOLD_UNREACHABLE
-                return False
-            self.start(first.strokes)
+            else:
+                # No feedback by choice, nothing published yet: assume the cylinders rest at
+                # the first target's strokes, once there is a reachable one; under scale_speed
+                # one too fast for the limits will do (its strokes are reachable).
+                first = solve(self.machine, extrapolate(target, 0.0))
+                if not (first.feasible or (s.scale_speed and not {
+                        v.limit for v in first.violations} - {'speed', 'acceleration'})):
+                    self.infeasible = first
+                    self.state = TickState.HOLD_UNREACHABLE
+                    return False
+                self.start(first.strokes)
         dt = self._dt(tick_ns, period_ns)
         if self._next_guard is not None:
             self._change_limits()
@@ -317,12 +323,16 @@ class SetpointDecider:
             text += f'; and {len(violations) - limit} more'
         return text
 
-    def state_text(self):
-        """The log line for the current state."""
+    def detail(self):
+        """Why the current state (a stop's cause), or '' where its text says it all."""
         state = self.state
-        text = state.text
         if state in (TickState.HOLD_GUARD, TickState.HOLD_FAULT, TickState.HOLD_FOLLOWING,
                      TickState.HOLD_FEEDBACK) or (
                 state is TickState.HOLD_UNREACHABLE and self.infeasible is not None):
-            text += ': ' + self.violation_text()
-        return text
+            return self.violation_text()
+        return ''
+
+    def state_text(self):
+        """The log line for the current state."""
+        detail = self.detail()
+        return self.state.text + (f': {detail}' if detail else '')

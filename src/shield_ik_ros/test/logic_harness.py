@@ -36,7 +36,7 @@ def yaw_quaternion(angle_rad):
 
 def machine_with(**limits):
     """The default machine with ``limits.<name>`` changed, e.g. ``max_speed_m_s=0.05``."""
-    flat = {name: default for name, (default, _) in MACHINE_PARAMETERS.items()}
+    flat = {name: spec.default for name, spec in MACHINE_PARAMETERS.items()}
     flat.update({f'limits.{name}': value for name, value in limits.items()})
     return machine_from_parameters(flat)
 

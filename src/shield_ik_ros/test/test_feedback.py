@@ -16,6 +16,13 @@ from shield_ik_ros.settings import NodeSettings
 
 NAMES = list(MACHINE.cylinder_names)
 S = NodeSettings()
+
+
+def joint_state(feedback, *args):
+    """The handler's Rejection as its logged text (None when held)."""
+    rejection = feedback.on_joint_state(*args)
+    assert rejection is None or rejection.topic == 'joint_states'
+    return None if rejection is None else str(rejection)
 MARGIN = S.feedback_stroke_margin_m                  # 0.05 m
 STROKE_MAX = float(MACHINE.stroke_max[0])            # 2.15 m, every cylinder
 VALID = [0.5 + 0.01 * i for i in range(N)]           # distinct, to see the order
@@ -29,7 +36,7 @@ def feedback():
 def held_feedback():
     """Feedback holding VALID, stamp T0, received at T0."""
     fb = feedback()
-    assert fb.on_joint_state(NAMES, VALID, [], T0, T0) is None
+    assert joint_state(fb, NAMES, VALID, [], T0, T0) is None
     return fb
 
 
@@ -73,7 +80,7 @@ def test_each_rejection_is_counted_named_and_keeps_the_held_measurement(
         names, positions, velocities, stamp, reason, text):
     fb = held_feedback()
     before = fb.latest
-    problem = fb.on_joint_state(names, positions, velocities, stamp, NOW)
+    problem = joint_state(fb, names, positions, velocities, stamp, NOW)
     assert problem is not None and problem.startswith(f'joint_states: {reason}: ')
     assert text in problem
     assert fb.last_rejection == problem
@@ -91,14 +98,14 @@ def test_every_reason_is_tested():
 def test_the_checks_run_in_order_malformed_nonfinite_range_stamp():
     fb = held_feedback()
     # Too few positions and a missing name: the lengths are checked first.
-    assert 'malformed' in fb.on_joint_state(SHORT, VALID, [], NOW, NOW)
+    assert 'malformed' in joint_state(fb, SHORT, VALID, [], NOW, NOW)
     # NaN and out of range: the NaN is named.
-    assert 'non_finite' in fb.on_joint_state(
+    assert 'non_finite' in joint_state(fb, 
         NAMES, with_value(1, math.nan, with_value(0, 9.0)), [], NOW, NOW)
     # Out of range and older than held: out_of_range.
-    assert 'out_of_range' in fb.on_joint_state(NAMES, with_value(0, 9.0), [], T0 - SEC, NOW)
+    assert 'out_of_range' in joint_state(fb, NAMES, with_value(0, 9.0), [], T0 - SEC, NOW)
     # Only the first cylinder out of range is named.
-    problem = fb.on_joint_state(NAMES, with_value(9, -1.0, with_value(5, 3.0)), [], NOW, NOW)
+    problem = joint_state(fb, NAMES, with_value(9, -1.0, with_value(5, 3.0)), [], NOW, NOW)
     assert 'cylinder_06 3 m' in problem and 'cylinder_10' not in problem
     assert fb.rejected_total == 4 and fb.received == 5
 
@@ -106,7 +113,7 @@ def test_the_checks_run_in_order_malformed_nonfinite_range_stamp():
 def test_non_numbers_are_an_internal_error_not_an_exception():
     fb = feedback()
     for positions in (object(), [object()] * N, [1j] * N):
-        problem = fb.on_joint_state(NAMES, positions, [], NOW, NOW)
+        problem = joint_state(fb, NAMES, positions, [], NOW, NOW)
         assert problem.startswith('joint_states: internal_error: ')
     assert fb.rejected['internal_error'] == 3 and fb.latest is None
 
@@ -118,9 +125,9 @@ def test_margin_edge_at_the_bound_is_accepted_and_just_beyond_refused():
     lo = float(bounds.stroke_lo[0] - MARGIN)
     for edge, beyond in ((hi, np.nextafter(hi, math.inf)), (lo, np.nextafter(lo, -math.inf))):
         fb = feedback()
-        assert fb.on_joint_state(NAMES, with_value(12, edge), [], NOW, NOW) is None
+        assert joint_state(fb, NAMES, with_value(12, edge), [], NOW, NOW) is None
         assert fb.latest.strokes[12] == edge
-        problem = fb.on_joint_state(NAMES, with_value(12, float(beyond)), [], NOW, NOW)
+        problem = joint_state(fb, NAMES, with_value(12, float(beyond)), [], NOW, NOW)
         assert problem.startswith('joint_states: out_of_range: cylinder_13 ')
         assert fb.latest.strokes[12] == edge
 
@@ -129,15 +136,15 @@ def test_a_stroke_exactly_the_margin_beyond_the_range_in_decimal_is_accepted():
     # 2.15 + 0.05 rounds to 2.1999999999999997: the reading 2.2 m is 0.05 m beyond, not more.
     fb = feedback()
     assert STROKE_MAX + MARGIN < 2.2
-    assert fb.on_joint_state(NAMES, with_value(0, 2.2), [], NOW, NOW) is None
-    assert fb.on_joint_state(NAMES, with_value(0, -0.05), [], NOW, NOW) is None
+    assert joint_state(fb, NAMES, with_value(0, 2.2), [], NOW, NOW) is None
+    assert joint_state(fb, NAMES, with_value(0, -0.05), [], NOW, NOW) is None
     # Beyond by more than the machine's rounding tolerance (1e-9 m): refused.
-    assert 'out_of_range' in fb.on_joint_state(NAMES, with_value(0, 2.2 + 2e-9), [], NOW, NOW)
-    assert 'out_of_range' in fb.on_joint_state(NAMES, with_value(0, -0.05 - 2e-9), [], NOW,
+    assert 'out_of_range' in joint_state(fb, NAMES, with_value(0, 2.2 + 2e-9), [], NOW, NOW)
+    assert 'out_of_range' in joint_state(fb, NAMES, with_value(0, -0.05 - 2e-9), [], NOW,
                                                NOW)
     zero = StrokeFeedback(MACHINE, 0.0)          # margin 0: the range itself
-    assert zero.on_joint_state(NAMES, with_value(0, STROKE_MAX), [], NOW, NOW) is None
-    assert 'more than 0 m outside' in zero.on_joint_state(NAMES, with_value(0, 2.1501), [],
+    assert joint_state(zero, NAMES, with_value(0, STROKE_MAX), [], NOW, NOW) is None
+    assert 'more than 0 m outside' in joint_state(zero, NAMES, with_value(0, 2.1501), [],
                                                           NOW, NOW)
 
 
@@ -147,7 +154,7 @@ def test_extra_joints_are_ignored_whatever_their_values():
     names = ['wheel_left'] + NAMES[:10] + ['cutterhead', 'gripper'] + NAMES[10:]
     positions = [math.nan] + VALID[:10] + [1e300, -math.inf] + VALID[10:]
     velocities = [math.nan] + [0.001] * 10 + [0.0, 0.0] + [0.002] * (N - 10)
-    assert fb.on_joint_state(names, positions, velocities, NOW, NOW) is None
+    assert joint_state(fb, names, positions, velocities, NOW, NOW) is None
     np.testing.assert_array_equal(fb.latest.strokes, VALID)
     np.testing.assert_array_equal(fb.latest.velocities, [0.001] * 10 + [0.002] * (N - 10))
 
@@ -160,7 +167,7 @@ def test_any_joint_order_gives_the_strokes_in_cylinder_order():
         names = [NAMES[i] for i in order]
         positions = [VALID[i] for i in order]
         velocities = [1e-3 * i for i in order]
-        assert fb.on_joint_state(names, positions, velocities, NOW + k, NOW + k) is None
+        assert joint_state(fb, names, positions, velocities, NOW + k, NOW + k) is None
         np.testing.assert_array_equal(fb.latest.strokes, VALID)
         np.testing.assert_array_equal(fb.latest.velocities, 1e-3 * np.arange(N))
 
@@ -168,24 +175,24 @@ def test_any_joint_order_gives_the_strokes_in_cylinder_order():
 def test_index_cache_is_reused_for_the_same_names_and_rebuilt_when_they_change():
     fb = feedback()
     names = list(reversed(NAMES))
-    assert fb.on_joint_state(names, VALID, [], NOW, NOW) is None
+    assert joint_state(fb, names, VALID, [], NOW, NOW) is None
     key, index = fb._index_cache
     assert key == tuple(names)
     # An equal list (a new message, a new list object): the same index array.
-    assert fb.on_joint_state(list(names), VALID, [], NOW + 1, NOW + 1) is None
+    assert joint_state(fb, list(names), VALID, [], NOW + 1, NOW + 1) is None
     assert fb._index_cache[1] is index
     np.testing.assert_array_equal(fb.latest.strokes, VALID[::-1])
     # The same list object changed in place: rebuilt (the key is the names, not the object).
     names[0], names[1] = names[1], names[0]
-    assert fb.on_joint_state(names, VALID, [], NOW + 2, NOW + 2) is None
+    assert joint_state(fb, names, VALID, [], NOW + 2, NOW + 2) is None
     assert fb._index_cache[1] is not index
     expected = VALID[::-1]
     expected[-1], expected[-2] = VALID[1], VALID[0]
     np.testing.assert_array_equal(fb.latest.strokes, expected)
     # A missing cylinder is cached too, and a complete list afterwards is used again.
-    assert 'missing_cylinder' in fb.on_joint_state(SHORT, VALID[:N - 1], [], NOW + 3, NOW + 3)
-    assert 'missing_cylinder' in fb.on_joint_state(SHORT, VALID[:N - 1], [], NOW + 4, NOW + 4)
-    assert fb.on_joint_state(NAMES, VALID, [], NOW + 5, NOW + 5) is None
+    assert 'missing_cylinder' in joint_state(fb, SHORT, VALID[:N - 1], [], NOW + 3, NOW + 3)
+    assert 'missing_cylinder' in joint_state(fb, SHORT, VALID[:N - 1], [], NOW + 4, NOW + 4)
+    assert joint_state(fb, NAMES, VALID, [], NOW + 5, NOW + 5) is None
     np.testing.assert_array_equal(fb.latest.strokes, VALID)
     assert fb.rejected_total == 2
 
@@ -196,7 +203,7 @@ def test_index_cache_is_reused_for_the_same_names_and_rebuilt_when_they_change()
     with_value(0, math.inf, [0.001] * N)])
 def test_velocities_are_optional_absent_wrong_length_or_non_finite_are_none(velocities):
     fb = feedback()
-    assert fb.on_joint_state(NAMES, VALID, velocities, NOW, NOW) is None
+    assert joint_state(fb, NAMES, VALID, velocities, NOW, NOW) is None
     assert fb.latest.velocities is None
     np.testing.assert_array_equal(fb.latest.strokes, VALID)
     assert fb.rejected_total == 0
@@ -206,7 +213,7 @@ def test_finite_velocities_are_held_in_cylinder_order():
     fb = feedback()
     names = NAMES[1:] + NAMES[:1]
     v = [0.01 * (i + 1) for i in range(N)]
-    assert fb.on_joint_state(names, VALID[1:] + VALID[:1], v[1:] + v[:1], NOW, NOW) is None
+    assert joint_state(fb, names, VALID[1:] + VALID[:1], v[1:] + v[:1], NOW, NOW) is None
     np.testing.assert_allclose(fb.latest.velocities, v, rtol=0, atol=0)
 
 
@@ -215,7 +222,7 @@ def test_the_held_measurement_is_a_copy_with_stamp_and_receive_time():
     fb = feedback()
     assert fb.age_s(T0) is None and fb.latest is None
     positions = np.array(VALID)
-    assert fb.on_joint_state(NAMES, positions, [], T0 + 3 * MS, T0 + 5 * MS) is None
+    assert joint_state(fb, NAMES, positions, [], T0 + 3 * MS, T0 + 5 * MS) is None
     m = fb.latest
     assert isinstance(m, Measurement)
     assert (m.stamp_ns, m.receive_ns) == (T0 + 3 * MS, T0 + 5 * MS)
@@ -229,20 +236,20 @@ def test_the_held_measurement_is_a_copy_with_stamp_and_receive_time():
 
 def test_stamps_equal_to_the_held_one_or_zero_are_accepted():
     fb = held_feedback()
-    assert fb.on_joint_state(NAMES, VALID, [], T0, NOW) is None           # equal stamp
-    assert fb.on_joint_state(NAMES, VALID, [], 0, NOW + 1) is None        # unstamped
+    assert joint_state(fb, NAMES, VALID, [], T0, NOW) is None           # equal stamp
+    assert joint_state(fb, NAMES, VALID, [], 0, NOW + 1) is None        # unstamped
     assert fb.latest.stamp_ns == 0 and fb.latest.receive_ns == NOW + 1
-    assert fb.on_joint_state(NAMES, VALID, [], T0 + SEC, NOW + 2) is None
-    assert 'older_than_held' in fb.on_joint_state(NAMES, VALID, [], T0, NOW + 3)
+    assert joint_state(fb, NAMES, VALID, [], T0 + SEC, NOW + 2) is None
+    assert 'older_than_held' in joint_state(fb, NAMES, VALID, [], T0, NOW + 3)
     assert fb.latest.stamp_ns == T0 + SEC
 
 
 def test_a_valid_message_after_rejections_is_held():
     fb = held_feedback()
-    fb.on_joint_state(NAMES, with_value(0, math.nan), [], NOW, NOW)
-    fb.on_joint_state(SHORT, VALID[:N - 1], [], NOW, NOW)
+    joint_state(fb, NAMES, with_value(0, math.nan), [], NOW, NOW)
+    joint_state(fb, SHORT, VALID[:N - 1], [], NOW, NOW)
     new = [0.7] * N
-    assert fb.on_joint_state(NAMES, new, [], NOW, NOW + MS) is None
+    assert joint_state(fb, NAMES, new, [], NOW, NOW + MS) is None
     np.testing.assert_array_equal(fb.latest.strokes, new)
     assert fb.received == 4 and fb.rejected_total == 2
     assert fb.last_rejection.startswith('joint_states: missing_cylinder: ')  # kept
@@ -411,7 +418,7 @@ def test_every_measurement_feedback_accepts_is_estimated_with_the_feedback_margi
     np.testing.assert_allclose(s, STROKE_MAX, atol=1e-12)
     for reading in (STROKE_MAX + 0.03, 2.2, float(MACHINE.limit_bounds.stroke_hi[0] + MARGIN)):
         fb = feedback()
-        assert fb.on_joint_state(NAMES, with_value(4, reading, s), [], NOW, NOW) is None
+        assert joint_state(fb, NAMES, with_value(4, reading, s), [], NOW, NOW) is None
         est = estimator(stroke_margin_m=MARGIN)
         result = est.update(fb.latest.strokes, held_pose(p, np.eye(3)))
         assert est.error is None, est.error

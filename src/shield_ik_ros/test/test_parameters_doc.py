@@ -5,7 +5,11 @@ from pathlib import Path
 from shield_ik_core import MACHINE_PARAMETERS
 
 from shield_ik_ros.parameters import (markdown_table, NODE_PARAMETERS,
-                                      RUNTIME_MACHINE_PARAMETERS, validate_node_parameter)
+                                      RUNTIME_MACHINE_PARAMETERS)
+
+
+def validate_node_parameter(name, value):
+    return NODE_PARAMETERS[name].reason(name, value)
 
 DOC = Path(__file__).resolve().parents[3] / 'docs' / 'node.md'
 

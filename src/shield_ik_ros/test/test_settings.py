@@ -5,10 +5,21 @@ import math
 
 import pytest
 
-from shield_ik_ros.parameters import (ARRAY_MACHINE_PARAMETERS, coerce_parameter,
-                                      MACHINE_PARAMETER_RANGES, NODE_PARAMETERS,
-                                      PHYSICAL_MINIMUM, validate_machine_parameter_range)
+from shield_ik_core import machine_from_parameters
+from shield_ik_ros.parameters import NODE_MACHINE_PARAMETERS, NODE_PARAMETERS, PARAMETERS
 from shield_ik_ros.settings import NodeSettings, SettingsError
+
+MACHINE_RANGED = sorted(n for n, spec in NODE_MACHINE_PARAMETERS.items()
+                        if spec.descriptor_range is not None)
+PHYSICAL_MINIMUM = {'limits.max_speed_m_s': 1e-4, 'limits.max_accel_m_s2': 1e-4}
+
+
+def validate_machine_parameter_range(name, value):
+    return NODE_MACHINE_PARAMETERS[name].reason(name, value)
+
+
+def coerce_parameter(name, value):
+    return PARAMETERS[name].coerce(value)
 
 NUMERIC = [name for name, spec in NODE_PARAMETERS.items() if spec.low is not None]
 FLOATS = [name for name in NUMERIC if isinstance(NODE_PARAMETERS[name].default, float)]
@@ -88,7 +99,7 @@ def test_numeric_ranges_are_inclusive_and_strict(name):
     assert getattr(NodeSettings(**consistent(name, type(spec.default)(high))), name) == high
     assert repr(below) in _refused(name, below)
     assert repr(above) in _refused(name, above)
-    assert spec.constraints() in _refused(name, above)
+    assert spec.accepted() in _refused(name, above)
 
 
 @pytest.mark.parametrize('name', FLOATS)
@@ -182,46 +193,54 @@ def test_changed_with_one_bad_value_refuses_all_and_keeps_the_old_object():
 
 
 # ---------------------------------------------------------------- machine parameter ranges
-@pytest.mark.parametrize('name', sorted(MACHINE_PARAMETER_RANGES))
+@pytest.mark.parametrize('name', MACHINE_RANGED)
 def test_machine_ranges_are_inclusive_and_strict(name):
-    low, high = MACHINE_PARAMETER_RANGES[name]
-    if isinstance(low, int) and isinstance(high, int) and not isinstance(low, float):
+    low, high = NODE_MACHINE_PARAMETERS[name].descriptor_range
+    if NODE_MACHINE_PARAMETERS[name].is_integer:
         below, above = low - 1, high + 1
     else:
         below, above = math.nextafter(low, -math.inf), math.nextafter(high, math.inf)
-    # The speed and acceleration limits: the range's low end (0) is refused, see below.
-    assert validate_machine_parameter_range(name, PHYSICAL_MINIMUM.get(name, (low,))[0]) is None
+    assert validate_machine_parameter_range(name, low) is None
     assert validate_machine_parameter_range(name, high) is None
     for value in (below, above, math.nan, math.inf, -math.inf):
         reason = validate_machine_parameter_range(name, value)
         assert reason is not None and name in reason and repr(value) in reason
 
 
-def test_speed_limit_upper_bound_is_strict():
-    assert validate_machine_parameter_range('limits.max_speed_m_s', 10.0) is None
-    assert '10.000001' in validate_machine_parameter_range('limits.max_speed_m_s', 10.000001)
-    assert validate_machine_parameter_range('limits.max_accel_m_s2', 100.000001) is not None
+# Partners that keep a cross-check satisfied while one end of a range is tried.
+_PARTNERS = {('limits.stroke_min_m', 99.0): {'limits.stroke_max_m': 100.0},
+             ('limits.stroke_min_m', -50.0): {'geometry.closed_length_m': 60.0},
+             ('limits.stroke_max_m', -49.0): {'limits.stroke_min_m': -50.0,
+                                              'geometry.closed_length_m': 60.0},
+             ('geometry.cylinder_count', 3): {'groups.names': ['A'], 'groups.A': [1, 2, 3]}}
+
+
+@pytest.mark.parametrize('name', MACHINE_RANGED)
+def test_the_documented_range_is_the_range_the_core_accepts(name):
+    """Both ends of every descriptor range build a machine; just beyond them nothing does."""
+    low, high = NODE_MACHINE_PARAMETERS[name].descriptor_range
+    for value in (low, high):
+        machine_from_parameters({name: value, **_PARTNERS.get((name, value), {})})
+    beyond = high + 1 if NODE_MACHINE_PARAMETERS[name].is_integer else high * 1.5 + 1.0
+    with pytest.raises(SettingsError):
+        machine_from_parameters({name: beyond})
 
 
 @pytest.mark.parametrize('name', sorted(PHYSICAL_MINIMUM))
 def test_physical_lower_bounds_refuse_zero_and_tiny_limits(name):
-    minimum, unit = PHYSICAL_MINIMUM[name]
+    minimum = PHYSICAL_MINIMUM[name]
     # 0 is the core's "no limit": the node's setpoint stream needs a finite one.
-    for zero in (0.0, 0, -0.0):
-        reason = validate_machine_parameter_range(name, zero)
-        assert reason == (f"{name} = 0: expected a limit of at least {minimum:g} {unit}; the "
-                          "node's setpoint stream needs a finite limit (0 means none)")
-    assert validate_machine_parameter_range(name, minimum) is None
-    for value in (5e-324, 1e-300, 1e-6, math.nextafter(minimum, 0.0)):
+    for value in (0.0, -0.0, 5e-324, 1e-300, 1e-6, math.nextafter(minimum, 0.0)):
         reason = validate_machine_parameter_range(name, value)
-        assert reason is not None and 'stops every cylinder' in reason and unit in reason
-        assert repr(value) in reason
+        assert reason is not None and f'[{minimum:g}, ' in reason and repr(value) in reason
+    assert validate_machine_parameter_range(name, minimum) is None
 
 
-def test_machine_values_that_are_not_ranged_numbers_are_left_to_the_core():
-    for name, value in [('limits.max_speed_m_s', True), ('limits.max_speed_m_s', 'fast'),
-                        ('geometry.layout', 'uniform'), ('groups.names', ['A'])]:
-        assert validate_machine_parameter_range(name, value) is None
+def test_the_node_refuses_what_the_core_would_take_as_off():
+    assert validate_machine_parameter_range('limits.max_condition_number', 0.0) is not None
+    assert validate_machine_parameter_range('limits.max_condition_number', 0.5) is not None
+    assert validate_machine_parameter_range('limits.max_sway_angle_deg', 90.0) is not None
+    assert validate_machine_parameter_range('limits.max_sway_angle_deg', 89.0) is None
 
 
 def test_coerce_parameter_turns_integers_into_floats_only_for_float_parameters():
@@ -230,7 +249,8 @@ def test_coerce_parameter_turns_integers_into_floats_only_for_float_parameters()
     assert coerce_parameter('rate_hz', True) is True
     assert type(coerce_parameter('debug_tick_pause_every', 3)) is int
     assert type(coerce_parameter('geometry.cylinder_count', 27)) is int
-    for name in ARRAY_MACHINE_PARAMETERS:
+    for name in ('geometry.ring_points_m', 'geometry.shield_points_m',
+                 'geometry.closed_lengths_m'):
         assert coerce_parameter(name, [1, 2, 3]) == [1.0, 2.0, 3.0]
         assert all(type(x) is float for x in coerce_parameter(name, [1, 2, 3]))
         assert coerce_parameter(name, [1, True]) == [1, True]      # left to the type check

@@ -1,0 +1,82 @@
+"""Run-time parameter changes, in order, each on top of the last accepted one. No rclpy.
+
+rclpy validates a request (``on_set``) and then stores it (``post_set``), one parameter at a
+time even for a request with several. :class:`ParameterChanges` checks each against the
+settings and machine already accepted (not the ones the tick runs on, which may lag by a
+tick), keeps the accepted result, and hands it over in one piece when the request is complete
+(:meth:`ParameterChanges.take`): nothing accepted is lost, and a request with several
+parameters takes effect as one change.
+"""
+
+from shield_ik_core import machine_from_parameters
+
+from .parameters import NODE_MACHINE_PARAMETERS, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS
+
+__all__ = ['ParameterChanges']
+
+
+class ParameterChanges:
+    """The accepted parameter state of one node, and the change waiting for the tick."""
+
+    def __init__(self, node_parameters=NODE_PARAMETERS):
+        self._node_parameters = node_parameters
+        self._accepted = None           # (settings, machine values) accepted so far
+        self._candidate = None          # checked, not yet stored by rclpy
+        self._staged = None             # (settings, machine or None, names) for the tick
+
+    def reset(self, settings, values, machine):
+        """The state at configure: settings, every parameter value and the machine."""
+        self._accepted = (settings, {n: values.get(n) for n in values
+                                     if n in NODE_MACHINE_PARAMETERS or n.startswith('groups.')})
+        self._candidate = self._staged = None
+
+    def check(self, parameters):
+        """Validate ``[(name, value)]`` on top of the accepted state; raises ParameterError.
+
+        Only what the tick uses is checked here (rclpy refuses read-only ones itself).
+        """
+        self._candidate = None
+        settings, machine_values = self._accepted
+        node = {n: v for n, v in parameters if n in self._node_parameters}
+        machine_changes = {n: NODE_MACHINE_PARAMETERS[n].checked(n, v) for n, v in parameters
+                           if n in RUNTIME_MACHINE_PARAMETERS}
+        new_settings = settings.changed(node) if node else settings
+        machine = None
+        if machine_changes:
+            machine_values = {**machine_values, **machine_changes}
+            machine = machine_from_parameters(machine_values)
+        staged_machine = machine if machine is not None else (
+            self._staged[1] if self._staged else None)
+        names = {n for n, _ in parameters if n in node or n in machine_changes}
+        if self._staged:
+            names |= self._staged[2]
+        self._candidate = ((new_settings, machine_values), (new_settings, staged_machine, names))
+
+    def stage(self, parameters=None):
+        """rclpy stored the checked parameters: they are accepted (post-set callback)."""
+        if self._candidate is None:
+            return
+        self._accepted, staged = self._candidate
+        self._candidate = None
+        if staged[2]:
+            self._staged = staged
+
+    def take(self):
+        """The complete accepted change, ``(settings, machine or None, names)``, or None."""
+        staged, self._staged = self._staged, None
+        return staged
+
+    @property
+    def settings(self):
+        """The accepted NodeSettings (in force once the tick has taken them)."""
+        return self._accepted[0]
+
+    def in_force(self):
+        """The writable parameters accepted, ``{name: value}`` (what get_parameters says)."""
+        if self._accepted is None:
+            return {}
+        settings, machine_values = self._accepted
+        values = {n: v for n, v in settings.parameters().items()
+                  if not self._node_parameters[n].read_only}
+        values.update({n: machine_values[n] for n in RUNTIME_MACHINE_PARAMETERS})
+        return values
