@@ -240,4 +240,5 @@ def test_bad_parameter_exits_2_naming_it(hydraulics, params, parameter):
     assert proc.wait(TIMEOUT_S) == 2, proc.output()
     fatal = [line for line in proc.output().splitlines() if '[FATAL]' in line]
     assert len(fatal) == 1, proc.output()
-    assert f'invalid parameter {parameter}: ' in fatal[0]
+    assert f'invalid configuration: {parameter} = ' in fatal[0] or \
+        f'invalid configuration: {parameter}: unknown parameter' in fatal[0], fatal[0]

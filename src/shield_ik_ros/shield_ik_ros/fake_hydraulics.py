@@ -12,24 +12,20 @@ arrival + ``time_from_start`` (the joint_trajectory_controller's meaning); the c
 the point extrapolated with its velocity and acceleration. Parameters and faults: docs/node.md.
 """
 
-import math
 import sys
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 import rclpy.logging
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from shield_ik_core.schema import ParameterError, ParameterSpec
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from .hydraulics import Fault, FaultKind, HydraulicCylinders, HydraulicsError
-from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns, \
-    StartupError
+from .declare import declare_schema
+from .hydraulics import Fault, FaultKind, HydraulicCylinders
+from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns
 from .qos import SETPOINT_QOS
 from .throttle import LogThrottle, suppressed_text
 
@@ -40,31 +36,37 @@ NODE_NAME = 'fake_hydraulics'
 EXIT_CONFIG_ERROR = 2
 INPUTS = ('trajectory', 'commands')
 
-#: name: (default, description); None = a double array, unset by default.
+#: The parameter schema (all read at start-up); HydraulicCylinders checks the model's values.
 PARAMETERS = {
-    'input': ('trajectory', "setpoints to follow: 'trajectory' (cylinder_setpoints, "
-              "JointTrajectory) or 'commands' (Float64MultiArray strokes)"),
-    'rate_hz': (100.0, 'integration and joint_states publishing rate, Hz'),
-    'position_gain_per_s': (10.0, 'k of the first-order position loop (time constant 1/k), 1/s'),
-    'max_speed_m_s': (0.15, 'physical speed limit of every cylinder, m/s (default 1.5x the '
-                      "paper machine's assumed limits.max_speed_m_s)"),
-    'max_extrapolation_s': (0.1, 'a setpoint is extrapolated with its velocity and '
-                            'acceleration for at most this before/after its due time, s'),
-    'cylinder_count': (27, 'number of cylinders (joint names cylinder_01 ...) until the first '
-                       'setpoint names them'),
-    'initial_stroke_m': (0.0, 'initial stroke of every cylinder, m (the paper machine is '
-                         'retracted at limits.stroke_min_m = 0)'),
-    'initial_strokes_m': (None, 'initial stroke of each cylinder, m (overrides '
-                          'initial_stroke_m; its length must be cylinder_count)'),
-    'noise_m': (0.0, 'standard deviation of the Gaussian noise on every stroke reading, m'),
-    'seed': (0, 'seed of the sensor noise'),
-    'fault': ('none', "'none', 'bias' (sensor reads stroke + fault_value), 'stuck' (sensor "
-              "frozen), 'lag' (position gain / fault_value) or 'stall' (cylinder stops)"),
-    'fault_cylinder': (0, 'the faulty cylinder, 1-based; 0 = none'),
-    'fault_value': (0.0, 'bias, m (bias), or time-constant factor >= 1 (lag)'),
-    'fault_start_s': (0.0, 'time after start at which the fault begins, s'),
+    'input': ParameterSpec('trajectory', "setpoints to follow: 'trajectory' (cylinder_setpoints, "
+                           "JointTrajectory) or 'commands' (Float64MultiArray strokes)",
+                           choices=INPUTS),
+    'rate_hz': ParameterSpec(100.0, 'integration and joint_states publishing rate, Hz',
+                             1.0, 2000.0),
+    'position_gain_per_s': ParameterSpec(10.0, 'k of the first-order position loop (time '
+                                         'constant 1/k), 1/s'),
+    'max_speed_m_s': ParameterSpec(0.15, 'physical speed limit of every cylinder, m/s (default '
+                                   "1.5x the paper machine's assumed limits.max_speed_m_s)"),
+    'max_extrapolation_s': ParameterSpec(0.1, 'a setpoint is extrapolated with its velocity and '
+                                         'acceleration for at most this before/after its due '
+                                         'time, s'),
+    'cylinder_count': ParameterSpec(27, 'number of cylinders (joint names cylinder_01 ...) until '
+                                    'the first setpoint names them', 1, 1000),
+    'initial_stroke_m': ParameterSpec(0.0, 'initial stroke of every cylinder, m (the paper '
+                                      'machine is retracted at limits.stroke_min_m = 0)'),
+    'initial_strokes_m': ParameterSpec(None, 'initial stroke of each cylinder, m (overrides '
+                                       'initial_stroke_m; its length must be cylinder_count)',
+                                       array='double_array'),
+    'noise_m': ParameterSpec(0.0, 'standard deviation of the Gaussian noise on every stroke '
+                             'reading, m'),
+    'seed': ParameterSpec(0, 'seed of the sensor noise'),
+    'fault': ParameterSpec('none', "'none', 'bias' (sensor reads stroke + fault_value), 'stuck' "
+                           "(sensor frozen), 'lag' (position gain / fault_value) or 'stall' "
+                           '(cylinder stops)', choices=tuple(k.value for k in FaultKind)),
+    'fault_cylinder': ParameterSpec(0, 'the faulty cylinder, 1-based; 0 = none', 0, 1000),
+    'fault_value': ParameterSpec(0.0, 'bias, m (bias), or time-constant factor >= 1 (lag)'),
+    'fault_start_s': ParameterSpec(0.0, 'time after start at which the fault begins, s'),
 }
-_FLOATS = {name for name, (default, _) in PARAMETERS.items() if isinstance(default, float)}
 
 
 def cylinder_names(count):
@@ -77,32 +79,23 @@ class FakeHydraulics(Node):
     """The ROS wiring of :class:`HydraulicCylinders`; see the module docstring."""
 
     def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
         self._logger = self.get_logger()
         self._throttle = LogThrottle(1.0)
         self._clock = self.get_clock()
-        values = self._declare_parameters()
+        values = declare_schema(self, PARAMETERS, doc='docs/tools.md')
         self._input = values['input']
-        if self._input not in INPUTS:
-            raise StartupError('input', f'{self._input!r}: expected one of {INPUTS}')
         rate_hz = values['rate_hz']
-        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 2000.0):
-            raise StartupError('rate_hz', f'{rate_hz!r}: expected a rate in [1, 2000] Hz')
         count = values['cylinder_count']
-        if not 1 <= count <= 1000:
-            raise StartupError('cylinder_count', f'{count}: expected a count in [1, 1000]')
         strokes = values['initial_strokes_m']
         self._explicit_strokes = strokes is not None
         if strokes is None:
             strokes = [values['initial_stroke_m']] * count
         elif len(strokes) != count:
-            raise StartupError('initial_strokes_m', f'{len(strokes)} values: expected '
-                               f'cylinder_count = {count}')
-        try:
-            kind = FaultKind(values['fault'])
-        except ValueError:
-            raise StartupError('fault', f"{values['fault']!r}: expected one of "
-                               f'{tuple(k.value for k in FaultKind)}') from None
+            raise ParameterError('initial_strokes_m', f'initial_strokes_m = {strokes}: '
+                                 f'expected cylinder_count = {count} values')
+        kind = FaultKind(values['fault'])
         self._settings = dict(
             position_gain_per_s=values['position_gain_per_s'],
             max_speed_m_s=values['max_speed_m_s'], max_step_s=1.0 / rate_hz,
@@ -137,42 +130,8 @@ class FakeHydraulics(Node):
             f'{values["max_speed_m_s"]:g} m/s, {fault_text}')
 
     # ------------------------------------------------------------------ parameters
-    def _declare_parameters(self):
-        overrides = getattr(self, '_parameter_overrides', {})
-        for name in overrides:
-            if name not in PARAMETERS and name != 'use_sim_time' \
-                    and not name.startswith('qos_overrides.'):
-                raise StartupError(name, f'unknown parameter for {NODE_NAME} (misspelled? see '
-                                   'docs/node.md)')
-        for name, p in list(overrides.items()):
-            # `rate_hz: 200` or `initial_strokes_m: [0, 1]` in YAML are integers: accept them.
-            value = p.value
-            if name in _FLOATS and isinstance(value, int) and not isinstance(value, bool):
-                overrides[name] = Parameter(name, value=float(value))
-            elif name == 'initial_strokes_m' and isinstance(value, (list, tuple)) and value \
-                    and all(isinstance(x, int) and not isinstance(x, bool) for x in value):
-                overrides[name] = Parameter(name, value=[float(x) for x in value])
-        values = {}
-        for name, (default, description) in PARAMETERS.items():
-            descriptor = ParameterDescriptor(description=description, read_only=True)
-            try:
-                if default is None:
-                    self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, descriptor)
-                else:
-                    self.declare_parameter(name, default, descriptor)
-                value = self.get_parameter(name).value
-            except ParameterUninitializedException:
-                value = None
-            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                raise StartupError(name, str(exc)) from None
-            values[name] = list(value) if default is None and value is not None else value
-        return values
-
     def _make_cylinders(self, names, strokes):
-        try:
-            self._cylinders = HydraulicCylinders(strokes, **self._settings)
-        except HydraulicsError as exc:
-            raise StartupError(exc.parameter, str(exc).split(': ', 1)[1]) from None
+        self._cylinders = HydraulicCylinders(strokes, **self._settings)
         self._names = list(names)
         self._index = {name: i for i, name in enumerate(self._names)}
         self._msg = JointState()
@@ -195,7 +154,7 @@ class FakeHydraulics(Node):
         previous = (self._cylinders, self._names, self._index, self._msg)
         try:
             self._make_cylinders(names, [self._initial_stroke] * len(names))
-        except StartupError as exc:          # e.g. fault_cylinder beyond the new count
+        except ParameterError as exc:        # e.g. fault_cylinder beyond the new count
             self._cylinders, self._names, self._index, self._msg = previous
             if (n := self._throttle('cylinders')) is not None:
                 self._logger.error(f'cannot take {len(names)} cylinders from the first '
@@ -276,8 +235,8 @@ def main(args=None):
     init_with_stop_signals(args)
     try:
         node = FakeHydraulics()
-    except StartupError as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameter {exc}')
+    except ParameterError as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
         rclpy.try_shutdown()
         sys.exit(EXIT_CONFIG_ERROR)
     try:

@@ -26,16 +26,16 @@ import enum
 import math
 
 import numpy as np
+from shield_ik_core.schema import ParameterError
 
 __all__ = ['Fault', 'FaultKind', 'HydraulicCylinders', 'HydraulicsError']
 
 
-class HydraulicsError(ValueError):
-    """An invalid simulation setting; ``parameter`` names the fake_hydraulics parameter."""
+class HydraulicsError(ParameterError):
+    """An invalid simulation setting, named: ``parameter = value: expected ...``."""
 
     def __init__(self, parameter, message):
-        self.parameter = parameter
-        super().__init__(f'{parameter}: {message}')
+        super().__init__(parameter, f'{parameter} = {message}')
 
 
 class FaultKind(enum.Enum):

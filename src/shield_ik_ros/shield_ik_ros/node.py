@@ -250,7 +250,7 @@ class ShieldIkNode(LifecycleNode):
                     f'{self._controller.lifecycle}; it is writable only while inactive (it '
                     'would change the clock or the frame of a running stream)'))
         try:
-            self._changes.check(parameters)
+            self._changes.check([(p.name, p.value) for p in parameters])
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=f'refused: {exc}')
         return SetParametersResult(successful=True)

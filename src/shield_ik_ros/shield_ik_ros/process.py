@@ -11,16 +11,11 @@ import signal
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
-from shield_ik_core.schema import ParameterError
 
-__all__ = ['init_with_stop_signals', 'spin_until_stopped', 'stamp_ns', 'StartupError',
+__all__ = ['init_with_stop_signals', 'spin_until_stopped', 'stamp_ns',
            'stop_requested']
 
 _stop = {'requested': False}
-
-
-#: An invalid start-up parameter of an executable (exit status 2): the one ParameterError.
-StartupError = ParameterError
 
 
 def stamp_ns(stamp):

@@ -1,0 +1,165 @@
+"""Every accepted change takes effect on the running node: requests in order, a multi-parameter
+request at once, a rate or report period from the change, no clock change under a running
+stream, an open-loop restart where the cylinders were left, one node in the graph."""
+
+from lifecycle_msgs.msg import Transition
+import numpy as np
+from rclpy.parameter import Parameter
+
+from node_harness import (arrays, NODE_EXE, pose_msg, Process, Probe, stamp_ns, TIMEOUT_S,
+                          values)
+from test_node_parameters import get_parameter, set_parameters
+from test_node_stream import _lifecycle
+
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+
+def _retracted(advance):
+    from shield_ik_core import default_machine
+    return tuple(default_machine().retracted_position() + [advance, 0.0, 0.0])
+
+
+def _timing_values(probe):
+    status = probe.wait_for_status('timing', lambda s: True)
+    return values(status)
+
+
+def _feed(probe, position):
+    probe.pose_pub.publish(pose_msg(position, IDENTITY, probe.now_ns()))
+
+
+def test_a_rate_change_followed_by_another_change_is_not_lost(launch):
+    """rate 1 -> 100 Hz, then input_timeout_s: the node ticks at 100 Hz (it sat at 1 Hz)."""
+    _, probe = launch(params={'rate_hz': 1.0})
+    assert all(r.successful for r in set_parameters(probe, [Parameter('rate_hz', value=100.0)]))
+    assert all(r.successful for r in set_parameters(probe, [
+        Parameter('input_timeout_s', value=0.6)]))
+    assert get_parameter(probe, 'rate_hz') == 100.0
+    position = _retracted(0.5)
+    assert probe.spin_until(lambda: len(probe.setpoints) > 30,
+                            every=lambda: _feed(probe, position))
+    stamps = np.array([stamp_ns(m) for m in probe.setpoints[-20:]])
+    assert np.diff(stamps).min() == 10_000_000          # the 100 Hz grid
+    timing = _timing_values(probe)
+    assert timing['parameter rate_hz'] == '100.0'
+    assert timing['parameter input_timeout_s'] == '0.6'
+
+
+def test_a_rate_change_takes_effect_from_the_change(launch):
+    """At 1 Hz a change to 100 Hz brings the next setpoint within a fraction of the old
+    period (deadline tick: the change wakes the tick thread)."""
+    _, probe = launch(params={'rate_hz': 1.0})
+    position = _retracted(0.5)
+    assert probe.spin_until(lambda: len(probe.setpoints) >= 2,
+                            every=lambda: _feed(probe, position))
+    last = stamp_ns(probe.setpoints[-1])
+    set_parameters(probe, [Parameter('rate_hz', value=100.0)])
+    assert probe.spin_until(lambda: len(probe.setpoints) >= 3,
+                            every=lambda: _feed(probe, position))
+    first_new = min(stamp_ns(m) for m in probe.setpoints if stamp_ns(m) > last)
+    # Within one old period (1 s) of the last 1 Hz stamp is what a lost wake-up would give
+    # at best; the change itself came within a fraction of it.
+    assert first_new - last < 1_000_000_000
+
+
+def test_two_parameters_in_one_request_take_effect_together(launch):
+    _, probe = launch()
+    position = _retracted(0.5)
+    probe.wait_for_tracking(every=lambda: _feed(probe, position))
+    results = set_parameters(probe, [Parameter('max_target_distance_m', value=0.1),
+                                     Parameter('input_timeout_s', value=0.6)])
+    assert all(r.successful for r in results), results
+    for _ in range(5):
+        _feed(probe, position)                            # 3.x m from the ring: now too far
+    status = probe.wait_for_status(
+        'inputs', lambda s: int(values(s).get('rejected out_of_bounds', 0)) >= 5)
+    assert status is not None
+    timing = _timing_values(probe)
+    assert timing['parameter max_target_distance_m'] == '0.1'
+    assert timing['parameter input_timeout_s'] == '0.6'
+
+
+def test_use_sim_time_is_refused_while_active(launch):
+    _, probe = launch()
+    position = _retracted(0.5)
+    probe.wait_for_tracking(every=lambda: _feed(probe, position))
+    (result,) = set_parameters(probe, [Parameter('use_sim_time', value=True)])
+    assert not result.successful
+    assert 'use_sim_time = True: refused while the node is active' in result.reason
+    assert get_parameter(probe, 'use_sim_time') is False
+    n = len(probe.setpoints)
+    assert probe.spin_until(lambda: len(probe.setpoints) > n + 20,
+                            every=lambda: _feed(probe, position))
+    state = probe.latest_status('feasibility')
+    assert state is not None and 'tracking' in state.message
+
+
+def test_a_shorter_diagnostics_period_takes_effect_from_the_change(launch):
+    _, probe = launch(params={'diagnostics_period_s': 30.0})
+    assert probe.spin_until(lambda: probe.diagnostics)   # the first report, at start
+    count = len(probe.diagnostics)
+    set_parameters(probe, [Parameter('diagnostics_period_s', value=1.0)])
+    # Not at the end of the 30 s period: about 1 s after the last report.
+    assert probe.spin_until(lambda: len(probe.diagnostics) > count, timeout=10.0)
+
+
+def test_open_loop_reactivation_starts_where_the_cylinders_were_left(launch):
+    """require_feedback false: deactivated mid-move, re-activated, the first setpoint is the
+    last one published, at rest (it jumped 31-37 mm to the target's strokes)."""
+    _, probe = launch(params={'require_feedback': False})
+    near, far = _retracted(0.5), _retracted(0.8)
+    probe.wait_for_tracking(every=lambda: _feed(probe, near))
+    assert probe.spin_until(lambda: np.max(np.abs(arrays(probe.setpoints[-1])[1])) > 0.005,
+                            every=lambda: _feed(probe, far))     # moving toward far
+    assert _lifecycle(probe, Transition.TRANSITION_DEACTIVATE)
+    assert probe.spin_until(lambda: _silent(probe), timeout=TIMEOUT_S)
+    left = arrays(probe.setpoints[-1])
+    assert np.max(np.abs(left[1])) < 1e-9                        # stopped, at rest
+    before = len(probe.setpoints)
+    assert _lifecycle(probe, Transition.TRANSITION_ACTIVATE)
+    assert probe.spin_until(lambda: len(probe.setpoints) > before,
+                            every=lambda: _feed(probe, far))
+    first = arrays(probe.setpoints[before])
+    np.testing.assert_array_equal(first[0], left[0])
+    np.testing.assert_array_equal(first[1], 0.0)
+
+
+def _silent(probe):
+    n = len(probe.setpoints)
+    probe.spin_until(lambda: False, timeout=0.3)
+    return len(probe.setpoints) == n
+
+
+def test_one_node_in_the_graph_owns_every_topic_under_a_remapped_name(ros, tmp_path):
+    """-r __node:=thrust_ik gives one node of that name, in the deadline tick mode too."""
+    namespace = f'rename_{tmp_path.name[-8:]}'
+    proc = Process(NODE_EXE, tmp_path / 'node.log', namespace=namespace,
+                   params={'require_feedback': False, 'tick_mode': 'deadline'},
+                   extra_args=['-r', '__node:=thrust_ik'])
+    probe = Probe(namespace)
+    try:
+        def graph():
+            return [(n, ns) for n, ns in probe.node.get_node_names_and_namespaces()
+                    if ns == f'/{namespace}' and not n.startswith('probe_')]
+        assert probe.spin_until(lambda: graph() == [('thrust_ik', f'/{namespace}')]
+                                and _topics(probe, namespace), timeout=TIMEOUT_S), graph()
+        subs, pubs = _topics(probe, namespace)
+        assert {f'/{namespace}/target_pose', f'/{namespace}/target_twist',
+                f'/{namespace}/target_accel', f'/{namespace}/joint_states'} <= subs
+        assert {f'/{namespace}/cylinder_setpoints', f'/{namespace}/cylinder_joint_states',
+                '/diagnostics', f'/{namespace}/estimated_pose'} <= pubs
+        probe.spin_until(lambda: False, timeout=1.0)
+        assert graph() == [('thrust_ik', f'/{namespace}')]     # still one
+    finally:
+        probe.close()
+        proc.close()
+
+
+def _topics(probe, namespace):
+    try:
+        subs = probe.node.get_subscriber_names_and_types_by_node('thrust_ik', f'/{namespace}')
+        pubs = probe.node.get_publisher_names_and_types_by_node('thrust_ik', f'/{namespace}')
+    except Exception:  # noqa: BLE001 - not discovered yet
+        return None
+    names = ({n for n, _ in subs}, {n for n, _ in pubs})
+    return names if f'/{namespace}/target_pose' in names[0] else None
