@@ -1,7 +1,8 @@
 """What the node's /diagnostics reports say: level, message and key values. No rclpy.
 
-:class:`DiagnosticsReporter` builds the three reports (inputs, feasibility, timing) from the
-objects that own the facts; the node only turns each :class:`Report` into a DiagnosticStatus.
+:class:`DiagnosticsReporter` builds the four reports (inputs, feasibility, timing, stroke
+sensors) from the objects that own the facts; the node only turns each :class:`Report` into a
+DiagnosticStatus.
 """
 
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ class Level(enum.IntEnum):
 
 @dataclass(frozen=True)
 class Report:
-    """One status: its part ('inputs', 'feasibility', 'timing'), level, message, key values."""
+    """One status: its part (inputs, feasibility, timing, stroke sensors), level, message, keys."""
 
     part: str
     level: Level

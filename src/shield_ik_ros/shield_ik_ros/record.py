@@ -117,7 +117,7 @@ class SetpointRecorder(Node):
                                     else np.full(n, np.nan)))
 
     def on_diagnostics(self, msg):
-        """Keep the latest report of shield_ik_node (all three statuses)."""
+        """Keep the latest report of shield_ik_node (all four statuses)."""
         ours = [s for s in msg.status if s.name.startswith('shield_ik_node:')]
         if ours:
             self._diagnostics = [message_to_dict(s) for s in ours]
