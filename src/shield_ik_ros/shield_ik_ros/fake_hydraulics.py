@@ -9,7 +9,7 @@ before it publishes its first setpoint.
 
 A trajectory point is due at ``header.stamp + time_from_start``, or, with a zero stamp, at its
 arrival + ``time_from_start`` (the joint_trajectory_controller's meaning); the cylinders follow
-the point extrapolated with its velocity and acceleration. Parameters and faults: docs/node.md.
+the point extrapolated with its velocity and acceleration. Parameters and faults: docs/tools.md.
 """
 
 import math
@@ -143,7 +143,7 @@ class FakeHydraulics(Node):
             if name not in PARAMETERS and name != 'use_sim_time' \
                     and not name.startswith('qos_overrides.'):
                 raise StartupError(name, f'unknown parameter for {NODE_NAME} (misspelled? see '
-                                   'docs/node.md)')
+                                   'docs/tools.md)')
         for name, p in list(overrides.items()):
             # `rate_hz: 200` or `initial_strokes_m: [0, 1]` in YAML are integers: accept them.
             value = p.value
