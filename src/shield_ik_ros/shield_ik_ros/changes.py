@@ -65,18 +65,3 @@ class ParameterChanges:
         """The complete accepted change, ``(settings, machine or None, names)``, or None."""
         staged, self._staged = self._staged, None
         return staged
-
-    @property
-    def settings(self):
-        """The accepted NodeSettings (in force once the tick has taken them)."""
-        return self._accepted[0]
-
-    def in_force(self):
-        """The writable parameters accepted, ``{name: value}`` (what get_parameters says)."""
-        if self._accepted is None:
-            return {}
-        settings, machine_values = self._accepted
-        values = {n: v for n, v in settings.parameters().items()
-                  if not self._node_parameters[n].read_only}
-        values.update({n: machine_values[n] for n in RUNTIME_MACHINE_PARAMETERS})
-        return values

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from .feedback import FollowingError, PoseFromStrokes, SetpointHistory, StrokeFeedback
 from .inputs import GuidanceInputs
+from .parameters import NODE_PARAMETERS
 from .setpoints import SetpointDecider, TickState
 
 __all__ = ['Status', 'StepResult', 'TickController']
@@ -132,6 +133,17 @@ class TickController:
                 != (old.sensor_sigma_m, old.sensor_alpha, old.feedback_stroke_margin_m)):
             self.estimate.configure(self.machine, s.sensor_sigma_m, s.sensor_alpha,
                                     s.feedback_stroke_margin_m)
+
+    def in_force(self):
+        """The writable parameters the tick runs on, ``{name: value}`` (for diagnostics)."""
+        values = {n: v for n, v in self.settings.parameters().items()
+                  if not NODE_PARAMETERS[n].read_only}
+        m = self.machine
+        values.update({'limits.max_speed_m_s': float(m.max_speed[0]),
+                       'limits.max_accel_m_s2': float(m.max_accel[0]),
+                       'limits.max_sway_angle_deg': m.max_sway_angle_deg,
+                       'limits.max_condition_number': m.max_condition_number})
+        return values
 
     # ------------------------------------------------------------------ lifecycle
     def activate(self):

@@ -9,7 +9,7 @@ before it publishes its first setpoint.
 
 A trajectory point is due at ``header.stamp + time_from_start``, or, with a zero stamp, at its
 arrival + ``time_from_start`` (the joint_trajectory_controller's meaning); the cylinders follow
-the point extrapolated with its velocity and acceleration. Parameters and faults: docs/node.md.
+the point extrapolated with its velocity and acceleration. Parameters and faults: docs/tools.md.
 """
 
 import sys

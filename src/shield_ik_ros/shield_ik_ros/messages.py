@@ -3,13 +3,19 @@
 import array
 
 from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-__all__ = ['SetpointMessages']
+from .diagnostics import Level
+
+_LEVEL_BYTES = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
+                Level.ERROR: DiagnosticStatus.ERROR}
+
+__all__ = ['diagnostic_array', 'SetpointMessages']
 
 
 class SetpointMessages:
@@ -74,3 +80,14 @@ class SetpointMessages:
         o.x, o.y, o.z, o.w = (float(x) for x in result.quaternion)
         out.pose.covariance = result.covariance.reshape(36).tolist()
         return out
+
+
+def diagnostic_array(reports, stamp, name, fqn, hardware_id):
+    """The /diagnostics message of :class:`~.diagnostics.Report` objects, one status each."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = [DiagnosticStatus(
+        level=_LEVEL_BYTES[r.level], name=f'{name}: {r.part}', message=r.message,
+        hardware_id=hardware_id, values=[KeyValue(key='node', value=fqn)]
+        + [KeyValue(key=k, value=v) for k, v in r.values]) for r in reports]
+    return msg

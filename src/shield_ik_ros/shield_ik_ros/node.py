@@ -15,7 +15,7 @@ import gc
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Accel, PoseStamped, PoseWithCovarianceStamped, Twist
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -33,8 +33,8 @@ from .changes import ParameterChanges
 from .controller import TickController
 from .deadline import DeadlineLoop
 from .declare import current_values, declare_schema
-from .diagnostics import DiagnosticsReporter, Level
-from .messages import SetpointMessages
+from .diagnostics import DiagnosticsReporter
+from .messages import diagnostic_array, SetpointMessages
 from .parameters import CLOCK_PARAMETERS, NODE_PARAMETERS, PARAMETERS
 from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns
 from .qos import INPUT_QOS, SETPOINT_QOS
@@ -47,8 +47,6 @@ __all__ = ['ShieldIkNode', 'TakenByTickThread', 'main', 'EXIT_CONFIG_ERROR']
 
 #: Exit status for an invalid start-up configuration.
 EXIT_CONFIG_ERROR = 2
-_LEVEL_BYTES = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
-                Level.ERROR: DiagnosticStatus.ERROR}
 
 
 class TakenByTickThread(CallbackGroup):
@@ -432,16 +430,11 @@ class ShieldIkNode(LifecycleNode):
                    reporter.feasibility(c.decider, c.following, c.lifecycle),
                    reporter.timing(self._stats, s.rate_hz,
                                    s.trajectory_lead_s if s.output != 'commands' else None,
-                                   self._changes.in_force()),
+                                   c.in_force()),
                    reporter.sensors(c.feedback, c.estimate, s, now.nanoseconds))
-        msg = DiagnosticArray()
-        msg.header.stamp = now.to_msg()
-        name, fqn = self.get_name(), self.get_fully_qualified_name()
-        hardware_id = f'shield thrust mechanism ({c.machine.cylinder_count} cylinders)'
-        msg.status = [DiagnosticStatus(
-            level=_LEVEL_BYTES[r.level], name=f'{name}: {r.part}', message=r.message,
-            hardware_id=hardware_id, values=[KeyValue(key='node', value=fqn)]
-            + [KeyValue(key=k, value=v) for k, v in r.values]) for r in reports]
+        msg = diagnostic_array(reports, now.to_msg(), self.get_name(),
+                               self.get_fully_qualified_name(),
+                               f'shield thrust mechanism ({c.machine.cylinder_count} cylinders)')
         self._pub_diagnostics.publish(msg)
 
     # ------------------------------------------------------------------ shutdown

@@ -72,14 +72,7 @@ class Rig:
 
     def in_force(self):
         """The writable values the controller runs on (settings and machine limits)."""
-        values = {n: v for n, v in self.c.settings.parameters().items()
-                  if not PARAMETERS[n].read_only}
-        m = self.c.machine
-        values.update({'limits.max_speed_m_s': float(m.max_speed[0]),
-                       'limits.max_accel_m_s2': float(m.max_accel[0]),
-                       'limits.max_sway_angle_deg': m.max_sway_angle_deg,
-                       'limits.max_condition_number': m.max_condition_number})
-        return values
+        return self.c.in_force()
 
     # ------------------------------------------------------------------ inputs and ticks
     def pose(self, position=None, quaternion=IDENTITY, stamp_ns=None, frame_id=None):
