@@ -160,23 +160,74 @@ def feasibility(decider, following=None, lifecycle='active'):
     return r, keys(r)
 
 
-FEASIBILITY_TESTED = set()
+def _moved(d, tgt=None, stop=None):
+    """``d`` after one more tick (the third) toward ``tgt`` (default target()), or ``stop``."""
+    d.tick(T0 + 2 * PERIOD, target() if tgt is None else tgt, T0 + 2 * PERIOD, PERIOD, stop)
+    return d
 
 
-def tested(*states):
-    FEASIBILITY_TESTED.update(states)
+def _stale(d):
+    """``d`` a second on with no newer target than the one it had at T0."""
+    d.tick(T0 + SEC, target(), T0, PERIOD)
+    return d
+
+
+def _guard_refuses(patch):
+    d = tracking()
+    patch.setattr(setpoints, 'solve', lambda *a, **k: type('S', (), dict(
+        feasible=True, violations=[], strokes=np.full(N, np.inf), velocities=np.zeros(N),
+        accelerations=np.zeros(N)))())
+    return _moved(d)
+
+
+def _tick_raises(patch):
+    def boom(*args, **kwargs):
+        raise ValueError('math domain error')
+    d = tracking()
+    patch.setattr(setpoints, 'extrapolate', boom)
+    return _moved(d)
+
+
+def _stopped_from_outside(stop, reason):
+    def reach(patch):
+        d = tracking()
+        d.stop_reason = reason
+        return _moved(d, stop=stop)
+    return reach
+
+
+EXTERNAL_STOPS = {
+    TickState.HOLD_FOLLOWING: 'following error cylinder_03 +25.00 mm (max 0.02 m)',
+    TickState.HOLD_FEEDBACK: 'joint_states 0.600 s old > feedback_timeout_s 0.5'}
+
+#: A decider in each state, reached as the node's tick reaches it (``patch`` is a monkeypatch
+#: for the two states only a broken solve or extrapolation reaches). The tests below start from
+#: these; test_feasibility_covers_every_state runs them all itself, so it holds in any order.
+IN_STATE = {
+    TickState.WAITING_FEEDBACK: lambda patch: make_decider(),
+    TickState.WAITING: lambda patch: make_decider(NodeSettings(require_feedback=False)),
+    TickState.TRACKING: lambda patch: tracking(),
+    TickState.TRANSITION: lambda patch: _moved(tracking(), target(advance=0.55)),
+    TickState.HOLD_UNREACHABLE: lambda patch: _moved(tracking(), target(advance=3.0)),
+    TickState.HOLD_STALE: lambda patch: _stale(tracking()),
+    TickState.SCALED: lambda patch: _moved(tracking(NodeSettings(
+        unreachable_policy='scale_speed')), target(advance=0.55, v=(0.3, 0.0, 0.0))),
+    TickState.HOLD_GUARD: _guard_refuses,
+    TickState.HOLD_FAULT: _tick_raises,
+    **{stop: _stopped_from_outside(stop, reason) for stop, reason in EXTERNAL_STOPS.items()},
+    TickState.INACTIVE: lambda patch: _moved(tracking(), stop=TickState.INACTIVE),
+}
 
 
 def test_feasibility_waiting_for_feedback_is_warn():
-    r, v = feasibility(make_decider())
+    r, v = feasibility(IN_STATE[TickState.WAITING_FEEDBACK](None))
     assert (r.level, r.message) == (Level.WARN, TickState.WAITING_FEEDBACK.text)
     assert v == {'lifecycle': 'active', 'state': TickState.WAITING_FEEDBACK.text,
                  'unreachable_policy': 'hold'}
-    tested(TickState.WAITING_FEEDBACK)
 
 
 def test_feasibility_waiting_for_a_target_is_warn():
-    d = make_decider(NodeSettings(require_feedback=False))
+    d = IN_STATE[TickState.WAITING](None)
     r, v = feasibility(d)
     assert (r.level, r.message) == (Level.WARN, TickState.WAITING.text)
     assert v == {'lifecycle': 'active', 'state': TickState.WAITING.text,
@@ -187,11 +238,10 @@ def test_feasibility_waiting_for_a_target_is_warn():
     r, v = feasibility(d)
     assert (r.level, r.message) == (Level.WARN, TickState.WAITING.text)
     assert v['stream'] == StreamMode.STOPPED.value and v['strokes m'].split() == ['0.5000'] * N
-    tested(TickState.WAITING)
 
 
 def test_feasibility_tracking_is_ok_with_the_strokes():
-    d = tracking()
+    d = IN_STATE[TickState.TRACKING](None)
     r, v = feasibility(d)
     assert (r.level, r.message) == (Level.OK, 'all limits hold')
     assert v['state'] == 'tracking' and v['lifecycle'] == 'active'
@@ -200,12 +250,10 @@ def test_feasibility_tracking_is_ok_with_the_strokes():
     assert v['strokes m'].split() == ['0.5000'] * N
     assert 'violations' not in v and 'held strokes m' not in v
     assert 'stream time to go s' not in v and 'following error max m' not in v
-    tested(TickState.TRACKING)
 
 
 def test_feasibility_transition_is_ok_with_the_time_to_go():
-    d = tracking()
-    d.tick(T0 + 2 * PERIOD, target(advance=0.55), T0 + 2 * PERIOD, PERIOD)
+    d = IN_STATE[TickState.TRANSITION](None)
     assert d.state is TickState.TRANSITION
     go = d.sample.remaining_s
     assert 2.0 < go < 4.0                       # 50 mm at 0.02 m/s^2: about 3.2 s
@@ -214,12 +262,10 @@ def test_feasibility_transition_is_ok_with_the_time_to_go():
     assert v['stream'] == StreamMode.TRANSITION.value
     assert v['stream time to go s'] == f'{go:.3f}'
     assert 'strokes m' in v
-    tested(TickState.TRANSITION)
 
 
 def test_feasibility_unreachable_is_error_naming_cylinders_and_limits():
-    d = tracking()
-    d.tick(T0 + 2 * PERIOD, target(advance=3.0), T0 + 2 * PERIOD, PERIOD)
+    d = IN_STATE[TickState.HOLD_UNREACHABLE](None)
     r, v = feasibility(d)
     assert r.level is Level.ERROR
     assert r.message.startswith(TickState.HOLD_UNREACHABLE.text + ': cylinder 1: stroke_max 3 m '
@@ -233,7 +279,6 @@ def test_feasibility_unreachable_is_error_naming_cylinders_and_limits():
     d.tick(T0 + 3 * PERIOD, target(lateral=0.3), T0 + 3 * PERIOD, PERIOD)
     r, v = feasibility(d)
     assert v['limits at fault'] == 'ring_sway shield_sway'
-    tested(TickState.HOLD_UNREACHABLE)
 
 
 def test_feasibility_stopping_reports_the_time_to_standstill():
@@ -253,16 +298,13 @@ def test_feasibility_stale_is_error_without_an_earlier_stops_reasons():
     d = tracking()
     d.tick(T0 + 2 * PERIOD, target(lateral=0.3), T0 + 2 * PERIOD, PERIOD)
     assert d.state is TickState.HOLD_UNREACHABLE
-    d.tick(T0 + SEC, target(), T0, PERIOD)
-    r, v = feasibility(d)
+    r, v = feasibility(_stale(d))
     assert (r.level, r.message) == (Level.ERROR, TickState.HOLD_STALE.text)
     assert 'held strokes m' in v and 'violations' not in v
-    tested(TickState.HOLD_STALE)
 
 
 def test_feasibility_scaled_is_warn_with_the_factor():
-    d = tracking(NodeSettings(unreachable_policy='scale_speed'))
-    d.tick(T0 + 2 * PERIOD, target(advance=0.55, v=(0.3, 0.0, 0.0)), T0 + 2 * PERIOD, PERIOD)
+    d = IN_STATE[TickState.SCALED](None)
     assert d.state is TickState.SCALED
     r, v = feasibility(d)
     assert r.level is Level.WARN
@@ -270,15 +312,10 @@ def test_feasibility_scaled_is_warn_with_the_factor():
     assert v['scale factor'] == f'{d.scale:.6g}' and v['unreachable_policy'] == 'scale_speed'
     assert v['limits at fault'] == 'speed'
     assert 'strokes m' in v
-    tested(TickState.SCALED)
 
 
 def test_feasibility_guard_is_error_with_the_refusal(monkeypatch):
-    d = tracking()
-    monkeypatch.setattr(setpoints, 'solve', lambda *a, **k: type('S', (), dict(
-        feasible=True, violations=[], strokes=np.full(N, np.inf), velocities=np.zeros(N),
-        accelerations=np.zeros(N)))())
-    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD)
+    d = IN_STATE[TickState.HOLD_GUARD](monkeypatch)
     assert d.state is TickState.HOLD_GUARD
     r, v = feasibility(d)
     assert r.level is Level.ERROR
@@ -286,41 +323,27 @@ def test_feasibility_guard_is_error_with_the_refusal(monkeypatch):
                                 'stroke inf; cylinder 2 stroke inf')
     assert v['output guard'] == d.guard_reason and v['output guard'].endswith('and 19 more')
     assert 'violations' not in v
-    tested(TickState.HOLD_GUARD)
 
 
 def test_feasibility_fault_is_error_with_the_exception(monkeypatch):
-    d = tracking()
-
-    def boom(*args, **kwargs):
-        raise ValueError('math domain error')
-
-    monkeypatch.setattr(setpoints, 'extrapolate', boom)
-    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD)
+    d = IN_STATE[TickState.HOLD_FAULT](monkeypatch)
     r, v = feasibility(d)
     assert (r.level, r.message) == (
         Level.ERROR, TickState.HOLD_FAULT.text + ': ValueError: math domain error')
     assert v['internal error'] == 'ValueError: math domain error'
     assert 'held strokes m' in v
-    tested(TickState.HOLD_FAULT)
 
 
-@pytest.mark.parametrize('stop, reason', [
-    (TickState.HOLD_FOLLOWING, 'following error cylinder_03 +25.00 mm (max 0.02 m)'),
-    (TickState.HOLD_FEEDBACK, 'joint_states 0.600 s old > feedback_timeout_s 0.5')])
+@pytest.mark.parametrize('stop, reason', list(EXTERNAL_STOPS.items()))
 def test_feasibility_external_stop_is_error_with_its_reason(stop, reason):
-    d = tracking()
-    d.stop_reason = reason
-    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD, stop)
+    d = IN_STATE[stop](None)
     r, v = feasibility(d)
     assert (r.level, r.message) == (Level.ERROR, f'{stop.text}: {reason}')
     assert v['stop reason'] == reason and 'held strokes m' in v
-    tested(stop)
 
 
 def test_feasibility_deactivating_is_ok_then_the_lifecycle_state_is_reported():
-    d = tracking()
-    d.tick(T0 + 2 * PERIOD, target(), T0 + 2 * PERIOD, PERIOD, TickState.INACTIVE)
+    d = IN_STATE[TickState.INACTIVE](None)
     r, v = feasibility(d, lifecycle='deactivating')
     assert (r.level, r.message) == (Level.OK, TickState.INACTIVE.text)
     assert v['lifecycle'] == 'deactivating' and v['state'] == TickState.INACTIVE.text
@@ -333,7 +356,6 @@ def test_feasibility_deactivating_is_ok_then_the_lifecycle_state_is_reported():
     d.tick(T0 + 3 * PERIOD, target(advance=3.0), T0 + 3 * PERIOD, PERIOD)
     assert feasibility(d, lifecycle='inactive')[0].level is Level.OK
     assert feasibility(d)[0].level is Level.ERROR
-    tested(TickState.INACTIVE)
 
 
 def test_feasibility_reports_the_following_error_and_warns_beyond_the_warn_level():
@@ -361,9 +383,17 @@ def test_feasibility_reports_the_following_error_and_warns_beyond_the_warn_level
     assert feasibility(d, following)[0].level is Level.ERROR
 
 
-def test_feasibility_covers_every_state():
-    # Runs after the tests above (pytest keeps the file's order).
-    assert FEASIBILITY_TESTED == set(TickState)
+def test_feasibility_covers_every_state(monkeypatch):
+    # A new TickState fails here until IN_STATE (and so a test above) reaches it. Each state is
+    # reached here, not recorded by the other tests: this holds alone and in any order.
+    assert set(IN_STATE) == set(TickState), set(TickState) ^ set(IN_STATE)
+    for state, reach in IN_STATE.items():
+        with monkeypatch.context() as patch:
+            d = reach(patch)
+        lifecycle = 'deactivating' if state is TickState.INACTIVE else 'active'
+        r, v = feasibility(d, lifecycle=lifecycle)
+        assert d.state is state and v['state'] == state.text, (state, d.state)
+        assert (r.level is Level.ERROR) == state.is_hold, (state, r.level, r.message)
 
 
 # ---------------------------------------------------------------- timing
