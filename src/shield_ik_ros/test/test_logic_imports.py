@@ -1,24 +1,51 @@
-"""The node's logic modules import no rclpy (so they are testable and fuzzable without DDS)."""
+"""The node's logic modules import no rclpy (so they are testable and fuzzable without DDS).
+
+Every module of the package is checked, found in its directory: a new module is logic unless it
+is added to ROS_MODULES with its reason.
+"""
 
 import os
+from pathlib import Path
 import subprocess
 import sys
 
-LOGIC_MODULES = ('settings', 'parameters', 'inputs', 'setpoints', 'guard', 'timing',
-                 'diagnostics', 'throttle')
+PACKAGE_DIR = Path(__file__).resolve().parents[1] / 'shield_ik_ros'
+
+#: The modules that may import rclpy at import time, each because it is ROS plumbing itself.
+ROS_MODULES = frozenset((
+    'node',             # the lifecycle node: parameters, topics, timers; its decisions are logic
+    'qos',              # rclpy QoS profiles of the topics, shared by the node and the tools
+    'process',          # signal flag and spin loop of every executable (rclpy executor)
+    'fake_guidance',    # console script: a guidance publisher node
+    'fake_hydraulics',  # console script: the ROS node around hydraulics.py (logic, checked)
+    'record',           # console script record_setpoints: a subscriber node writing a file
+))
+# Not listed, so checked: demo_jump and demo_report are `python -m` tools whose scenario and
+# report code is tested without ROS (test_demo_tools.py); demo_jump imports rclpy in run() only.
+
+
+def package_modules():
+    return sorted(p.stem for p in PACKAGE_DIR.glob('*.py') if p.stem != '__init__')
+
+
+def test_the_allow_list_names_modules_of_the_package():
+    assert ROS_MODULES <= set(package_modules()), ROS_MODULES - set(package_modules())
 
 
 def test_logic_modules_do_not_import_rclpy():
-    # In a fresh interpreter: other tests of the session import rclpy themselves.
-    code = '\n'.join(
-        ['import sys']
-        + [f'import shield_ik_ros.{name}' for name in LOGIC_MODULES]
-        + ["ros = sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.'))",
-           "assert 'shield_ik_ros.setpoints' in sys.modules",
-           "assert not ros, ros",
-           "print('ok')"])
+    logic = [m for m in package_modules() if m not in ROS_MODULES]
+    assert {'setpoints', 'feedback', 'hydraulics'} <= set(logic)     # the directory was read
+    # In a fresh interpreter (other tests of the session import rclpy themselves), one import
+    # at a time: the first module that brings rclpy in is named.
+    code = '\n'.join([
+        'import importlib, sys',
+        f'for name in {logic!r}:',
+        "    importlib.import_module('shield_ik_ros.' + name)",
+        "    ros = sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.'))",
+        "    assert not ros, f'shield_ik_ros.{name} imports {ros[:3]}'",
+        "print('ok')"])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
     result = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
                             text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.strip() == 'ok'
