@@ -61,14 +61,13 @@ def launch(ros, tmp_path):
 
 
 def pytest_collection_modifyitems(config, items):
-    """Process-level ROS tests may be retried twice (pytest-rerunfailures, when installed).
-
-    They time real processes on a shared 2-core machine; a retry absorbs a scheduling hiccup,
-    while a real defect fails every run. The numerical tests are never retried.
+    """The rerun policy, declared here only (README, Tests): a test that talks over DDS (it
+    uses the ``ros`` fixture, itself or through ``launch``) may be retried twice, with
+    pytest-rerunfailures when installed. Discovery and delivery between processes on a shared
+    machine can miss once; a real defect fails all three runs. No other test is retried.
     """
     if not config.pluginmanager.hasplugin('rerunfailures'):
         return
     for item in items:
-        name = item.path.name
-        if name.startswith('test_node_') or name == 'test_fake_guidance.py':
+        if 'ros' in item.fixturenames:
             item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=1))

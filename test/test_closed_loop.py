@@ -15,17 +15,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from shield_ik_core import default_machine, paper_trajectory
 from shield_ik_ros.demo_report import following_error
-import pytest
 import yaml
 
 from node_harness import (arrays, FAKE_GUIDANCE_EXE, INSTALL, Process, setpoint_time_ns,
                           stamp_ns, stream_faults, TIMEOUT_S, values)
-
-try:    # as the other process-level tests (see conftest.py): retried on a scheduling hiccup
-    import pytest_rerunfailures  # noqa: F401
-    pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
-except ImportError:
-    pass
 
 MACHINE = default_machine()
 SHARE = INSTALL / 'shield_ik_ros' / 'share' / 'shield_ik_ros'

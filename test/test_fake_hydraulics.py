@@ -16,12 +16,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from node_harness import INSTALL, Process, stamp_ns, TIMEOUT_S
 
-try:    # as the other process-level tests (see conftest.py): retried on a scheduling hiccup
-    import pytest_rerunfailures  # noqa: F401
-    pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
-except ImportError:
-    pass
-
 FAKE_HYDRAULICS_EXE = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_hydraulics'
 _names = itertools.count()
 
