@@ -3,7 +3,7 @@
 
 Run after building, in the project environment::
 
-    . scripts/env.sh && python bench/bench_node.py            # about 9 minutes
+    . scripts/env.sh && python bench/bench_node.py            # about 11 minutes
     python bench/bench_node.py --quick                          # about 3 minutes, a short look
     python bench/bench_node.py --list                           # the configurations
     python bench/bench_node.py --configs '*-1k,*-1k-hog'        # only those (fnmatch patterns)
@@ -25,11 +25,15 @@ configuration and killed after it):
    ``lock_memory`` true), fed by ``fake_guidance`` (Eq. 37, 10 Hz, looping);
 
 then the node in each mode at 1 kHz with a reliable subscriber of its setpoints
-(``record_setpoints``), the node in each mode at 100 Hz against a bare timer at 100 Hz, and the
-input-to-output latency of each mode at 1 kHz and 100 Hz: this script steps the target pose by
-10 um (small enough for the node's rate limits to let the next tick move) at a random phase of
-the tick grid and times the first setpoint that moves toward it (seen from this process, so the
-number includes this process's own receive latency: an upper bound). The node runs open loop
+(``record_setpoints``), the node in each mode at 100 Hz against a bare timer at 100 Hz, the
+node at 100 Hz as the tests run it (tick_mode 'deadline', normal scheduling) under a flood of
+refused inputs (a child publishing 10,000 a second: zero quaternions, wrong frame ids, absurd
+twists; test_node_hostile_inputs.py's burst, which asserts behaviour only), idle and beside the
+CPU hog, and the input-to-output latency of each mode at 1 kHz and 100 Hz: this script steps
+the target pose by 10 um (small enough for the node's rate limits to let the next tick move)
+at a random phase of the tick grid and times the first setpoint that moves toward it (seen
+from this process, so the number includes this process's own receive latency: an upper
+bound). The node runs open loop
 (``require_feedback:=false`` when it has that parameter: no joint_states), as fed by guidance
 alone. With ``--baseline INSTALL`` (another build, e.g. of an earlier commit), the node of
 that install runs beside each chosen row 'node timer 1 kHz', 'node timer 100 Hz', 'node
@@ -41,6 +45,8 @@ grid stamp, compute time) and every garbage-collector pause to ``stats_file`` at
 bare timer and thread record the same quantities the same way, so the ratios compare like with
 like. Jitter is |period - nominal period| between successive tick starts; a missed tick is a
 grid point with no tick (from the gaps between the ticks' grid stamps), in % of grid points.
+Every node run also times its stop: SIGINT to exit, stats_file written (the process-level
+tests only check that it stops by itself with status 0).
 """
 
 import argparse
@@ -132,6 +138,7 @@ class Config:
     gc_freeze: bool = True
     default: bool = True
     baseline: bool = False          # the --baseline install's node
+    flood: bool = False             # beside a flood of refused inputs (run_flood)
 
 
 def _configs():
@@ -155,6 +162,9 @@ def _configs():
             Config('deadline-100', 'node deadline 100 Hz', 'node', 100.0, 'deadline'),
             Config('timer-1k-nofreeze', 'node timer 1 kHz, gc_freeze false', 'node', 1000.0,
                    gc_freeze=False, default=False)]
+    out += [Config(f'flood-100{suffix}', f'node deadline 100 Hz, normal scheduling, 10 kHz '
+                   f'refused-input flood{tail}', 'node', 100.0, 'deadline', hog=hog, flood=True)
+            for hog, tail, suffix in ((False, '', ''), (True, ', CPU hog', '-hog'))]
     # The --baseline install's node, beside the row of the same mode and rate (its name is
     # completed by --baseline-name).
     out += [Config(f'baseline-{key}', f'{mode} {rate}', 'node',
@@ -288,13 +298,59 @@ def bare_deadline(rate_hz, seconds, out):
     rclpy.try_shutdown()
 
 
+#: The flood's message rate (test_node_hostile_inputs.py's burst), Hz.
+FLOOD_HZ = 10_000.0
+
+
+def run_flood(seconds, out):
+    """Publish refused inputs at FLOOD_HZ for ``seconds`` (child process mode); the count sent
+    and the time it took go to ``out`` (two numbers)."""
+    import rclpy
+    from geometry_msgs.msg import PoseStamped, Twist
+    from shield_ik_ros.qos import INPUT_QOS
+    rclpy.init()
+    node = rclpy.create_node('input_flood')
+    pose_pub = node.create_publisher(PoseStamped, 'target_pose', INPUT_QOS)
+    twist_pub = node.create_publisher(Twist, 'target_twist', INPUT_QOS)
+    zero_quaternion, wrong_frame, absurd = PoseStamped(), PoseStamped(), Twist()
+    zero_quaternion.header.frame_id = 'ring'          # orientation all zero: bad_quaternion
+    wrong_frame.header.frame_id = 'map'
+    wrong_frame.pose.orientation.w = 1.0
+    absurd.angular.z = 1e160                          # out_of_bounds
+    clock = node.get_clock()
+    start = time.monotonic()
+    sent = 0
+    while time.monotonic() < start + seconds:
+        kind = sent % 3
+        if kind == 2:
+            twist_pub.publish(absurd)
+        else:
+            msg = zero_quaternion if kind == 0 else wrong_frame
+            msg.header.stamp = clock.now().to_msg()
+            pose_pub.publish(msg)
+        sent += 1
+        while time.monotonic() < start + sent / FLOOD_HZ:    # pacing, as the test's burst
+            pass
+    Path(out).write_text(f'{sent} {time.monotonic() - start}\n', encoding='utf-8')
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
 # ---------------------------------------------------------------------------- statistics
 def tick_stats(paths):
     """Statistics of the stats files of one configuration's rounds (warm-up dropped)."""
     jitter, latency, compute, gc_pauses = [], [], [], []
     ticks = expected = missed = 0
     span_s = 0.0
+    stop_s, flood_sent, flood_s, lowest_1s = [], 0, 0.0, []
     for path in paths:
+        side = Path(f'{path}.stop')
+        if side.exists():
+            stop_s.append(float(side.read_text(encoding='utf-8')))
+        side = Path(f'{path}.flood')
+        if side.exists():
+            n, t = side.read_text(encoding='utf-8').split()
+            flood_sent, flood_s = flood_sent + int(n), flood_s + float(t)
         d = np.load(path)
         start = d['start_ns']
         keep = start >= start[0] + WARMUP_S * 1e9
@@ -306,6 +362,10 @@ def tick_stats(paths):
         gc_pauses.append(d['gc_pauses'])
         span = (start[-1] - start[0]) * 1e-9
         span_s += span
+        # Ticks in each whole second of the window (the tests' burst lasts about one).
+        edges = np.arange(start[0], start[-1], 1_000_000_000)
+        if len(edges) > 1:
+            lowest_1s.append(int(np.diff(np.searchsorted(start, edges)).min()))
         ticks += len(start) - 1
         # Grid points with no tick: from the ticks' grid stamps (start - latency).
         gaps = np.rint(np.diff(start - lat) / period).astype(np.int64)
@@ -325,18 +385,27 @@ def tick_stats(paths):
         'gc_by_generation': {g: int(np.sum(gc_pauses[:, 0] == g)) for g in (0, 1, 2)}
         if len(gc_pauses) else {},
         'gc_max_us': float(gc_pauses[:, 1].max() * 1e-3) if len(gc_pauses) else 0.0,
+        'stop_s': stop_s,
+        'flood_hz': flood_sent / flood_s if flood_s else None,
+        'lowest_1s_ticks': min(lowest_1s) if lowest_1s else None,
     }
 
 
 # ---------------------------------------------------------------------------- phases
 def stop(proc, timeout=10):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    """SIGINT, then a kill after ``timeout``; seconds from the signal to its exit (None: it had
+    exited already, or was killed)."""
+    if proc.poll() is not None:
+        return None
+    start = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
+    return time.monotonic() - start
 
 
 def run_bare(config, seconds, tmp, tag):
@@ -374,20 +443,33 @@ def run_node(config, seconds, tmp, tag):
          '-p', f'rate_hz:={config.rate_hz}', '-p', f'stats_file:={out}',
          '-p', f'gc_freeze:={"true" if config.gc_freeze else "false"}']
         + (baseline_open_loop_args() if config.baseline else open_loop_args())
-        + (DEADLINE_ARGS if config.mode == 'deadline' else []),
+        + (['-p', 'tick_mode:=deadline'] if config.flood else
+           DEADLINE_ARGS if config.mode == 'deadline' else []),
         env=install_env(BASELINE) if config.baseline else env(), stdout=log,
         stderr=subprocess.STDOUT)
     guidance = subprocess.Popen(
         [str(LIB / 'fake_guidance'), '--ros-args', '-p', 'loop:=true',
          '-p', 'wait_for_subscribers:=1'], env=env(), stdout=log, stderr=subprocess.STDOUT)
+    flood = None
+    if config.flood:
+        flood = subprocess.Popen([sys.executable, __file__, '--flood', str(seconds + 1.0),
+                                  f'{out}.flood'], env=env(), stdout=log,
+                                 stderr=subprocess.STDOUT)
     try:
         time.sleep(seconds + 1.0)      # start-up, then the measured window
     finally:
+        if flood is not None:
+            try:
+                flood.wait(30)         # it ends by itself, having written its count
+            except subprocess.TimeoutExpired:
+                stop(flood)
         stop(guidance)
-        stop(node)
+        stopped = stop(node)
         if recorder is not None:
             stop(recorder)
         log.close()
+    if stopped is not None:
+        Path(f'{out}.stop').write_text(f'{stopped}\n', encoding='utf-8')
     return out
 
 
@@ -628,6 +710,26 @@ def report(results, args, started):
         lines.append(f"| {config.name} | {r['ticks']} | {r['missed']} ({r['missed_pct']:.3f}) | "
                      f"{r['rate_hz']:.2f} | {fmt(r['jitter_us'])} | {fmt(r['latency_us'])} | "
                      f"{fmt(r['compute_us'], 1)} | {gc_text} |")
+    floods = [(c, r) for c, r in results['ticks'] if c.flood]
+    if floods:
+        lines += ['', '## Refused-input flood (100 Hz)', '',
+                  'The node as the process-level tests run it, beside a child publishing '
+                  'refused inputs; the fewest ticks in any whole second of the measured windows '
+                  '(100 at the full rate):', '',
+                  '| run | flood sent (Hz) | missed (%) | fewest ticks in 1 s |',
+                  '|---|---|---|---|']
+        for config, r in floods:
+            sent = f"{r['flood_hz']:.0f}" if r['flood_hz'] else 'n/a'
+            lines.append(f"| {config.name} | {sent} | {r['missed_pct']:.3f} | "
+                         f"{r['lowest_1s_ticks']} |")
+    stops = [(c, r['stop_s']) for c, r in results['ticks'] if c.kind == 'node' and r['stop_s']]
+    if stops:
+        lines += ['', '## Stop on SIGINT', '',
+                  'From SIGINT to the exit of the node (stats_file written), each round, s:', '',
+                  '| run | rounds | max | each |', '|---|---|---|---|']
+        for config, times in stops:
+            lines.append(f"| {config.name} | {len(times)} | {max(times):.3f} | "
+                         f"{' '.join(f'{t:.3f}' for t in times)} |")
     by = {config.key: r for config, r in results['ticks']}
     goals = goal_lines(by)
     if goals:
@@ -672,8 +774,11 @@ def main():
                         help=argparse.SUPPRESS)
     parser.add_argument('--bare-deadline', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'),
                         help=argparse.SUPPRESS)
+    parser.add_argument('--flood', nargs=2, metavar=('SECONDS', 'OUT'), help=argparse.SUPPRESS)
     argv = sys.argv[1:]
     args = parser.parse_args(argv)
+    if args.flood:
+        return run_flood(float(args.flood[0]), args.flood[1])
     if args.bare or args.bare_deadline:
         gc.freeze()
         fn, a = (bare_timer, args.bare) if args.bare else (bare_deadline, args.bare_deadline)
