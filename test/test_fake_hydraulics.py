@@ -214,9 +214,8 @@ def test_sensor_noise_has_the_given_deviation(hydraulics):
 def test_signal_stops_it_cleanly(hydraulics, sig):
     proc, probe = hydraulics()
     probe.wait_for_joint_states()
-    rc, seconds = proc.stop(sig)
+    rc, _ = proc.stop(sig)       # killed after TIMEOUT_S (status -9) if it ignored the signal
     assert rc == 0, proc.output()
-    assert seconds < 2.0
     assert 'stopping' in proc.output()
 
 

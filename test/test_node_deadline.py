@@ -65,12 +65,14 @@ def test_deadline_tick_applies_a_rate_change_on_a_new_grid(launch):
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_deadline_tick_stops_on_a_signal_within_two_seconds(launch, sig):
+def test_deadline_tick_stops_cleanly_on_a_signal(launch, sig):
     proc, probe = launch({'tick_mode': 'deadline', 'rate_hz': 1000.0,
                           'realtime_priority': 10, 'lock_memory': True})
     msg = pose_msg(POSITION, IDENTITY, probe.now_ns())
     assert probe.spin_until(lambda: len(probe.setpoints) > 100,
                             every=lambda: probe.pose_pub.publish(msg))
-    rc, seconds = proc.stop(sig)
-    assert rc == 0 and seconds <= 2.0, (rc, seconds, proc.output())
-    assert 'Traceback' not in proc.output()
+    # By itself, with status 0, through its stop flag (Process.stop kills it after TIMEOUT_S:
+    # status -9). How long it takes is bench/bench_node.py's (stop after SIGINT).
+    rc, _ = proc.stop(sig)
+    assert rc == 0, (rc, proc.output())
+    assert 'stopping' in proc.output() and 'Traceback' not in proc.output()

@@ -1,4 +1,4 @@
-"""Start-up with a bad configuration exits non-zero naming the parameter; signals stop it fast."""
+"""A bad start-up configuration exits non-zero naming the parameter; signals stop it cleanly."""
 
 from pathlib import Path
 import signal
@@ -67,7 +67,7 @@ def test_integer_values_for_float_parameters_are_accepted(launch):
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_the_node_within_two_seconds(launch, sig):
+def test_signal_stops_the_node_cleanly(launch, sig):
     from shield_ik_core import default_machine
     proc, probe = launch({'rate_hz': 1000.0})
     position = default_machine().retracted_position() + [0.5, 0.0, 0.0]
@@ -75,10 +75,11 @@ def test_signal_stops_the_node_within_two_seconds(launch, sig):
     def publish():
         probe.pose_pub.publish(pose_msg(position, (0.0, 0.0, 0.0, 1.0), probe.now_ns()))
     assert probe.spin_until(lambda: len(probe.setpoints) > 100, every=publish)
-    rc, seconds = proc.stop(sig)
-    assert seconds <= 2.0, (seconds, proc.output())
-    assert rc == 0, proc.output()
-    assert 'Traceback' not in proc.output()
+    # By itself, with status 0, through its stop flag (Process.stop kills it after TIMEOUT_S:
+    # status -9). How long it takes is bench/bench_node.py's (stop after SIGINT).
+    rc, _ = proc.stop(sig)
+    assert rc == 0, (rc, proc.output())
+    assert 'stopping' in proc.output() and 'Traceback' not in proc.output()
 
 
 EXPLICIT = """/**:
