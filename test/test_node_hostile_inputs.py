@@ -2,7 +2,8 @@
 
 Each absurd input is sent on its own to a tracking node; the node must count it under its
 reason, stay alive, keep publishing, and track the next valid target exactly. Then a burst of
-10,000 mixed messages at 10 kHz: the node keeps its rate and counts every reason.
+10,000 mixed messages at 10 kHz: the node keeps ticking on its grid, counts every reason and
+logs each once a second with the count of those it did not log.
 """
 
 import time
@@ -11,7 +12,7 @@ from geometry_msgs.msg import Accel, Twist
 import numpy as np
 from shield_ik_core import default_machine, solve
 
-from node_harness import arrays, pose_msg, values, vector_msg
+from node_harness import arrays, pose_msg, stamp_ns, values, vector_msg
 
 MACHINE = default_machine()
 START = MACHINE.retracted_position() + np.array([0.6, 0.0, 0.0])
@@ -76,62 +77,73 @@ def test_each_absurd_input_is_refused_and_the_next_valid_target_is_tracked(launc
     assert 'Traceback' not in proc.output()
 
 
-def test_a_10khz_burst_of_mixed_inputs_keeps_the_rate_and_is_counted(launch):
+#: What the burst sends, one kind in five each: (reason counted, the node's log line for it).
+BURST_REFUSALS = (('bad_quaternion', 'rejected target_pose: bad_quaternion'),
+                  ('out_of_bounds', 'rejected target_twist: out_of_bounds'),
+                  ('wrong_frame_id', 'rejected target_pose: wrong_frame_id'))
+
+
+def test_a_10khz_burst_of_mixed_inputs_is_ticked_through_counted_and_logged_once(launch):
     proc, probe = launch({'diagnostics_period_s': 0.2, 'input_timeout_s': 2.0},
                          reliable_inputs=False)
     track(probe, START)
     rng = np.random.default_rng(11)
+
+    def refused(kind):
+        if kind == 'bad_quaternion':
+            return probe.pose_pub, pose_msg(START, (0.0, 0.0, 0.0, 0.0), probe.now_ns())
+        if kind == 'out_of_bounds':
+            return probe.twist_pub, vector_msg(Twist, ZERO, (0.0, 0.0, 1e160))
+        return probe.pose_pub, pose_msg(START, IDENTITY, probe.now_ns(), frame_id='map')
     messages = []
     for i in range(10_000):
         kind = i % 5
-        now = probe.now_ns()
         if kind == 0:
             messages.append((probe.pose_pub, pose_msg(START + [1e-4 * rng.random(), 0, 0],
-                                                      IDENTITY, now)))
-        elif kind == 1:
-            messages.append((probe.pose_pub, pose_msg(START, (0.0, 0.0, 0.0, 0.0), now)))
-        elif kind == 2:
-            messages.append((probe.twist_pub, vector_msg(Twist, ZERO, (0.0, 0.0, 1e160))))
-        elif kind == 3:
-            messages.append((probe.pose_pub, pose_msg(START, IDENTITY, now, frame_id='map')))
+                                                      IDENTITY, probe.now_ns())))
+        elif kind < 4:
+            messages.append(refused(BURST_REFUSALS[kind - 1][0]))
         else:
             messages.append((probe.accel_pub, vector_msg(Accel, ZERO, ZERO)))
-    reports_before = len(probe.diagnostics)
     start = time.monotonic()
+    burst_start_ns = probe.now_ns()
     for i, (publisher, msg) in enumerate(messages):
         publisher.publish(msg)
         while time.monotonic() < start + (i + 1) * 1e-4:    # 10 kHz pacing
             pass
-    burst_s = time.monotonic() - start
+    burst_end_ns = probe.now_ns()
     assert proc.proc.poll() is None, proc.output()
-    # The node kept its 100 Hz through the burst, by its own timing reports (queued while the
-    # test was busy publishing; 0.2 s apart).
-    assert probe.spin_until(lambda: len(probe.diagnostics) >= reports_before + 4 * burst_s / 0.2)
-    timing = [values(s) for report in probe.diagnostics[reports_before:] for s in report
-              if s.name.endswith(': timing') and 'achieved rate Hz' in values(s)]
-    assert len(timing) >= 3 * burst_s / 0.2
-    # Generous: a loaded machine misses some ticks; a node swamped by its inputs would not
-    # come near (the benchmark measures the real figures).
-    rates = [float(t['achieved rate Hz']) for t in timing]
-    assert np.median(rates) > 90.0 and min(rates) > 50.0, rates
-    probe.spin_for_messages(probe.setpoints, 20)
+    # The node ticked and reported through the burst: setpoints and timing reports stamped
+    # during it (queued while this process was busy publishing), every stamp on the tick grid
+    # (the launch fixture). How many it managed is bench/bench_node.py's (the flood rows).
+    assert probe.spin_until(lambda: probe.setpoints
+                            and stamp_ns(probe.setpoints[-1]) > burst_end_ns)
+    assert any(burst_start_ns < stamp_ns(m) < burst_end_ns for m in probe.setpoints)
+    assert probe.spin_until(lambda: probe.diagnostics_ns
+                            and probe.diagnostics_ns[-1] > burst_end_ns)
+    assert any(burst_start_ns < t < burst_end_ns and any(s.name.endswith(': timing') for s in r)
+               for r, t in zip(probe.diagnostics, probe.diagnostics_ns))
+    # Each reason counted, never more often than sent (2,000 each; best effort may lose some).
     status = probe.wait_for_status('inputs', lambda s: all(
-        int(values(s)[f'rejected {r}']) > 0
-        for r in ('bad_quaternion', 'out_of_bounds', 'wrong_frame_id')))
+        int(values(s)[f'rejected {r}']) > 0 for r, _ in BURST_REFUSALS))
     assert status is not None, probe.latest_status('inputs')
+    assert all(int(values(status)[f'rejected {r}']) <= 2000 for r, _ in BURST_REFUSALS), status
     assert int(values(status)['received target_pose']) > 100
     track(probe, START + [0.01, 0.0, 0.0])
     # Each reason is logged at most once a second, saying how many it did not log: a flood
     # of refused inputs must not cost the tick a log call each (docs/node.md, Bad input).
-    # A second later one more refused quaternion is logged, with the count of the burst's.
-    bad = pose_msg(START, (0.0, 0.0, 0.0, 0.0), probe.now_ns())
-    probe.spin_until(lambda: time.monotonic() > start + burst_s + 1.1)
+    # A second later one more of each is logged, with the count of the burst's.
+    def lines(needle):
+        return [line for line in proc.output().splitlines() if needle in line]
 
-    def lines():
-        return [line for line in proc.output().splitlines()
-                if 'rejected target_pose: bad_quaternion' in line]
-    assert probe.spin_until(lambda: len(lines()) >= 2, every=lambda: probe.pose_pub.publish(bad),
-                            period_s=0.2)
+    def one_of_each():
+        for kind, _ in BURST_REFUSALS:
+            publisher, msg = refused(kind)
+            publisher.publish(msg)
+    assert probe.spin_until(lambda: all(len(lines(n)) >= 2 for _, n in BURST_REFUSALS),
+                            every=one_of_each, period_s=0.2)
     elapsed_s = time.monotonic() - start
-    assert len(lines()) <= elapsed_s + 2, (len(lines()), elapsed_s)
-    assert 'more not logged since the last such line' in lines()[1], lines()[:2]
+    for _, needle in BURST_REFUSALS:
+        logged = lines(needle)
+        assert len(logged) <= elapsed_s + 2, (needle, len(logged), elapsed_s)
+        assert 'more not logged since the last such line' in logged[1], logged[:2]

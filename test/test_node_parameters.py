@@ -36,16 +36,14 @@ def get_parameter(probe, name):
     return Parameter.from_parameter_msg(ParameterMsg(name=name, value=response.values[0])).value
 
 
-def grid_and_rate(probe, seconds):
-    """(smallest stamp difference ns, received rate Hz) over ``seconds`` of stamps."""
+def stamp_steps(probe, seconds):
+    """The differences (ns) between consecutive stamps over ``seconds`` of stamps."""
     msgs = probe.spin_for_messages(probe.setpoints, 1)
     start = len(probe.setpoints)
     t0 = stamp_ns(msgs[0])
     assert probe.spin_until(lambda: stamp_ns(probe.setpoints[-1]) - t0 >= seconds * 1e9,
                             timeout=seconds * 4 + TIMEOUT_S)
-    stamps = np.array([stamp_ns(m) for m in probe.setpoints[start - 1:]])
-    assert np.all(np.diff(stamps) > 0), 'stamps must increase'
-    return int(np.diff(stamps).min()), (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+    return np.diff([stamp_ns(m) for m in probe.setpoints[start - 1:]])
 
 
 def start_tracking(probe, position):
@@ -54,27 +52,28 @@ def start_tracking(probe, position):
 
 
 def test_ticks_follow_the_rate_and_a_rate_change_at_run_time(launch):
-    """The stamps are on the rate's grid (consecutive ones exactly one period apart), and the
-    ticks come at about that rate. A loaded machine may miss ticks (gaps in the grid, counted
-    by the node); the exact rate figures are the benchmark's job (bench/bench_node.py)."""
+    """The stamps are on the rate's grid: consecutive ones exactly one period apart, every
+    difference a whole number of periods, and after a change the new period's. A loaded
+    machine may miss ticks (gaps in the grid, counted by the node); the rate achieved is the
+    benchmark's (bench/bench_node.py)."""
     from shield_ik_core import default_machine
     proc, probe = launch({'input_timeout_s': 60.0, 'diagnostics_period_s': 0.5})
     start_tracking(probe, default_machine().retracted_position() + [0.5, 0.0, 0.0])
-    step, rate = grid_and_rate(probe, 3.0)
-    assert step == 10_000_000 and 70.0 <= rate <= 100.5, (step, rate)
+    steps = stamp_steps(probe, 3.0)
+    assert steps.min() == 10_000_000 and np.all(steps % 10_000_000 == 0), set(steps)
     # An integer for a double parameter is taken at run time, as at start-up.
     probe.expect_rate(250.0)     # before the call: its answer is awaited while spinning
     result = set_parameters(probe, [Parameter('rate_hz', value=250)])
     assert result[0].successful, result[0].reason
     assert get_parameter(probe, 'rate_hz') == 250.0
     assert isinstance(get_parameter(probe, 'rate_hz'), float)
-    # Let the new timer settle, then measure.
+    # Past the change (its one re-anchored difference), then only the new grid.
     probe.spin_for_messages(probe.setpoints, 50)
-    step, rate = grid_and_rate(probe, 3.0)
-    assert step == 4_000_000 and 175.0 <= rate <= 250.5, (step, rate)
-    # The node's own report agrees with what was received.
+    steps = stamp_steps(probe, 3.0)
+    assert steps.min() == 4_000_000 and np.all(steps % 4_000_000 == 0), set(steps)
+    # The node's own report names the new rate.
     status = probe.wait_for_status('timing', lambda s: values(s).get('rate_hz') == '250')
-    assert 175.0 <= float(values(status)['achieved rate Hz']) <= 252.5
+    assert status is not None, probe.latest_status('timing')
 
 
 def test_invalid_changes_are_refused_with_reason_and_old_value_kept(launch):
