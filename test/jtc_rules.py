@@ -159,7 +159,7 @@ def jtc_faults(messages, receive_ns, joint_names, **rules):
     messages : sequence of JointTrajectory
     receive_ns : sequence of int
         Arrival time of each message on the controller's clock, ns (test_node_stream.py: the
-        node's write time plus a transport allowance).
+        time it is due, stamp + trajectory_lead_s, the latest a controller accepts it).
     joint_names : sequence of str
     **rules
         Keyword arguments of :func:`jtc_rejection`.
