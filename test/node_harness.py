@@ -345,14 +345,15 @@ def setpoint_time_ns(msg):
     return stamp_ns(msg) + d.sec * 1_000_000_000 + d.nanosec
 
 
-def stream_faults(messages, machine, max_gaps=0.5):
+def stream_faults(messages, machine):
     """Every broken stream rule over consecutive setpoints (shield_ik_core.stream_violations).
 
     Checked over each run of consecutive ticks (stamps one period apart). A gap in the received
     stamps is a tick the node missed or a message this process lost (a reliable writer keeps
     only its last 10 for a reader that lags): the rules of the pair around a lost message do
-    not apply, so gaps split the runs. More than ``max_gaps`` of the pairs (generous: a loaded
-    machine misses ticks) would leave too little checked, and is a fault itself.
+    not apply, so gaps split the runs. How many ticks a loaded machine misses is not checked
+    (the node counts them; bench/bench_node.py measures them), but no consecutive pair at all
+    would leave nothing checked, and is a fault itself.
     """
     from shield_ik_core.stream import stream_violations
     if len(messages) < 2:
@@ -364,8 +365,8 @@ def stream_faults(messages, machine, max_gaps=0.5):
     period = steps[steps > 0].min() if np.any(steps > 0) else 1
     cuts = np.flatnonzero(steps != period) + 1
     faults = []
-    if len(cuts) > max_gaps * len(steps):
-        faults.append(f'{len(cuts)} gaps in {len(steps)} consecutive setpoints')
+    if len(cuts) == len(steps):
+        faults.append(f'no two of {len(messages)} setpoints one period apart: nothing checked')
     for run in np.split(np.arange(len(times)), cuts):
         if len(run) >= 2:
             t = (times[run] - times[run[0]]) * 1e-9

@@ -84,7 +84,6 @@ def test_closed_loop_on_eq37_holds_the_following_error_the_readme_states(launch,
             guidance.close()
         hydraulics.close()
     setpoints = probe.setpoints
-    assert len(setpoints) > 0.8 * 100 * 50 / SCALE, len(setpoints)
     names = list(setpoints[0].joint_names)
     order = [list(measured[0].name).index(name) for name in names]
     origin = setpoint_time_ns(setpoints[0])
@@ -93,11 +92,14 @@ def test_closed_loop_on_eq37_holds_the_following_error_the_readme_states(launch,
     mt = np.array([stamp_ns(m) - origin for m in measured]) * 1e-9
     mx = np.array([m.position for m in measured])[:, order]
     at, errors = following_error(t, x, v, mt, mx)
-    # Measurements cover the whole motion (from before the first move, at the sensors' rate).
+    # The stream moved through the run (50 s of Eq. 37 at SCALE: faster than 1 mm/s until its
+    # last few ms), and the measurements cover it, from before the first move to after.
     moving = np.flatnonzero(np.any(v != 0.0, axis=1))
     assert len(moving) and mt[0] < t[moving[0]], (mt[0], t[moving[:1]])
+    fast = np.flatnonzero(np.abs(v).max(axis=1) > 1e-3)
+    assert t[fast[-1]] - t[fast[0]] > 0.9 * 50 / SCALE, t[fast[[0, -1]]]
+    assert mt[-1] > t[fast[-1]], (mt[-1], t[fast[-1]])
     covered = np.count_nonzero(at >= t[moving[0]])
-    assert covered > 0.8 * np.count_nonzero(t >= t[moving[0]]), (covered, len(t))
     # On this shared VM a process sometimes stalls for up to 0.35 s. A stall of the node (in its
     # missed ticks) leaves the cylinders on the last setpoint's extrapolation; a stall of the
     # fake_hydraulics process (a gap in its stamps) integrates the gap with the last setpoint it

@@ -44,7 +44,7 @@ def test_paper_trajectory_is_played_time_scaled_and_exits_at_end(ros, tmp_path):
         proc.close()
         probe.close()
     poses = listener.poses
-    assert len(poses) >= 20, len(poses)
+    assert poses, 'no target_pose received'
     positions = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                           for p in poses])
     # Each pose lies on Eq. 37 at the trajectory time its advance gives (the first messages may
@@ -57,6 +57,8 @@ def test_paper_trajectory_is_played_time_scaled_and_exits_at_end(ros, tmp_path):
     np.testing.assert_allclose(matrix_from_quaternion(quaternions), ref.rotations, atol=1e-6)
     # ... trajectory time runs `scale` times faster than the stamps (away from the flat end) ...
     early = tau < 40.0
+    # From the first half of the run on, however many a loaded machine delivered.
+    assert tau[0] < 25.0 and np.count_nonzero(early) >= 2, tau
     stamps = np.array([stamp_ns(p) for p in poses]) * 1e-9
     np.testing.assert_allclose(tau[early] - tau[0], scale * (stamps[early] - stamps[0]),
                                atol=1e-4)
@@ -96,6 +98,7 @@ def test_csv_trajectory_without_twist_is_played_with_derived_twist(ros, tmp_path
         probe.close()
     # Derived twist (finite differences of the file) is close to the analytic one, times 2.
     mid = len(listener.twists) // 2
+    assert mid > 1, len(listener.twists)
     v = np.array([[t.linear.x, t.linear.y, t.linear.z] for t in listener.twists])
     assert np.all(np.abs(v[1:mid, 0] - 2 * 0.02) < 2e-3)
 

@@ -152,9 +152,12 @@ def test_stamped_ramp_with_velocities_is_tracked_closely(hydraulics):
         probe.trajectory_pub.publish(trajectory(names, 0.2 + speed * (now - t0) * 1e-9, speed,
                                                 stamp=now))
     start = len(probe.joint_states)
-    probe.spin_until(lambda: probe.now_ns() - t0 > 2.5e9, every=send, period_s=0.02)
-    states = [s for s in probe.joint_states[start:] if stamp_ns(s) - t0 > 1.0e9]
-    assert len(states) > 50, len(states)
+
+    def after_a_second():
+        return [s for s in probe.joint_states[start:] if stamp_ns(s) - t0 > 1.0e9]
+    # 50 states past the first second (the settling), however long a loaded machine takes.
+    assert probe.spin_until(lambda: len(after_a_second()) >= 50, every=send, period_s=0.02)
+    states = after_a_second()
     t = np.array([stamp_ns(s) - t0 for s in states]) * 1e-9
     error = np.array([s.position for s in states]) - (0.2 + np.outer(t, speed))
     # Each point is due at its stamp and extrapolated with its velocity: the cylinders ride the

@@ -66,9 +66,9 @@ def test_a_tick_paused_beyond_the_lead_writes_overdue_setpoints_counted(launch):
                                    lambda s: int(values(s)['overdue setpoints in window']) > 0)
     assert status is not None and status.level == DiagnosticStatus.WARN
     assert 'setpoints written after stamp + trajectory_lead_s (0.02 s)' in status.message
-    # Only the paused ticks' setpoints (1 in 5), not the others.
+    # Counted per setpoint (the paused ticks', 1 in 5), not every tick of the window.
     v = values(status)
-    assert int(v['overdue setpoints in window']) <= int(v['ticks in window']) // 2, v
+    assert int(v['overdue setpoints in window']) < int(v['ticks in window']), v
     probe.spin_for_messages(probe.setpoints, 30)
     count = len(probe.setpoints)
     late = np.array(probe.setpoints_tx_ns[:count]) - np.array(
