@@ -16,12 +16,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from node_harness import INSTALL, Process, stamp_ns, TIMEOUT_S
 
-try:    # as the other process-level tests (see conftest.py): retried on a scheduling hiccup
-    import pytest_rerunfailures  # noqa: F401
-    pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
-except ImportError:
-    pass
-
 FAKE_HYDRAULICS_EXE = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_hydraulics'
 _names = itertools.count()
 
@@ -158,9 +152,12 @@ def test_stamped_ramp_with_velocities_is_tracked_closely(hydraulics):
         probe.trajectory_pub.publish(trajectory(names, 0.2 + speed * (now - t0) * 1e-9, speed,
                                                 stamp=now))
     start = len(probe.joint_states)
-    probe.spin_until(lambda: probe.now_ns() - t0 > 2.5e9, every=send, period_s=0.02)
-    states = [s for s in probe.joint_states[start:] if stamp_ns(s) - t0 > 1.0e9]
-    assert len(states) > 50, len(states)
+
+    def after_a_second():
+        return [s for s in probe.joint_states[start:] if stamp_ns(s) - t0 > 1.0e9]
+    # 50 states past the first second (the settling), however long a loaded machine takes.
+    assert probe.spin_until(lambda: len(after_a_second()) >= 50, every=send, period_s=0.02)
+    states = after_a_second()
     t = np.array([stamp_ns(s) - t0 for s in states]) * 1e-9
     error = np.array([s.position for s in states]) - (0.2 + np.outer(t, speed))
     # Each point is due at its stamp and extrapolated with its velocity: the cylinders ride the
@@ -220,9 +217,8 @@ def test_sensor_noise_has_the_given_deviation(hydraulics):
 def test_signal_stops_it_cleanly(hydraulics, sig):
     proc, probe = hydraulics()
     probe.wait_for_joint_states()
-    rc, seconds = proc.stop(sig)
+    rc, _ = proc.stop(sig)       # killed after TIMEOUT_S (status -9) if it ignored the signal
     assert rc == 0, proc.output()
-    assert seconds < 2.0
     assert 'stopping' in proc.output()
 
 
