@@ -31,6 +31,7 @@ def _feed(probe, position):
 def test_a_rate_change_followed_by_another_change_is_not_lost(launch):
     """rate 1 -> 100 Hz, then input_timeout_s: the node ticks at 100 Hz (it sat at 1 Hz)."""
     _, probe = launch(params={'rate_hz': 1.0})
+    probe.expect_rate(100.0)
     assert all(r.successful for r in set_parameters(probe, [Parameter('rate_hz', value=100.0)]))
     assert all(r.successful for r in set_parameters(probe, [
         Parameter('input_timeout_s', value=0.6)]))
@@ -53,6 +54,7 @@ def test_a_rate_change_takes_effect_from_the_change(launch):
     assert probe.spin_until(lambda: len(probe.setpoints) >= 2,
                             every=lambda: _feed(probe, position))
     last = stamp_ns(probe.setpoints[-1])
+    probe.expect_rate(100.0)
     set_parameters(probe, [Parameter('rate_hz', value=100.0)])
     assert probe.spin_until(lambda: len(probe.setpoints) >= 3,
                             every=lambda: _feed(probe, position))
@@ -91,7 +93,7 @@ def test_use_sim_time_is_refused_while_active(launch):
     assert probe.spin_until(lambda: len(probe.setpoints) > n + 20,
                             every=lambda: _feed(probe, position))
     state = probe.latest_status('feasibility')
-    assert state is not None and 'tracking' in state.message
+    assert state is not None and values(state)['state'] == 'tracking', values(state)
 
 
 def test_a_shorter_diagnostics_period_takes_effect_from_the_change(launch):

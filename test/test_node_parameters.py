@@ -92,13 +92,14 @@ def test_invalid_changes_are_refused_with_reason_and_old_value_kept(launch):
         (Parameter('geometry.cylinder_count', value=30), 'read-only'),
         (Parameter('limits.stroke_max_m', value=3.0), 'read-only'),
         (Parameter('rate_hz', value='fast'), 'type'),
-        # Limits that would freeze the machine, and values just beyond a documented bound
-        # (rclpy's own range check lets 1e-6 relative through).
-        (Parameter('limits.max_speed_m_s', value=5e-324), 'stops every cylinder'),
-        (Parameter('limits.max_speed_m_s', value=0.0), 'needs a finite limit'),
-        (Parameter('limits.max_accel_m_s2', value=0.0), 'needs a finite limit'),
-        (Parameter('limits.max_accel_m_s2', value=1e-6), 'stops every cylinder'),
-        (Parameter('limits.max_speed_m_s', value=10.000001), '[0, 10]'),
+        # Limits that would freeze the machine (below the descriptor's range, which rclpy
+        # refuses), and values just beyond a documented bound (rclpy's own range check lets
+        # 1e-6 relative through; the node's check is strict).
+        (Parameter('limits.max_speed_m_s', value=5e-324), 'out of range Min: 0.0001'),
+        (Parameter('limits.max_speed_m_s', value=0.0), 'out of range Min: 0.0001'),
+        (Parameter('limits.max_accel_m_s2', value=0.0), 'out of range Min: 0.0001'),
+        (Parameter('limits.max_accel_m_s2', value=1e-6), 'out of range Min: 0.0001'),
+        (Parameter('limits.max_speed_m_s', value=10.000001), '[0.0001, 10]'),
         (Parameter('rate_hz', value=2000.0000001), '2000'),
         (Parameter('ring_frame_id', value=' '), 'frame name'),
         (Parameter('ring_frame_id', value='ring\x07'), 'frame name'),
@@ -158,7 +159,7 @@ def test_limit_change_rebuilds_the_machine(launch):
     assert not stream_faults(stopped[first_slow:], slow)
     # 0 (the core's "no limit") is refused, the stream needs a finite one: 0.01 stays.
     result = set_parameters(probe, [Parameter('limits.max_speed_m_s', value=0.0)])
-    assert not result[0].successful and 'finite limit' in result[0].reason, result[0].reason
+    assert not result[0].successful and 'out of range' in result[0].reason, result[0].reason
     assert get_parameter(probe, 'limits.max_speed_m_s') == 0.01
     # A higher limit: the target is feasible again; the stream catches up with it (a limited
     # transition) and tracks it exactly, velocities back.
@@ -190,7 +191,7 @@ def test_numeric_parameters_are_declared_with_ranges(launch):
     rate = by_name['rate_hz'].floating_point_range[0]
     assert (rate.from_value, rate.to_value) == (1.0, 2000.0)
     speed = by_name['limits.max_speed_m_s'].floating_point_range[0]
-    assert (speed.from_value, speed.to_value) == (0.0, 10.0)
+    assert (speed.from_value, speed.to_value) == (1e-4, 10.0)
     assert by_name['geometry.ring_radius_m'].read_only
     assert by_name['geometry.ring_radius_m'].floating_point_range[0].to_value == 100.0
     count = by_name['geometry.cylinder_count'].integer_range[0]

@@ -242,6 +242,9 @@ class ShieldIkNode(LifecycleNode):
         running = self._controller.lifecycle != 'inactive'
         for p in parameters:
             spec = PARAMETERS.get(p.name) or CLOCK_PARAMETERS.get(p.name)
+            reason = spec and spec.reason(p.name, p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=f'refused: {reason}')
             if spec is not None and spec.idle_only and running:
                 return SetParametersResult(successful=False, reason=(
                     f'{p.name} = {p.value!r}: refused while the node is '
