@@ -39,7 +39,7 @@ from typing import Optional
 
 import numpy as np
 
-from .kinematics import _single_rotation, as_rotation, solve
+from .kinematics import as_rotation, rotation_entries, solve
 from .motion import rotation_exp, rotation_log
 from .rotations import QUATERNION_NORM_TOLERANCE, quaternion_from_matrix, skew
 
@@ -670,7 +670,7 @@ def _check_pose(machine, position, orientation, name, batch=None):
         try:
             o = np.asarray(orientation, dtype=float)
             # One pose: the kinematics' cheap screen (the full check only when it fails).
-            single = _single_rotation(o, QUATERNION_NORM_TOLERANCE) if o.ndim <= 2 else None
+            single = rotation_entries(o, QUATERNION_NORM_TOLERANCE) if o.ndim <= 2 else None
             r = as_rotation(o) if single is None else np.array(single).reshape(3, 3)
         except ValueError as exc:
             raise ForwardKinematicsError(f'{name}_orientation: {exc}') from None

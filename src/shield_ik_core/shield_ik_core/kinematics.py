@@ -39,7 +39,8 @@ from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM
 
 __all__ = ['STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'ROTATION_TOLERANCE', 'IKSolution',
            'Violation', 'solve', 'paper_stroke_accelerations', 'strokes', 'as_rotation',
-           'ring_from_shield', 'LIMITS', 'INPUT_LIMIT', 'MAX_INPUT_MAGNITUDE']
+           'ring_from_shield', 'rotation_entries', 'LIMITS', 'INPUT_LIMIT',
+           'MAX_INPUT_MAGNITUDE']
 
 
 #: Limit names used in :class:`Violation` (besides :data:`INPUT_LIMIT`).
@@ -132,7 +133,7 @@ def _check_rotation_matrices(o):
         raise ValueError('rotation matrix has non-finite entries')
     if o.size == 0:
         return
-    # Screen as in _single_rotation: rows 0 and 1 orthonormal, row 2 their cross product.
+    # Screen as in rotation_entries: rows 0 and 1 orthonormal, row 2 their cross product.
     r0, r1, r2 = o[..., 0, :], o[..., 1, :], o[..., 2, :]
     residual = (np.square(np.sum(r0 * r0, axis=-1) - 1.0) + np.square(np.sum(r1 * r1, axis=-1)
                 - 1.0) + np.square(np.sum(r0 * r1, axis=-1))
@@ -763,20 +764,37 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
-def _single_rotation(o, tolerance):
-    """Row-major rotation entries of a single quaternion or matrix; None for a batch or for
-    non-finite entries (the batch path reports those as an input violation).
+def rotation_entries(orientation, tolerance):
+    """Row-major entries of one rotation matrix, by a cheap screen: the one-pose fast path.
 
-    A matrix is checked as in :func:`as_rotation`; ValueError if it is not a rotation.
+    Parameters
+    ----------
+    orientation : ndarray of float
+        ``ring_R_shield`` as one quaternion (x, y, z, w), shape (4,), or one matrix (3, 3).
+    tolerance : float
+        Largest accepted ``| |q| - 1 |`` (a quaternion within it is normalised).
+
+    Returns
+    -------
+    list of float or None
+        The nine entries of R, row by row; None for any other shape (a batch) and for
+        non-finite entries (the batch path reports those as an input violation).
+
+    Raises
+    ------
+    ValueError
+        For a matrix that is not a rotation (checked as in :func:`as_rotation`).
+    QuaternionError
+        For a quaternion that is zero or not unit within ``tolerance``.
     """
-    if o.shape == (4,):
-        x, y, z, w = o.tolist()
+    if orientation.shape == (4,):
+        x, y, z, w = orientation.tolist()
         norm = math.sqrt(x * x + y * y + z * z + w * w)
         if not abs(norm - 1.0) <= tolerance:     # also NaN: let the checker say what is wrong
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
                     and math.isfinite(w)):
                 return None
-            x, y, z, w = check_quaternion(o, tolerance).tolist()
+            x, y, z, w = check_quaternion(orientation, tolerance).tolist()
         else:
             x, y, z, w = x / norm, y / norm, z / norm, w / norm
         xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
@@ -784,8 +802,8 @@ def _single_rotation(o, tolerance):
         return [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
                 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
                 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]
-    if o.shape == (3, 3):
-        rot = o.ravel().tolist()
+    if orientation.shape == (3, 3):
+        rot = orientation.ravel().tolist()
         a, b, c, d, e, f, g, h, i = rot
         # Cheap screen: rows 0 and 1 orthonormal and row 2 their cross product is exactly
         # "R in SO(3)"; a sum of squared residuals <= 1e-16 keeps max |R^T R - I| well below
@@ -794,9 +812,9 @@ def _single_rotation(o, tolerance):
         d01 = a * d + b * e + c * f
         x0, x1, x2 = b * f - c * e - g, c * d - a * f - h, a * e - b * d - i
         if not (n0 * n0 + n1 * n1 + d01 * d01 + x0 * x0 + x1 * x1 + x2 * x2) <= 1e-16:
-            if not np.isfinite(o).all():
+            if not np.isfinite(orientation).all():
                 return None
-            _check_rotation_matrices(o)
+            _check_rotation_matrices(orientation)
         return rot
     return None
 
@@ -878,7 +896,7 @@ def solve(machine, position, orientation=None, *, velocity=None, angular_velocit
         position, orientation, twist = _unpack(position, orientation, twist, 'solve')
     position = np.asarray(position, dtype=float)
     if position.shape == (3,):
-        rot = _single_rotation(np.asarray(orientation, dtype=float), quaternion_tolerance)
+        rot = rotation_entries(np.asarray(orientation, dtype=float), quaternion_tolerance)
         if rot is not None:
             single = []
             for x in twist:
