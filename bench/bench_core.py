@@ -82,7 +82,7 @@ def baseline_homogeneous(machine, position, rotation, v, w, a, alpha):
                          and abs(ldot) <= machine.max_speed[0]
                          and abs(lddot) <= machine.max_accel[0]
                          and u[0] >= cos_sway and u @ x_shield >= cos_sway)
-    length = machine._derived['steering_length']
+    length = machine.derived['steering_length']
     steering = np.stack([jacobian[:, 0], jacobian[:, 4] / length, jacobian[:, 5] / length], 1)
     condition = np.linalg.cond(steering)
     feasible &= bool(condition <= machine.max_condition_number)
@@ -104,7 +104,7 @@ def baseline_numpy_cross(machine, position, rotation, v, w, a, alpha):
     accelerations = (np.sum(b * b, axis=1) - velocities ** 2 + np.sum(d * e, axis=1)) / q
     ring_sway = np.degrees(np.arccos(np.clip(u[:, 0], -1, 1)))
     shield_sway = np.degrees(np.arccos(np.clip(u @ rotation[:, 0], -1, 1)))
-    length = machine._derived['steering_length']
+    length = machine.derived['steering_length']
     steering = np.stack([u[:, 0], jacobian[:, 4] / length, jacobian[:, 5] / length], 1)
     condition = np.linalg.cond(steering)
     sway = machine.max_sway_angle_deg

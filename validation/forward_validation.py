@@ -128,7 +128,7 @@ def validate(machine, times, slides, positions, rotations, seed=1):
         else math.nan
     # How far the bias moves the estimate (against the same noisy strokes without it): after
     # the refit on 26 cylinders, and without isolation (the fit on all 27).
-    length = machine._derived['steering_length']
+    length = machine.derived['steering_length']
 
     def shift(result):
         d = pose_errors(result.positions, result.rotations, est.positions, est.rotations)
@@ -201,7 +201,7 @@ def main(argv=None):
     machine = default_machine()
     times, slides, positions, rotations, closure = simulate(machine, args.duration)
     result = validate(machine, times, slides, positions, rotations)
-    text = report(result, closure, args.duration, times, machine._derived['steering_length'])
+    text = report(result, closure, args.duration, times, machine.derived['steering_length'])
     print(text)
     if args.out:
         with open(args.out, 'w') as f:

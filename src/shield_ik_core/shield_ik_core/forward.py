@@ -692,7 +692,7 @@ def _settings(settings, options):
 
 # --------------------------------------------------------------------------- DOF decision
 def _scale(machine):
-    length = machine._derived['steering_length']
+    length = machine.derived['steering_length']
     return np.array([1.0, 1.0, 1.0, length, length, length])
 
 

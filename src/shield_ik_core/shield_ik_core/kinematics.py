@@ -323,8 +323,8 @@ def strokes(machine, position, orientation=None):
     position, orientation, _ = _unpack(position, orientation, (), 'strokes')
     position, rotation = _prepare(position, orientation, ())
     with np.errstate(over='ignore', invalid='ignore'):      # non-finite in, non-finite out
-        d = (rotation @ machine._derived['shield_T']
-             + (position[..., :, None] - machine._derived['ring_T']))
+        d = (rotation @ machine.derived['shield_T']
+             + (position[..., :, None] - machine.derived['ring_T']))
         return np.sqrt(_dot3(d, d) + _TINY_Q2) - machine.closed_lengths
 
 
@@ -381,7 +381,7 @@ def _summing_matrix():
 
 def _tables(machine):
     """Per-machine arrays for the hot path, built once and kept with the machine."""
-    der = machine._derived
+    der = machine.derived
     tables = der.get('kinematics')
     if tables is None:
         tables = der['kinematics'] = _build_tables(machine)
@@ -389,7 +389,7 @@ def _tables(machine):
 
 
 def _build_tables(machine):
-    der = machine._derived
+    der = machine.derived
     n = machine.cylinder_count
     closed = machine.closed_lengths
     # Bounds of the result block, written "lo <= value <= hi" so that NaN is a violation.
@@ -994,7 +994,7 @@ def _violations(sol):
     lo_ok = rows >= tables['lo']          # the comparisons behind `feasible`
     hi_ok = rows <= tables['hi']
     strokes = sol.strokes.reshape(count, n)
-    der = m._derived
+    der = m.derived
     # Per limit (LIMITS order): broken (count, n), value (count, n), bound (n,) or scalar.
     # Without a limit the bound is inf: only a NaN value is reported.
     checks = [(~lo_ok[:, _LENGTH], strokes, m.stroke_min),

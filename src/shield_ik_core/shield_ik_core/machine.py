@@ -208,6 +208,14 @@ class Machine:
         Largest condition number of the steering Jacobian (see :mod:`.kinematics`).
     groups : dict of str to sequence of int, optional
         Pressure zones as 1-based cylinder numbers. Default: four 90-degree sectors.
+
+    Attributes
+    ----------
+    derived : dict
+        What the hot paths of the kinematics read, computed once from the parameters: ring
+        and shield points as (3, n) (``ring_T``, ``shield_T``), the stroke, speed and accel
+        bounds, the sway limit's cosine, the group matrix and ``steering_length`` (m). Not
+        to be modified: the machine is immutable.
     """
 
     ring_points: np.ndarray
@@ -221,7 +229,7 @@ class Machine:
     max_condition_number: float = None
     groups: dict = None
     # Derived, hot-path layouts (components in rows, cylinders in columns).
-    _derived: dict = field(init=False, repr=False, compare=False)
+    derived: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         try:
@@ -281,7 +289,7 @@ class Machine:
         for g, members in enumerate(groups.values()):
             group_matrix[g, np.asarray(members) - 1] = 1.0 / len(members)
         inf = np.full(n, np.inf)
-        set_(self, '_derived', {
+        set_(self, 'derived', {
             'ring_T': np.ascontiguousarray(ring.T),
             'shield_T': np.ascontiguousarray(shield.T),
             'stroke_lo': smin - STROKE_TOLERANCE_M,
@@ -355,7 +363,7 @@ class Machine:
     @property
     def limit_bounds(self):
         """The limits with their rounding tolerances (:class:`LimitBounds`)."""
-        d = self._derived
+        d = self.derived
         return LimitBounds.of(self.stroke_min, self.stroke_max, d['vmax'], d['amax'])
 
     def retracted_position(self):

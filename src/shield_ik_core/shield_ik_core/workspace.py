@@ -90,7 +90,7 @@ def limit_slacks(solution):
         1-based cylinder of each minimum (0 for the mechanism-wide condition number).
     """
     m = solution.machine
-    der = m._derived
+    der = m.derived
     span = m.stroke_max - m.stroke_min
     sway = m.max_sway_angle_deg
     sway_bound = math.inf if sway is None else sway

@@ -233,7 +233,7 @@ def _reference_violations(sol, inputs=None):
     lo_ok, hi_ok = rows >= tables['lo'], rows <= tables['hi']
     single = np.ndim(sol.strokes) == 1
     strokes_ = np.reshape(sol.strokes, (rows.shape[0], n))
-    der = m._derived
+    der = m.derived
     checks = [('stroke_min', 7, lo_ok, strokes_, m.stroke_min),
               ('stroke_max', 7, hi_ok, strokes_, m.stroke_max),
               ('speed', 8, lo_ok & hi_ok, rows[:, 8], der['vmax']),
