@@ -20,9 +20,17 @@ import sys
 
 import numpy as np
 
-from .forward import DETECTORS, DOF_NAMES, forward, forward_batch, ForwardSettings
+from .config import load_machine
+from .forward import (DETECTORS, DOF_NAMES, forward, forward_batch, ForwardKinematicsError,
+                      ForwardSettings)
+from .trajectory_csv import output_path
 
 PRIOR_COLUMNS = ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw']
+
+
+class ForwardInputError(ValueError):
+    """A bad argument or strokes file: a ValueError, which ``cli.main`` reports as one line with
+    exit 2 like its own CliError (this module does not import cli: cli imports it)."""
 
 
 def add_cli_commands(subparsers, add_config, finite_float):
@@ -73,15 +81,15 @@ def _prior(args):
 
 
 def _cmd_forward(args, out):
-    from .cli import CliError, load_machine
     machine = load_machine(args.config)
     n = machine.cylinder_count
     if len(args.strokes) != n:
-        raise CliError(f'--strokes: {len(args.strokes)} values, expected {n} (one per cylinder)')
+        raise ForwardInputError(f'--strokes: {len(args.strokes)} values, expected {n} (one per '
+                                'cylinder)')
     valid = np.ones(n, dtype=bool)
     for i in args.invalid:
         if not 1 <= i <= n:
-            raise CliError(f'--invalid {i}: expected cylinder numbers 1..{n}')
+            raise ForwardInputError(f'--invalid {i}: expected cylinder numbers 1..{n}')
         valid[i - 1] = False
     position, orientation = _prior(args)
     result = forward(machine, args.strokes, position, orientation, valid=valid,
@@ -93,28 +101,27 @@ def _cmd_forward(args, out):
 
 def _read_strokes_csv(path, n):
     """(times or None, strokes (N, n) with NaN for invalid, priors (N, 7) or None)."""
-    from .cli import CliError
     try:
         with open(path, newline='', encoding='utf-8-sig') as f:
             rows = list(csv.reader(f))
     except OSError as exc:
-        raise CliError(f'cannot read {path}: {exc.strerror}') from None
+        raise ForwardInputError(f'cannot read {path}: {exc.strerror}') from None
     width = max(2, len(str(n)))
     names = [f'stroke_{i + 1:0{width}d}' for i in range(n)]
     expected = '[t,]' + ','.join(names[:2]) + ',...,' + names[-1] + '[,' + ','.join(
         PRIOR_COLUMNS) + ']'
     if not rows:
-        raise CliError(f'{path}: empty file, expected a header {expected}')
+        raise ForwardInputError(f'{path}: empty file, expected a header {expected}')
     header = [h.strip() for h in rows[0]]
     timed = header[:1] == ['t']
     body = header[1:] if timed else header
     prior = body[n:] == PRIOR_COLUMNS
     if body[:n] != names or not (len(body) == n or prior):
-        raise CliError(f'{path}: header {",".join(header)!r} is not {expected}')
+        raise ForwardInputError(f'{path}: header {",".join(header)!r} is not {expected}')
     data = np.empty((len(rows) - 1, len(header)))
     for k, row in enumerate(rows[1:]):
         if len(row) != len(header):
-            raise CliError(f'{path}:{k + 2}: {len(row)} values, expected {len(header)}')
+            raise ForwardInputError(f'{path}:{k + 2}: {len(row)} values, expected {len(header)}')
         for j, cell in enumerate(row):
             stroke = (j - timed) in range(n)
             if stroke and cell.strip().lower() in ('', 'nan'):
@@ -123,12 +130,13 @@ def _read_strokes_csv(path, n):
             try:
                 data[k, j] = float(cell)
             except ValueError:
-                raise CliError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is not a '
-                               'number') from None
+                raise ForwardInputError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is '
+                                        'not a number') from None
             if not math.isfinite(data[k, j]):
-                raise CliError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is not finite')
+                raise ForwardInputError(f'{path}:{k + 2}: column {header[j]} = {cell!r} is not '
+                                        'finite')
     if len(data) == 0:
-        raise CliError(f'{path}: no samples after the header')
+        raise ForwardInputError(f'{path}: no samples after the header')
     times = data[:, 0] if timed else None
     strokes = data[:, int(timed):int(timed) + n]
     priors = data[:, int(timed) + n:] if prior else None
@@ -142,16 +150,14 @@ OUTPUT_COLUMNS = (['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw', 'estimated_dofs', 'det
 
 
 def _cmd_forward_batch(args, out):
-    from .cli import CliError, load_machine
-    from .forward import ForwardKinematicsError
-    from .trajectory_csv import output_path
     machine = load_machine(args.config)
     times, strokes, priors = _read_strokes_csv(args.input, machine.cylinder_count)
     valid = np.isfinite(strokes)
     position, orientation = _prior(args)
     if priors is not None:
         if args.prior_pose is not None:
-            raise CliError(f'{args.input} has prior pose columns: --prior-pose would be ignored')
+            raise ForwardInputError(f'{args.input} has prior pose columns: --prior-pose would be '
+                                    'ignored')
         position, orientation = priors[:, :3], priors[:, 3:]
     try:
         result = forward_batch(machine, strokes, position, orientation, valid=valid,
@@ -159,7 +165,7 @@ def _cmd_forward_batch(args, out):
     except ForwardKinematicsError as exc:
         # Name the CSV line of a bad sample ("sample k" is data row k, line k + 2).
         text = re.sub(r'sample (\d+)', lambda m: f'line {int(m.group(1)) + 2}', str(exc))
-        raise CliError(f'{args.input}: {text}') from None
+        raise ForwardInputError(f'{args.input}: {text}') from None
     sd = np.sqrt(np.maximum(np.diagonal(result.covariances, axis1=1, axis2=2), 0.0))
     header = (['t'] if times is not None else []) + OUTPUT_COLUMNS
     stream = open(output_path(args.output), 'w', newline='', encoding='utf-8') \
