@@ -1,9 +1,9 @@
 """Every public function of the core documents its parameters and what it returns (numpydoc).
 
-Public: named in ``shield_ik_core.__all__`` or in the ``__all__`` of a library module (the
-command-line modules are not the library). A function with parameters needs a ``Parameters``
-section; one that returns a value needs ``Returns``. Where a docstring speaks of quaternions it
-states their order, (x, y, z, w).
+Public: named in ``shield_ik_core.__all__`` or in the ``__all__`` of a library module, in
+subpackages too (the command-line modules are not the library). A function with parameters
+needs a ``Parameters`` section; one that returns a value needs ``Returns``. Where a docstring
+speaks of quaternions it states their order, (x, y, z, w).
 """
 
 import ast
@@ -26,10 +26,12 @@ PARAMETERS, RETURNS, YIELDS = _section('Parameters'), _section('Returns'), _sect
 
 
 def _public_functions():
+    # Subpackages too (forward.fit, ...): what their modules offer each other is public.
+    names = [info.name
+             for info in pkgutil.walk_packages(shield_ik_core.__path__, 'shield_ik_core.')]
     modules = [shield_ik_core] + [
-        importlib.import_module(f'shield_ik_core.{info.name}')
-        for info in pkgutil.iter_modules(shield_ik_core.__path__)
-        if info.name not in ('cli', '__main__') and not info.name.endswith('_cli')]
+        importlib.import_module(name) for name in names
+        if name.rsplit('.', 1)[1] not in ('cli', '__main__') and not name.endswith('_cli')]
     found = {}
     for module in modules:
         for name in getattr(module, '__all__', ()):

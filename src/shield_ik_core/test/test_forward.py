@@ -5,7 +5,6 @@ from core_reference's plain per-cylinder loop.
 """
 
 import csv
-import importlib
 import json
 import math
 
@@ -17,10 +16,9 @@ from shield_ik_core import (chi_square_quantile, chi_square_survival, default_ma
                             forward, forward_batch, ForwardEstimator, ForwardKinematicsError,
                             ForwardSettings, Machine, matrix_from_euler_zyx, paper_trajectory,
                             quaternion_from_matrix, rotation_exp, rotation_log, strokes)
+from shield_ik_core.forward.fit import left_jacobian, left_jacobian_batch
 
 SIGMA = 1e-4
-# The module (the package's attribute of that name is the function).
-forward_module = importlib.import_module('shield_ik_core.forward')
 
 
 def inclined_machine():
@@ -113,7 +111,7 @@ def test_prior_dofs_are_exactly_the_priors_whatever_the_start(machine):
 def test_left_jacobian_matches_finite_difference_of_the_exponential():
     rng = np.random.default_rng(5)
     for theta in (rng.normal(0, 0.3, 3), np.array([1e-9, -2e-9, 0.0]), rng.normal(0, 2.0, 3)):
-        jl = forward_module._left_jacobian(*theta)
+        jl = left_jacobian(*theta)
         h = 1e-6
         for k in range(3):
             d = np.zeros(3)
@@ -122,8 +120,8 @@ def test_left_jacobian_matches_finite_difference_of_the_exponential():
             plus = rotation_log(rotation_exp(theta + d) @ rotation_exp(theta).T)
             minus = rotation_log(rotation_exp(theta - d) @ rotation_exp(theta).T)
             np.testing.assert_allclose((plus - minus) / (2 * h), jl[:, k], atol=1e-8)
-    np.testing.assert_allclose(forward_module._left_jacobian_batch(np.array([theta]))[0],
-                               forward_module._left_jacobian(*theta), atol=1e-15)
+    np.testing.assert_allclose(left_jacobian_batch(np.array([theta]))[0], left_jacobian(*theta),
+                               atol=1e-15)
 
 
 def test_stroke_jacobian_in_the_estimators_coordinates_matches_finite_difference(machine):
@@ -134,7 +132,7 @@ def test_stroke_jacobian_in_the_estimators_coordinates_matches_finite_difference
     est_p, est_r = prior_p + x[:3], rotation_exp(x[3:]) @ prior_r
     from shield_ik_core import solve
     jt = solve(machine, est_p, est_r).jacobian.T
-    jc = np.concatenate((jt[:3], forward_module._left_jacobian(*x[3:]).T @ jt[3:]))
+    jc = np.concatenate((jt[:3], left_jacobian(*x[3:]).T @ jt[3:]))
 
     def f(y):
         return strokes(machine, prior_p + y[:3], rotation_exp(y[3:]) @ prior_r)

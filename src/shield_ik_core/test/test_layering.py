@@ -22,7 +22,11 @@ def _module_paths(root, package):
     for path in sorted(root.rglob('*.py')):
         parts = (package,) + path.relative_to(root).with_suffix('').parts
         is_package = parts[-1] == '__init__'
-        found['.'.join(parts[:-1] if is_package else parts)] = (path, is_package)
+        name = '.'.join(parts[:-1] if is_package else parts)
+        # x.py beside x/__init__.py: a module left over in an install tree; Python imports the
+        # package, the graph would mix the two.
+        assert name not in found, f'{path} and {found[name][0]}: one is stale, rebuild clean'
+        found[name] = (path, is_package)
     return found
 
 
@@ -94,6 +98,7 @@ def test_the_graph_holds_every_module():
     assert {'shield_ik_core', 'shield_ik_core.cli', 'shield_ik_core.forward_cli',
             'shield_ik_core.stream_cli', 'shield_ik_core.__main__',
             'shield_ik_core.kinematics'} <= set(GRAPH)
+    assert {'shield_ik_core.forward', 'shield_ik_core.forward.fit'} <= set(GRAPH)
     assert 'shield_ik_core.forward_cli' in GRAPH['shield_ik_core.cli']
 
 
