@@ -310,6 +310,50 @@ def test_ambiguous_fault_between_two_cylinders_is_not_isolated(machine):
     assert batch.detected[0] and not batch.isolated[0]
 
 
+def test_one_isolation_decision_for_a_message_and_a_window(machine):
+    # isolate() decides on the refits it is given (Gauss-Newton for a message, the deletion
+    # identities for a window): the same outcomes and reasons, a window's with its length.
+    from shield_ik_core.forward.fault import fault_test, isolate, Removal
+    from shield_ik_core.forward.fit import fit_one, normalised
+    from shield_ik_core.forward.problem import Problem
+    problem = Problem(machine, ForwardSettings())
+    position = machine.retracted_position() + [1.0, 0, 0]
+    measured = strokes(machine, position, np.eye(3))
+    measured[4] += 0.003
+    select = np.array([d in ('x', 'pitch', 'yaw') for d in DOF_NAMES])
+    fit = fault_test(problem, fit_one(problem, measured, None, position, np.eye(3), [0.0] * 6,
+                                      select, 20), None, select)
+    w = normalised(fit.gram, select, fit.jc, fit.residuals, None, SIGMA)
+    assert fit.statistic > fit.threshold and np.nanargmax(np.abs(w)) == 4
+
+    def raises():
+        raise ForwardKinematicsError('no convergence')
+
+    consistent, inconsistent = Removal(1.0, 2.0, 0.003, lambda: fit), Removal(3.0, 2.0, 0, None)
+    cases = [  # (suspect's refit, runner-up's, messages, reason, refits asked for)
+        (None, consistent, 1, 'inconsistent strokes; the refit without cylinder 5 fails', 1),
+        (Removal(1.0, 2.0, 0.003, raises), None, 3, 'inconsistent strokes; the refit without '
+         'cylinder 5 fails (mean of the last 3 messages)', 2),
+        (inconsistent, consistent, 1, 'still inconsistent without cylinder 5', 1),
+        (consistent, consistent, 2, 'removing cylinder 5 or', 2),
+        (consistent, inconsistent, 1, 'cylinder 5 faulty: reads +3.000 mm against the other 26 '
+         '(normalised', 2),
+        (consistent, None, 4, 'cylinder 5 faulty: reads +3.000 mm against the other 26 over '
+         'the last 4 messages (normalised', 2)]
+    for best, runner, messages, reason, asked in cases:
+        calls = []
+
+        def refit(j):
+            calls.append(j)
+            return best if j == 4 else runner
+        report, fault = isolate(problem, fit, w, refit, messages)
+        assert reason in fault.reason and fault.window_messages == messages
+        assert fault.isolated == ('faulty' in reason) and report is fit
+        assert calls[0] == 4 and len(calls) == asked
+        assert (fault.statistic, fault.threshold) == (fit.statistic, fit.threshold)
+    assert not isolate(Problem(machine, ForwardSettings(isolate=False)), fit, w, None)[1].isolated
+
+
 def test_batch_matches_single_estimates_faults_and_all(machine):
     rng = np.random.default_rng(13)
     position, rotation = random_pose(machine, rng)

@@ -4,9 +4,11 @@ import math
 
 from ..kinematics import solve
 from ..motion import rotation_log
-from .fault import estimate_one
+from .fault import check_message
+from .fit import fit_one
 from .problem import (check_pose, check_strokes, decide_dofs, Problem, REDECIDE_M,
                       resolve_settings)
+from .results import make_result
 from .settings import ForwardKinematicsError
 from .window import estimate_windowed, pose_distance, Window
 
@@ -107,7 +109,11 @@ def _forward_one(problem, meas, mask, prior_p, prior_r, init_p, init_r, decision
     else:
         select, singular = decision
     coords = _start(prior_p, prior_r, init_p, init_r, select)
-    return estimate_one(problem, meas, mask, prior_p, prior_r, coords, select, singular)
+    used = None if (mask is problem.all_valid or mask.all()) else mask
+    fit = fit_one(problem, meas, used, prior_p, prior_r, coords, select,
+                  problem.settings.max_iterations)
+    fit, fault, steps = check_message(problem, meas, fit, prior_p, prior_r, select)
+    return make_result(problem, fit, fault, steps, mask, used, select, singular)
 
 
 class ForwardEstimator:

@@ -1,17 +1,27 @@
-"""The fault test of a fit, and the isolation of a faulty cylinder by refits without it."""
+"""The fault test of a fit, and the one isolation decision of a message and of a window.
+
+The test: chi-square of the weighted residuals with ``used - estimated DOFs`` degrees of
+freedom, or Baarda's max normalised residual. On detection the cylinder with the largest
+normalised residual is the suspect; it is isolated when the strokes without it are consistent
+and those without the runner-up are not. How "without it" is computed is the caller's: a
+Gauss-Newton refit of one message (:func:`check_message`), or the deletion identities on a
+window's mean residual (:mod:`.window`).
+"""
+
+from typing import Callable, NamedTuple
 
 import numpy as np
 
 from .fit import fit_one, normalised
-from .results import Fault, make_result
+from .results import Fault
 from .settings import ForwardKinematicsError
 from .stats import fault_threshold
 
-__all__ = ['fault_test', 'isolate', 'estimate_one']
+__all__ = ['fault_test', 'Removal', 'isolate', 'check_message']
 
 
-def fault_test(problem, fit, used, select, need_w=False):
-    """Fill the fit's fault test: redundancy, threshold, statistic (and w when needed).
+def fault_test(problem, fit, used, select):
+    """Fill the fit's fault test: redundancy, threshold, statistic (and w for max |w|).
 
     Parameters
     ----------
@@ -22,13 +32,11 @@ def fault_test(problem, fit, used, select, need_w=False):
         The fit's cylinders; None for all.
     select : ndarray of bool, shape (6,)
         The estimated DOFs.
-    need_w : bool
-        Compute the normalised residuals ``w`` for the chi-square test too.
 
     Returns
     -------
     Fit
-        ``fit``.
+        ``fit``; ``w`` None for the chi-square test (computed only when needed).
     """
     settings = problem.settings
     r = fit.residuals
@@ -39,22 +47,92 @@ def fault_test(problem, fit, used, select, need_w=False):
     if redundancy < 1:
         fit.statistic = 0.0
         return fit
-    if settings.detector == 'chi2' and not need_w:
+    if settings.detector == 'chi2':
         ru = r if used is None else r[used]
         fit.statistic = float(ru.dot(ru)) / settings.sigma_m ** 2
         return fit
     fit.w = w = normalised(fit.gram, select, fit.jc, r, used, settings.sigma_m)
-    if settings.detector == 'chi2':
-        ru = r if used is None else r[used]
-        fit.statistic = float(ru.dot(ru)) / settings.sigma_m ** 2
-    else:
-        tested = np.abs(w[~np.isnan(w)])
-        fit.statistic = float(tested.max()) if tested.size else 0.0
+    tested = np.abs(w[~np.isnan(w)])
+    fit.statistic = float(tested.max()) if tested.size else 0.0
     return fit
 
 
-def isolate(problem, meas, fit, prior_p, prior_r, select):
-    """Name the faulty cylinder, or report the fault as not isolated.
+class Removal(NamedTuple):
+    """The test of the strokes without one cylinder: what :func:`isolate` decides on."""
+
+    #: The test without the cylinder (consistent when ``statistic <= threshold``).
+    statistic: float
+    threshold: float
+    #: The cylinder's bias: measured minus predicted from the others (m).
+    bias_m: float
+    #: ``pose()`` -> the Fit to report without the cylinder (may raise
+    #: ForwardKinematicsError); called only for the isolated one.
+    pose: Callable
+
+
+def isolate(problem, fit, w, refit, messages=1):
+    """Name the faulty cylinder of a detecting fit, or say why it cannot be named.
+
+    Parameters
+    ----------
+    problem : Problem
+    fit : Fit
+        The fit whose test detected the fault (tested: redundancy, statistic, threshold).
+    w : ndarray, shape (n,)
+        Its normalised residuals (NaN where untested): the suspects' order.
+    refit : callable
+        ``refit(j)`` -> the :class:`Removal` of cylinder j (0-based), or None when the
+        strokes without it cannot be fitted (no convergence, or a DOF only j sees). Called
+        for the suspect, then for the runner-up only if the suspect's is consistent.
+    messages : int
+        Messages the test averaged (1: this message alone), for the reason and the Fault.
+
+    Returns
+    -------
+    fit : Fit
+        The fit to report: the isolated cylinder's refit, else ``fit``.
+    fault : Fault
+    """
+    settings = problem.settings
+
+    def not_isolated(reason):
+        suffix = '' if messages == 1 else f' (mean of the last {messages} messages)'
+        return fit, Fault(False, None, None, fit.statistic, fit.threshold, None,
+                          reason + suffix, messages)
+
+    if not settings.isolate:
+        return not_isolated('inconsistent strokes (isolation off)')
+    if fit.redundancy < 2:
+        return not_isolated(f'inconsistent strokes; redundancy {fit.redundancy} is too low to '
+                            'isolate a cylinder')
+    a = np.where(np.isnan(w), -1.0, np.abs(w))
+    first, second = np.argsort(-a, kind='stable')[:2].tolist()
+    fails = f'inconsistent strokes; the refit without cylinder {first + 1} fails'
+    best = refit(first)
+    if best is None:
+        return not_isolated(fails)
+    if not best.statistic <= best.threshold:
+        return not_isolated(f'inconsistent strokes, still inconsistent without cylinder '
+                            f'{first + 1} (largest normalised residual {a[first]:.3g}): '
+                            'more than one fault?')
+    runner = refit(second)
+    if runner is not None and runner.statistic <= runner.threshold:
+        return not_isolated(f'inconsistent strokes; removing cylinder {first + 1} or '
+                            f'{second + 1} each makes them consistent: not isolated')
+    try:
+        report = best.pose()
+    except ForwardKinematicsError:
+        return not_isolated(fails)
+    m = problem.n if fit.used is None else int(np.count_nonzero(fit.used))
+    over = '' if messages == 1 else f' over the last {messages} messages'
+    reason = (f'cylinder {first + 1} faulty: reads {1000 * best.bias_m:+.3f} mm against the '
+              f'other {m - 1}{over} (normalised residual {w[first]:+.3g})')
+    return report, Fault(True, first + 1, best.bias_m, fit.statistic, fit.threshold,
+                         float(w[first]), reason, messages)
+
+
+def check_message(problem, meas, fit, prior_p, prior_r, select):
+    """Test one message's fit; on detection isolate by Gauss-Newton refits without a suspect.
 
     Parameters
     ----------
@@ -62,7 +140,7 @@ def isolate(problem, meas, fit, prior_p, prior_r, select):
     meas : ndarray, shape (n,)
         The message's strokes (m).
     fit : Fit
-        The fit whose test detected the fault.
+        Its fit on all valid cylinders (not yet tested).
     prior_p, prior_r : ndarray, shapes (3,) and (3, 3)
         The prior pose of the fit.
     select : ndarray of bool, shape (6,)
@@ -72,86 +150,31 @@ def isolate(problem, meas, fit, prior_p, prior_r, select):
     -------
     fit : Fit
         The fit to report.
-    fault : Fault
+    fault : Fault or None
     steps : int
-        Gauss-Newton steps of the refits.
+        Gauss-Newton steps of the fit and the refits.
     """
     settings = problem.settings
-    statistic, threshold = fit.statistic, fit.threshold
-    steps = 0
-
-    def not_isolated(reason):
-        return fit, Fault(False, None, None, statistic, threshold, None, reason), steps
-
-    if not settings.isolate:
-        return not_isolated('inconsistent strokes (isolation off)')
-    if fit.redundancy < 2:
-        return not_isolated(f'inconsistent strokes; redundancy {fit.redundancy} is too low to '
-                            'isolate a cylinder')
+    fault_test(problem, fit, fit.used, select)
+    if not fit.statistic > fit.threshold:
+        return fit, None, fit.steps
     used = np.ones(problem.n, dtype=bool) if fit.used is None else fit.used
+    spent = [fit.steps]
+
+    def refit(j):
+        keep = used.copy()
+        keep[j] = False
+        try:
+            other = fit_one(problem, meas, keep, prior_p, prior_r, fit.coords, select,
+                            settings.max_iterations)
+        except ForwardKinematicsError:
+            return None
+        spent.append(other.steps)
+        fault_test(problem, other, keep, select)
+        return Removal(other.statistic, other.threshold, float(other.residuals[j]),
+                       lambda: other)
+
     w = fit.w if fit.w is not None else normalised(fit.gram, select, fit.jc, fit.residuals,
                                                    used, settings.sigma_m)
-    a = np.where(np.isnan(w), -1.0, np.abs(w))
-    first, second = np.argsort(-a, kind='stable')[:2].tolist()
-    refits = []
-    for suspect in (first, second):
-        keep = used.copy()
-        keep[suspect] = False
-        try:
-            refit = fit_one(problem, meas, keep, prior_p, prior_r, fit.coords, select,
-                            settings.max_iterations)
-        except ForwardKinematicsError:      # no convergence, or a DOF lost with the cylinder
-            refits.append(None)
-            if suspect == first:
-                return not_isolated(f'inconsistent strokes; the refit without cylinder '
-                                    f'{first + 1} fails')
-            continue
-        steps += refit.steps
-        refits.append(fault_test(problem, refit, keep, select))
-        if suspect == first and not refit.statistic <= refit.threshold:
-            return not_isolated(f'inconsistent strokes, still inconsistent without cylinder '
-                                f'{first + 1} (largest normalised residual {a[first]:.3g}): '
-                                'more than one fault?')
-    best, runner = refits
-    if runner is not None and runner.statistic <= runner.threshold:
-        return not_isolated(f'inconsistent strokes; removing cylinder {first + 1} or '
-                            f'{second + 1} each makes them consistent: not isolated')
-    bias = float(best.residuals[first])
-    reason = (f'cylinder {first + 1} faulty: reads {1000 * bias:+.3f} mm against the other '
-              f'{int(np.count_nonzero(best.used))} (normalised residual {w[first]:+.3g})')
-    return best, Fault(True, first + 1, bias, statistic, threshold, float(w[first]),
-                       reason), steps
-
-
-def estimate_one(problem, meas, valid, prior_p, prior_r, coords, select, singular):
-    """One message's fit, fault test and isolation.
-
-    Parameters
-    ----------
-    problem : Problem
-    meas : ndarray, shape (n,)
-        The message's strokes (m).
-    valid : ndarray of bool, shape (n,)
-    prior_p, prior_r : ndarray, shapes (3,) and (3, 3)
-        The prior pose.
-    coords : list of 6 float
-        Start coordinates relative to the prior.
-    select : ndarray of bool, shape (6,)
-        The estimated DOFs.
-    singular : ndarray
-        Scaled singular values of the DOF decision.
-
-    Returns
-    -------
-    ForwardResult
-    """
-    settings = problem.settings
-    used = None if (valid is problem.all_valid or valid.all()) else valid
-    fit = fault_test(problem, fit_one(problem, meas, used, prior_p, prior_r, coords, select,
-                                      settings.max_iterations), used, select)
-    steps = fit.steps
-    fault = None
-    if fit.statistic > fit.threshold:
-        fit, fault, more = isolate(problem, meas, fit, prior_p, prior_r, select)
-        steps += more
-    return make_result(problem, fit, fault, steps, valid, used, select, singular)
+    report, fault = isolate(problem, fit, w, refit)
+    return report, fault, sum(spent)

@@ -8,11 +8,10 @@ import math
 
 import numpy as np
 
-from .fault import fault_test, isolate
+from .fault import check_message, isolate, Removal
 from .fit import fit_one, MIN_REDUNDANCY_SHARE, normalised
 from .problem import REDECIDE_M
-from .results import Fault, make_result
-from .settings import ForwardKinematicsError
+from .results import make_result
 from .stats import fault_threshold
 
 __all__ = ['WINDOW_SPAN_M', 'pose_distance', 'Window', 'estimate_windowed']
@@ -120,11 +119,7 @@ def estimate_windowed(problem, window, key, meas, valid, prior_p, prior_r, coord
                   settings.max_iterations)
     count, total = window.add(key, fit.residuals, fit.position, fit.rotation, problem.length)
     if count == 1:
-        fit = fault_test(problem, fit, used, select)
-        steps, fault = fit.steps, None
-        if fit.statistic > fit.threshold:
-            fit, fault, more = isolate(problem, meas, fit, prior_p, prior_r, select)
-            steps += more
+        fit, fault, steps = check_message(problem, meas, fit, prior_p, prior_r, select)
         return make_result(problem, fit, fault, steps, valid, used, select, singular)
     sigma = settings.sigma_m / math.sqrt(count)
     m = problem.n if used is None else int(np.count_nonzero(used))
@@ -152,7 +147,7 @@ def estimate_windowed(problem, window, key, meas, valid, prior_p, prior_r, coord
 
 
 def _isolate_window(problem, meas, fit, mean, count, sigma, w, prior_p, prior_r, select):
-    """:func:`.fault.isolate` on a window's mean residual ``mean`` (n,) with noise ``sigma`` (m).
+    """:func:`.fault.isolate` on a window's mean residual ``mean`` (n,), noise ``sigma`` (m).
 
     By the deletion identities of linear least squares: with the residual projector
     P = I - H of the used cylinders, removing cylinder j turns residuals r into
@@ -163,19 +158,6 @@ def _isolate_window(problem, meas, fit, mean, count, sigma, w, prior_p, prior_r,
     message without the isolated cylinder). Returns (fit to report, Fault, steps).
     """
     settings = problem.settings
-    statistic, threshold = fit.statistic, fit.threshold
-    suffix = f' (mean of the last {count} messages)'
-    steps = 0
-
-    def not_isolated(reason):
-        return fit, Fault(False, None, None, statistic, threshold, None, reason + suffix,
-                          count), steps
-
-    if not settings.isolate:
-        return not_isolated('inconsistent strokes (isolation off)')
-    if fit.redundancy < 2:
-        return not_isolated(f'inconsistent strokes; redundancy {fit.redundancy} is too low to '
-                            'isolate a cylinder')
     used = np.ones(problem.n, dtype=bool) if fit.used is None else fit.used
     js = fit.jc[select]
     proj = -js.T.dot(np.linalg.inv(fit.gram[np.ix_(select, select)]).dot(js))
@@ -185,21 +167,19 @@ def _isolate_window(problem, meas, fit, mean, count, sigma, w, prior_p, prior_r,
         with np.errstate(invalid='ignore', divide='ignore'):
             w = mean / (sigma * np.sqrt(share))
         w[~used | ~(share > MIN_REDUNDANCY_SHARE)] = np.nan
-    a = np.where(np.isnan(w), -1.0, np.abs(w))
-    first, second = np.argsort(-a, kind='stable')[:2].tolist()
-    m = int(np.count_nonzero(used))
     redundancy = fit.redundancy - 1
-    limit = fault_threshold(settings.detector, settings.alpha, redundancy, m - 1)
-    outcomes = []
-    for suspect in (first, second):
-        pjj = float(share[suspect])
-        if not (a[suspect] >= 0.0 and pjj > MIN_REDUNDANCY_SHARE):
-            outcomes.append(None)           # untested: the only cylinder that sees a DOF
-            continue
-        col = proj[:, suspect]
+    limit = fault_threshold(settings.detector, settings.alpha, redundancy,
+                            int(np.count_nonzero(used)) - 1)
+    spent = [0]
+
+    def refit(j):
+        pjj = float(share[j])
+        if np.isnan(w[j]) or not pjj > MIN_REDUNDANCY_SHARE:
+            return None                     # untested: the only cylinder that sees a DOF
+        col = proj[:, j]
         keep = used.copy()
-        keep[suspect] = False
-        rest = mean - col * (mean[suspect] / pjj)
+        keep[j] = False
+        rest = mean - col * (mean[j] / pjj)
         if settings.detector == 'chi2':
             ru = rest[keep]
             value = float(ru.dot(ru)) / sigma ** 2
@@ -208,28 +188,15 @@ def _isolate_window(problem, meas, fit, mean, count, sigma, w, prior_p, prior_r,
             ok = keep & (share2 > MIN_REDUNDANCY_SHARE)
             value = float(np.max(np.abs(rest[ok]) / (sigma * np.sqrt(share2[ok])))) \
                 if ok.any() else 0.0
-        outcomes.append((keep, value, float(mean[suspect]) / pjj))
-    best, runner = outcomes
-    if best is None:
-        return not_isolated(f'inconsistent strokes; the refit without cylinder {first + 1} '
-                            'fails')
-    if not best[1] <= limit:
-        return not_isolated(f'inconsistent strokes, still inconsistent without cylinder '
-                            f'{first + 1} (largest normalised residual {a[first]:.3g}): '
-                            'more than one fault?')
-    if runner is not None and runner[1] <= limit:
-        return not_isolated(f'inconsistent strokes; removing cylinder {first + 1} or '
-                            f'{second + 1} each makes them consistent: not isolated')
-    keep, value, bias = best
-    try:
-        refit = fit_one(problem, meas, keep, prior_p, prior_r, fit.coords, select,
-                        settings.max_iterations)
-    except ForwardKinematicsError:
-        return not_isolated(f'inconsistent strokes; the refit without cylinder {first + 1} '
-                            'fails')
-    steps += refit.steps
-    refit.redundancy, refit.statistic, refit.threshold, refit.w = redundancy, value, limit, None
-    reason = (f'cylinder {first + 1} faulty: reads {1000 * bias:+.3f} mm against the other '
-              f'{m - 1} over the last {count} messages (normalised residual {w[first]:+.3g})')
-    return refit, Fault(True, first + 1, bias, statistic, threshold, float(w[first]), reason,
-                        count), steps
+
+        def pose():
+            other = fit_one(problem, meas, keep, prior_p, prior_r, fit.coords, select,
+                            settings.max_iterations)
+            spent.append(other.steps)
+            other.redundancy, other.statistic, other.threshold = redundancy, value, limit
+            other.w = None
+            return other
+        return Removal(value, limit, float(mean[j]) / pjj, pose)
+
+    fit, fault = isolate(problem, fit, w, refit, count)
+    return fit, fault, sum(spent)
