@@ -5,7 +5,6 @@ from core_reference's plain per-cylinder loop.
 """
 
 import csv
-import importlib
 import json
 import math
 
@@ -17,10 +16,9 @@ from shield_ik_core import (chi_square_quantile, chi_square_survival, default_ma
                             forward, forward_batch, ForwardEstimator, ForwardKinematicsError,
                             ForwardSettings, Machine, matrix_from_euler_zyx, paper_trajectory,
                             quaternion_from_matrix, rotation_exp, rotation_log, strokes)
+from shield_ik_core.forward.fit import left_jacobian, left_jacobian_batch
 
 SIGMA = 1e-4
-# The module (the package's attribute of that name is the function).
-forward_module = importlib.import_module('shield_ik_core.forward')
 
 
 def inclined_machine():
@@ -113,7 +111,7 @@ def test_prior_dofs_are_exactly_the_priors_whatever_the_start(machine):
 def test_left_jacobian_matches_finite_difference_of_the_exponential():
     rng = np.random.default_rng(5)
     for theta in (rng.normal(0, 0.3, 3), np.array([1e-9, -2e-9, 0.0]), rng.normal(0, 2.0, 3)):
-        jl = forward_module._left_jacobian(*theta)
+        jl = left_jacobian(*theta)
         h = 1e-6
         for k in range(3):
             d = np.zeros(3)
@@ -122,8 +120,8 @@ def test_left_jacobian_matches_finite_difference_of_the_exponential():
             plus = rotation_log(rotation_exp(theta + d) @ rotation_exp(theta).T)
             minus = rotation_log(rotation_exp(theta - d) @ rotation_exp(theta).T)
             np.testing.assert_allclose((plus - minus) / (2 * h), jl[:, k], atol=1e-8)
-    np.testing.assert_allclose(forward_module._left_jacobian_batch(np.array([theta]))[0],
-                               forward_module._left_jacobian(*theta), atol=1e-15)
+    np.testing.assert_allclose(left_jacobian_batch(np.array([theta]))[0], left_jacobian(*theta),
+                               atol=1e-15)
 
 
 def test_stroke_jacobian_in_the_estimators_coordinates_matches_finite_difference(machine):
@@ -134,7 +132,7 @@ def test_stroke_jacobian_in_the_estimators_coordinates_matches_finite_difference
     est_p, est_r = prior_p + x[:3], rotation_exp(x[3:]) @ prior_r
     from shield_ik_core import solve
     jt = solve(machine, est_p, est_r).jacobian.T
-    jc = np.concatenate((jt[:3], forward_module._left_jacobian(*x[3:]).T @ jt[3:]))
+    jc = np.concatenate((jt[:3], left_jacobian(*x[3:]).T @ jt[3:]))
 
     def f(y):
         return strokes(machine, prior_p + y[:3], rotation_exp(y[3:]) @ prior_r)
@@ -310,6 +308,50 @@ def test_ambiguous_fault_between_two_cylinders_is_not_isolated(machine):
     assert 'removing cylinder 14 or 23 each makes them consistent' in est.fault.reason
     batch = forward_batch(machine, measured[None], position, valid=valid)
     assert batch.detected[0] and not batch.isolated[0]
+
+
+def test_one_isolation_decision_for_a_message_and_a_window(machine):
+    # isolate() decides on the refits it is given (Gauss-Newton for a message, the deletion
+    # identities for a window): the same outcomes and reasons, a window's with its length.
+    from shield_ik_core.forward.fault import fault_test, isolate, Removal
+    from shield_ik_core.forward.fit import fit_one, normalised
+    from shield_ik_core.forward.problem import Problem
+    problem = Problem(machine, ForwardSettings())
+    position = machine.retracted_position() + [1.0, 0, 0]
+    measured = strokes(machine, position, np.eye(3))
+    measured[4] += 0.003
+    select = np.array([d in ('x', 'pitch', 'yaw') for d in DOF_NAMES])
+    fit = fault_test(problem, fit_one(problem, measured, None, position, np.eye(3), [0.0] * 6,
+                                      select, 20), None, select)
+    w = normalised(fit.gram, select, fit.jc, fit.residuals, None, SIGMA)
+    assert fit.statistic > fit.threshold and np.nanargmax(np.abs(w)) == 4
+
+    def raises():
+        raise ForwardKinematicsError('no convergence')
+
+    consistent, inconsistent = Removal(1.0, 2.0, 0.003, lambda: fit), Removal(3.0, 2.0, 0, None)
+    cases = [  # (suspect's refit, runner-up's, messages, reason, refits asked for)
+        (None, consistent, 1, 'inconsistent strokes; the refit without cylinder 5 fails', 1),
+        (Removal(1.0, 2.0, 0.003, raises), None, 3, 'inconsistent strokes; the refit without '
+         'cylinder 5 fails (mean of the last 3 messages)', 2),
+        (inconsistent, consistent, 1, 'still inconsistent without cylinder 5', 1),
+        (consistent, consistent, 2, 'removing cylinder 5 or', 2),
+        (consistent, inconsistent, 1, 'cylinder 5 faulty: reads +3.000 mm against the other 26 '
+         '(normalised', 2),
+        (consistent, None, 4, 'cylinder 5 faulty: reads +3.000 mm against the other 26 over '
+         'the last 4 messages (normalised', 2)]
+    for best, runner, messages, reason, asked in cases:
+        calls = []
+
+        def refit(j):
+            calls.append(j)
+            return best if j == 4 else runner
+        report, fault = isolate(problem, fit, w, refit, messages)
+        assert reason in fault.reason and fault.window_messages == messages
+        assert fault.isolated == ('faulty' in reason) and report is fit
+        assert calls[0] == 4 and len(calls) == asked
+        assert (fault.statistic, fault.threshold) == (fit.statistic, fit.threshold)
+    assert not isolate(Problem(machine, ForwardSettings(isolate=False)), fit, w, None)[1].isolated
 
 
 def test_batch_matches_single_estimates_faults_and_all(machine):
