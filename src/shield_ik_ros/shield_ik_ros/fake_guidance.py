@@ -18,33 +18,38 @@ import time
 
 from geometry_msgs.msg import Accel, PoseStamped, Twist
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 import rclpy.logging
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from shield_ik_core import extrapolate, load_machine, paper_trajectory, quaternion_from_matrix
+from shield_ik_core.schema import ParameterError, ParameterSpec
 from shield_ik_core.trajectories import PAPER_DURATION_S
 from shield_ik_core.trajectory_csv import load_trajectory_csv
 
+from .declare import declare_schema
+
 __all__ = ['FakeGuidance', 'load_file', 'main']
 
+#: The parameter schema (declared with shield_ik_ros.declare).
 PARAMETERS = {
-    'rate_hz': (10.0, 'publishing rate (wall clock), Hz'),
-    'time_scale': (1.0, 'k: trajectory time runs k times faster than the clock (v * k, a * k^2)'),
-    'trajectory_file': ('', "trajectory CSV in the core CLI's format; '' = the paper's Eq. 37 "
-                        'run'),
-    'machine_file': ('', "parameters YAML whose retracted pose starts the Eq. 37 run; '' = the "
-                     "paper's machine"),
-    'duration_s': (0.0, 'trajectory time to play, s; 0 = the whole trajectory (50 s for Eq. 37)'),
-    'loop': (False, 'start again at the end'),
-    'exit_at_end': (False, 'exit (status 0) after publishing the last sample'),
-    'publish_twist': (True, 'publish target_twist'),
-    'publish_accel': (True, 'publish target_accel'),
-    'ring_frame_id': ('ring', 'header.frame_id of target_pose'),
-    'wait_for_subscribers': (0, 'start the trajectory only once target_pose has this many '
-                             'subscribers (e.g. 1: the node)'),
+    'rate_hz': ParameterSpec(10.0, 'publishing rate (wall clock), Hz'),
+    'time_scale': ParameterSpec(1.0, 'k: trajectory time runs k times faster than the clock '
+                                '(v * k, a * k^2)'),
+    'trajectory_file': ParameterSpec('', "trajectory CSV in the core CLI's format; '' = the "
+                                     "paper's Eq. 37 run"),
+    'machine_file': ParameterSpec('', "parameters YAML whose retracted pose starts the Eq. 37 "
+                                  "run; '' = the paper's machine"),
+    'duration_s': ParameterSpec(0.0, 'trajectory time to play, s; 0 = the whole trajectory '
+                                '(50 s for Eq. 37)'),
+    'loop': ParameterSpec(False, 'start again at the end'),
+    'exit_at_end': ParameterSpec(False, 'exit (status 0) after publishing the last sample'),
+    'publish_twist': ParameterSpec(True, 'publish target_twist'),
+    'publish_accel': ParameterSpec(True, 'publish target_accel'),
+    'ring_frame_id': ParameterSpec('ring', 'header.frame_id of target_pose'),
+    'wait_for_subscribers': ParameterSpec(0, 'start the trajectory only once target_pose has '
+                                          'this many subscribers (e.g. 1: the node)'),
 }
 
 
@@ -79,10 +84,9 @@ class FakeGuidance(Node):
     """Plays a target trajectory on target_pose/target_twist/target_accel."""
 
     def __init__(self):
-        super().__init__('fake_guidance')
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description,
-                                                                      read_only=True))
+        super().__init__('fake_guidance',
+                         automatically_declare_parameters_from_overrides=True)
+        declare_schema(self, PARAMETERS, doc='docs/tools.md')
         get = self.get_parameter
         self._scale = get('time_scale').value
         if not self._scale > 0:
@@ -180,7 +184,7 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = FakeGuidance()
-    except (ValueError, ParameterException) as exc:
+    except (ValueError, ParameterException, ParameterError) as exc:
         # ParameterException: e.g. `-p rate_hz:=10`, an integer for a double parameter.
         rclpy.logging.get_logger('fake_guidance').fatal(str(exc))
         rclpy.try_shutdown()

@@ -189,13 +189,13 @@ class ShieldIkNode(LifecycleNode):
         self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pub_estimate = self.create_publisher(PoseWithCovarianceStamped, 'estimated_pose',
                                                    SETPOINT_QOS)
-        self._takes = []
-        for msg_type, topic, callback in ((PoseStamped, 'target_pose', self.on_target_pose),
-                                          (Twist, 'target_twist', self.on_target_twist),
-                                          (Accel, 'target_accel', self.on_target_accel)):
-            sub = self.create_subscription(msg_type, topic, callback, INPUT_QOS,
-                                           callback_group=group)
-            self._takes.append((sub, callback))
+        self._takes = [(self.create_subscription(
+            PoseStamped, 'target_pose', self.on_target_pose, INPUT_QOS, callback_group=group),
+            self.on_target_pose), (self.create_subscription(
+                Twist, 'target_twist', self.on_target_twist, INPUT_QOS, callback_group=group),
+            self.on_target_twist), (self.create_subscription(
+                Accel, 'target_accel', self.on_target_accel, INPUT_QOS, callback_group=group),
+            self.on_target_accel)]
         # Feedback runs in the executor (both modes), off the tick's path: the tick reads only
         # the latest Measurement, one atomic reference.
         self._sub_feedback = self.create_subscription(JointState, 'joint_states',

@@ -19,7 +19,6 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -27,16 +26,20 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from shield_ik_core.schema import ParameterSpec
+
+from .declare import declare_schema
 from .msg_yaml import message_to_dict
 from .qos import INPUT_QOS, SETPOINT_QOS
 
 __all__ = ['SetpointRecorder', 'main']
 
+#: The parameter schema (declared with shield_ik_ros.declare).
 PARAMETERS = {
-    'output': ('setpoints.npz', 'file to write (.npz)'),
-    'examples_dir': ('', 'if set, also write one JointTrajectory, JointState and '
+    'output': ParameterSpec('setpoints.npz', 'file to write (.npz)'),
+    'examples_dir': ParameterSpec('', 'if set, also write one JointTrajectory, JointState and '
                      'DiagnosticArray as YAML here (msg_examples/)'),
-    'stop_after_s': (0.0, 'stop after this long (0 = at SIGINT/SIGTERM)'),
+    'stop_after_s': ParameterSpec(0.0, 'stop after this long (0 = at SIGINT/SIGTERM)'),
 }
 
 
@@ -44,9 +47,9 @@ class SetpointRecorder(Node):
     """Subscribes to the node's outputs and keeps everything in memory until written."""
 
     def __init__(self):
-        super().__init__('record_setpoints')
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        super().__init__('record_setpoints',
+                         automatically_declare_parameters_from_overrides=True)
+        declare_schema(self, PARAMETERS, doc='docs/tools.md')
         self._output = self.get_parameter('output').value
         self._examples_dir = self.get_parameter('examples_dir').value
         stop_after_s = self.get_parameter('stop_after_s').value

@@ -195,7 +195,7 @@ def test_bad_settings_name_the_parameter(kwargs, parameter):
     with pytest.raises(HydraulicsError) as info:
         cylinders(**kwargs)
     assert info.value.parameter == parameter
-    assert str(info.value).startswith(f'{parameter}: ')
+    assert str(info.value).startswith(f'{parameter} = ')
 
 
 def test_infinite_speed_means_no_saturation():

@@ -239,7 +239,7 @@ def _tool_parameters(exe):
         from shield_ik_ros.parameters import NODE_PARAMETERS
         return {name: spec.default for name, spec in NODE_PARAMETERS.items()}
     module = importlib.import_module(_tool_module(exe))
-    return {name: default for name, (default, _) in module.PARAMETERS.items()}
+    return {name: spec.default for name, spec in module.PARAMETERS.items()}
 
 
 def _topics(exe):

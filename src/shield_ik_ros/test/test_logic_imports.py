@@ -16,6 +16,9 @@ ROS_MODULES = frozenset((
     'node',             # the lifecycle node: parameters, topics, timers; its decisions are logic
     'qos',              # rclpy QoS profiles of the topics, shared by the node and the tools
     'process',          # signal flag and spin loop of every executable (rclpy executor)
+    'deadline',         # the deadline tick thread: takes messages from rclpy subscriptions
+    'declare',          # declares a schema on an rclpy node (descriptors, overrides)
+    'messages',         # the node's preallocated ROS messages
     'fake_guidance',    # console script: a guidance publisher node
     'fake_hydraulics',  # console script: the ROS node around hydraulics.py (logic, checked)
     'record',           # console script record_setpoints: a subscriber node writing a file
