@@ -1,7 +1,8 @@
 """The 'deadline' tick: a thread that sleeps to absolute deadlines, ticks, takes the inputs.
 
 Nothing on its path waits for the executor: the guidance subscriptions are in a callback group
-no executor runs, and this thread takes their messages itself after the publish; parameter
+no executor runs, and this thread takes their messages itself after the publish (and, when
+the period is long, once more 5 ms before the next deadline); parameter
 changes arrive through the controller's queue, and :meth:`DeadlineLoop.wake` cuts a long sleep
 short so that a change (a new rate) takes effect from the change, not at the old deadline.
 Diagnostics and garbage collection run in the slack after the publish.
@@ -54,14 +55,29 @@ class DeadlineLoop:
         self._thread.join(timeout=5.0)
 
     def _sleep_until(self, deadline_ns):
-        """Sleep to ``deadline_ns``; False if woken early by a change."""
+        """Sleep to ``deadline_ns``; False if woken early by a change.
+
+        A long sleep takes the inputs once more just before the deadline: taken only after
+        the publish, they would be a whole period old at a low rate (at 1 Hz older than the
+        default input_timeout_s), and the node would hold on stale guidance for ever.
+        """
         remaining = deadline_ns - time.time_ns()
         if remaining > _WAKEABLE_NS:
             if self._wake.wait((remaining - _WAKEABLE_NS) * 1e-9):
                 self._wake.clear()
                 return False
+            self._take_inputs()
         sleep_until_realtime_ns(deadline_ns)
         return True
+
+    def _take_inputs(self):
+        for handle, msg_type, raw, callback in self._takes:
+            for _ in range(INPUT_QOS.depth):
+                with handle:
+                    taken = handle.take_message(msg_type, raw)
+                if taken is None:
+                    break
+                callback(taken[0])
 
     def _run(self):
         node = self._node
@@ -92,13 +108,7 @@ class DeadlineLoop:
         # After the publish: the inputs (for the next tick; at most one period more of input
         # latency, measured to keep their 0.2-1 ms off the path to the publish), then
         # diagnostics and collection, each only with half a period to spare.
-        for handle, msg_type, raw, callback in self._takes:
-            for _ in range(INPUT_QOS.depth):
-                with handle:
-                    taken = handle.take_message(msg_type, raw)
-                if taken is None:
-                    break
-                callback(taken[0])
+        self._take_inputs()
         period_ns = node.period_ns
         next_deadline = deadline + period_ns
         due = node.diagnostics_due_ns
