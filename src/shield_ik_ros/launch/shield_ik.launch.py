@@ -16,9 +16,8 @@ The parameters file must key its parameters ``/**:`` (any node name and namespac
 full name when a namespace is given; the installed file uses ``shield_ik_node:``, which matches
 the node in the root namespace only (docs/node.md). demo_10x.yaml is keyed ``/**:``.
 
-shield_ik_node gets no ``name=``: launch would pass ``-r __node:=shield_ik_node``, which renames
-every node of the process, so the deadline tick's second node ``shield_ik_node_io`` would get
-the same name as the first.
+``node_name:=thrust_ik`` names the node (launch passes ``-r __node:=thrust_ik``): one node of
+that name in the graph, owning every topic, in either tick mode (docs/architecture.md).
 """
 
 from launch import LaunchDescription
@@ -42,6 +41,7 @@ def generate_launch_description():
     params_file = LaunchConfiguration('params_file')
     namespace = LaunchConfiguration('namespace')
     demo = LaunchConfiguration('demo')
+    node_name = LaunchConfiguration('node_name')
     config = PathJoinSubstitution([FindPackageShare(PACKAGE), 'config', DEMO_PARAMS_FILE])
     return LaunchDescription([
         DeclareLaunchArgument(
@@ -53,6 +53,9 @@ def generate_launch_description():
             'namespace', default_value='',
             description='namespace of the nodes (and so of their topics)'),
         DeclareLaunchArgument(
+            'node_name', default_value='shield_ik_node',
+            description='name of the IK node (its parameters file section, its services)'),
+        DeclareLaunchArgument(
             'fake_guidance', default_value='false',
             description="'true': also start fake_guidance playing the paper's Eq. 37 run at 1x "
                         '(the node waits for joint_states from the machine)'),
@@ -61,7 +64,7 @@ def generate_launch_description():
             description="'true': the closed-loop demo of scripts/demo.sh eq37: fake_guidance "
                         '(Eq. 37 at 10x), the node with config/demo_10x.yaml and '
                         'fake_hydraulics; ends after the run'),
-        Node(package=PACKAGE, executable='shield_ik_node', namespace=namespace,
+        Node(package=PACKAGE, executable='shield_ik_node', name=node_name, namespace=namespace,
              parameters=[params_file], output='screen', emulate_tty=True,
              condition=UnlessCondition(demo)),
         Node(package=PACKAGE, executable='fake_guidance', name='fake_guidance',
@@ -69,7 +72,7 @@ def generate_launch_description():
              condition=IfCondition(AndSubstitution(LaunchConfiguration('fake_guidance'),
                                                    NotSubstitution(demo)))),
         # The demo: guidance -> shield_ik_node -> fake_hydraulics -> joint_states -> node.
-        Node(package=PACKAGE, executable='shield_ik_node', namespace=namespace,
+        Node(package=PACKAGE, executable='shield_ik_node', name=node_name, namespace=namespace,
              parameters=[params_file, config], output='screen', emulate_tty=True,
              condition=IfCondition(demo)),
         Node(package=PACKAGE, executable='fake_hydraulics', name='fake_hydraulics',

@@ -123,7 +123,7 @@ def _started(description, **given):
 
 def test_launch_arguments_are_declared_with_descriptions(launch_description):
     declared, _ = _entities(launch_description)
-    assert set(declared) == {'params_file', 'namespace', 'fake_guidance', 'demo'}
+    assert set(declared) == {'params_file', 'namespace', 'node_name', 'fake_guidance', 'demo'}
     assert all(kw.get('description') for kw in declared.values())
 
 
@@ -218,12 +218,14 @@ def test_demo_ends_with_the_guidance_run(launch_description):
 
 
 @pytest.mark.parametrize('demo', ['false', 'true'])
-def test_shield_ik_node_keeps_its_own_name(launch_description, demo):
-    # name= makes launch pass -r __node:=NAME, which renames every node of the process: the
-    # deadline tick's shield_ik_node_io would share shield_ik_node's name.
-    _, started = _started(launch_description, demo=demo)
+@pytest.mark.parametrize('name', [None, 'thrust_ik'])
+def test_shield_ik_node_is_named_by_node_name(launch_description, demo, name):
+    # name= makes launch pass -r __node:=NAME: the node is one node in the graph in either
+    # tick mode, so the name is the user's (test/test_node_changes.py checks the graph).
+    arguments = {'demo': demo, **({'node_name': name} if name else {})}
+    resolved, started = _started(launch_description, **arguments)
     (node,) = [n for n in started if n['executable'] == 'shield_ik_node']
-    assert node.get('name') is None
+    assert _resolve(node['name'], resolved) == (name or 'shield_ik_node')
 
 
 def _tool_module(exe):
