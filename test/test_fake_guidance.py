@@ -135,7 +135,7 @@ def test_node_with_fake_guidance_reproduces_the_core_paper_run(launch, tmp_path)
 
 def test_wrongly_typed_parameter_exits_2_naming_it_without_traceback(ros):
     import subprocess
-    proc = subprocess.run([str(FAKE_GUIDANCE_EXE), '--ros-args', '-p', 'rate_hz:=10'],
+    proc = subprocess.run([str(FAKE_GUIDANCE_EXE), '--ros-args', '-p', 'rate_hz:=fast'],
                           capture_output=True, text=True, timeout=TIMEOUT_S)
     assert proc.returncode == 2
     assert 'rate_hz' in proc.stderr + proc.stdout

@@ -97,11 +97,17 @@ def test_use_sim_time_is_refused_while_active(launch):
 
 
 def test_a_shorter_diagnostics_period_takes_effect_from_the_change(launch):
-    _, probe = launch(params={'diagnostics_period_s': 30.0})
-    assert probe.spin_until(lambda: probe.diagnostics)   # the first report, at start
+    """30 s in force, then 1 s: the next report about 1 s after the last, not 30 s."""
+    _, probe = launch(params={'diagnostics_period_s': 1.0})
+    assert probe.spin_until(lambda: probe.diagnostics)
+    set_parameters(probe, [Parameter('diagnostics_period_s', value=30.0)])
+    probe.spin_until(lambda: False, timeout=2.0)
     count = len(probe.diagnostics)
+    probe.spin_until(lambda: False, timeout=3.0)
+    assert len(probe.diagnostics) == count                 # 30 s in force: none for 3 s
     set_parameters(probe, [Parameter('diagnostics_period_s', value=1.0)])
-    # Not at the end of the 30 s period: about 1 s after the last report.
+    # Generous, but far from the 30 s that a change taking effect at the end of the old
+    # period would take.
     assert probe.spin_until(lambda: len(probe.diagnostics) > count, timeout=10.0)
 
 

@@ -9,8 +9,12 @@ parameters takes effect as one change.
 """
 
 from shield_ik_core import machine_from_parameters
+from shield_ik_core.schema import ParameterError
 
-from .parameters import NODE_MACHINE_PARAMETERS, NODE_PARAMETERS, RUNTIME_MACHINE_PARAMETERS
+from .parameters import (CLOCK_PARAMETERS, NODE_MACHINE_PARAMETERS, NODE_PARAMETERS, PARAMETERS,
+                         RUNTIME_MACHINE_PARAMETERS)
+
+_SPECS = {**PARAMETERS, **CLOCK_PARAMETERS}
 
 __all__ = ['ParameterChanges']
 
@@ -29,6 +33,34 @@ class ParameterChanges:
         self._accepted = (settings, {n: values.get(n) for n in values
                                      if n in NODE_MACHINE_PARAMETERS or n.startswith('groups.')})
         self._candidate = self._staged = None
+
+    def refusal(self, parameters, lifecycle):
+        """Why ``[(name, value)]`` cannot be set now (a sentence naming the value), or None.
+
+        ``lifecycle`` is the node's ('active', 'deactivating', 'inactive'): a parameter that
+        would change the clock or the frame of a running stream is refused unless inactive.
+        An accepted request is kept for :meth:`stage`.
+        """
+        for name, value in parameters:
+            spec = _SPECS.get(name)
+            reason = spec and spec.reason(name, value)
+            if reason:
+                return f'refused: {reason}'
+            if spec is not None and spec.idle_only and lifecycle != 'inactive':
+                return (f'{name} = {value!r}: refused while the node is {lifecycle}; it is '
+                        'writable only while inactive (it would change the clock or the frame '
+                        'of a running stream)')
+        try:
+            self.check(parameters)
+        except ParameterError as exc:
+            return f'refused: {exc}'
+        return None
+
+    @staticmethod
+    def coerced(name, value):
+        """``value`` as the parameter's type takes it (an integer for a double: a float)."""
+        spec = _SPECS.get(name)
+        return value if spec is None else spec.coerce(value)
 
     def check(self, parameters):
         """Validate ``[(name, value)]`` on top of the accepted state; raises ParameterError.

@@ -26,14 +26,14 @@ _WAKEABLE_NS = 5_000_000
 class DeadlineLoop:
     """The tick thread of one configured node.
 
-    ``node`` provides ``tick(start, now_ns) -> stamp_ns``, ``next_deadline_ns()``,
-    ``apply_requested()``, ``now_ns()``, ``diagnostics_due_ns``,
-    ``publish_diagnostics(stamp_ns)``, ``period_ns``, ``report_tick_error(exc)`` and
-    ``context``; ``takes`` are (subscription, callback) pairs.
+    ``node`` provides ``tick(start, now_ns) -> stamp_ns``, ``grid`` (a TickGrid),
+    ``apply_requested()``, ``diagnostics_due_ns``, ``publish_diagnostics(stamp_ns)``,
+    ``report_tick_error(exc)`` and ``context``; ``clock_ns()`` reads the node clock; ``takes``
+    are (subscription, callback) pairs.
     """
 
-    def __init__(self, node, takes, realtime_priority=0, warn=None):
-        self._node = node
+    def __init__(self, node, clock_ns, takes, realtime_priority=0, warn=None):
+        self._node, self._clock_ns = node, clock_ns
         self._priority, self._warn = realtime_priority, warn
         self._takes = [(sub.handle, sub.msg_type, sub.raw, callback) for sub, callback in takes]
         self._stop = False
@@ -98,18 +98,18 @@ class DeadlineLoop:
                 node.report_tick_error(exc)
 
     def _once(self, node):
-        deadline = node.next_deadline_ns()
+        deadline = node.grid.next_deadline_ns()
         woken = not self._sleep_until(deadline)
         node.apply_requested()
         if woken or self._stop:
             return                     # a new deadline (a new rate) from the change on
         start = time.perf_counter_ns()
-        stamp_ns = node.tick(start, node.now_ns())
+        stamp_ns = node.tick(start, self._clock_ns())
         # After the publish: the inputs (for the next tick; at most one period more of input
         # latency, measured to keep their 0.2-1 ms off the path to the publish), then
         # diagnostics and collection, each only with half a period to spare.
         self._take_inputs()
-        period_ns = node.period_ns
+        period_ns = node.grid.period_ns
         next_deadline = deadline + period_ns
         due = node.diagnostics_due_ns
         if stamp_ns >= due and (time.time_ns() < next_deadline - (period_ns >> 1)

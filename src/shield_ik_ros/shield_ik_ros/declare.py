@@ -68,16 +68,20 @@ def declare_schema(node, specs, extra=None, doc='docs/node.md'):
         An unknown parameter, or a value of the wrong type or out of range, named.
     """
     overrides = _overrides(node)
-    values = _declare(node, specs, overrides)
+    errors = []
+    values = _declare(node, specs, overrides, errors)
     specs = dict(specs)
     if extra is not None:
         more = extra(values)
-        values.update(_declare(node, more, overrides))
+        values.update(_declare(node, more, overrides, errors))
         specs.update(more)
     for name in overrides:
         if name not in specs:
-            raise ParameterError(name, f'{name}: unknown parameter for {node.get_name()} '
-                                 f'(misspelled? see {doc} for the parameter list)')
+            errors.append(ParameterError(name, f'{name}: unknown parameter for '
+                                         f'{node.get_name()} (misspelled? see {doc} for the '
+                                         'parameter list)'))
+    if errors:
+        raise errors[0]        # every other parameter is declared (autostart can be read)
     return values
 
 
@@ -93,13 +97,20 @@ def current_values(node, names):
     return values
 
 
-def _declare(node, specs, overrides):
+def _declare(node, specs, overrides, errors):
     values = {}
     for name, spec in specs.items():
         if name in overrides:
-            value = spec.checked(name, overrides[name])
             node.undeclare_parameter(name)       # declared by rclpy without a descriptor
-            node.declare_parameter(name, value, descriptor(spec), ignore_override=True)
+            try:
+                value = spec.checked(name, overrides[name])
+            except ParameterError as exc:
+                errors.append(exc)               # declared with its default, named later
+                value = spec.default
+            if value is None:
+                node.declare_parameter(name, _ARRAY_TYPES[spec.array], descriptor(spec))
+            else:
+                node.declare_parameter(name, value, descriptor(spec), ignore_override=True)
         elif node.has_parameter(name):           # ours already (declared before)
             pass
         elif spec.default is None:

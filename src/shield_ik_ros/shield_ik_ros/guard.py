@@ -21,22 +21,34 @@ class OutputGuard:
         self._smin, self._smax = b.stroke_min, b.stroke_max
         self._vmax, self._vmin = b.max_speed, -b.max_speed
         self._amax, self._amin = b.max_accel, -b.max_accel
+        # Scratch buffers: the check runs every tick and allocates nothing.
+        n = len(self._lo)
+        self._ok, self._ok2, self._abs = np.empty(n, bool), np.empty(n, bool), np.empty(n)
 
     def admits(self, strokes, velocities, accelerations):
         """True if every value is finite and within its limit (NaN fails every comparison)."""
-        return bool(((strokes >= self._lo) & (strokes <= self._hi)
-                     & (np.abs(velocities) <= self._vtol)
-                     & (np.abs(accelerations) <= self._atol)).all())
+        ok, ok2, absolute = self._ok, self._ok2, self._abs
+        np.greater_equal(strokes, self._lo, out=ok)
+        np.less_equal(strokes, self._hi, out=ok2)
+        ok &= ok2
+        np.less_equal(np.abs(velocities, out=absolute), self._vtol, out=ok2)
+        ok &= ok2
+        np.less_equal(np.abs(accelerations, out=absolute), self._atol, out=ok2)
+        ok &= ok2
+        return bool(ok.all())
 
     def clip_into(self, strokes, velocities, accelerations, out_strokes, out_velocities,
                   out_accelerations):
         """Copy an admitted setpoint into the outputs, values within tolerance onto the limit.
 
-        So that no published number lies beyond a limit, not even by 1e-9.
+        So that no published number lies beyond a limit, not even by 1e-9. (The ufuncs, not
+        np.clip, whose Python wrapper costs more than the clipping.)
         """
-        np.clip(strokes, self._smin, self._smax, out=out_strokes)
-        np.clip(velocities, self._vmin, self._vmax, out=out_velocities)
-        np.clip(accelerations, self._amin, self._amax, out=out_accelerations)
+        np.minimum(np.maximum(strokes, self._smin, out=out_strokes), self._smax, out=out_strokes)
+        np.minimum(np.maximum(velocities, self._vmin, out=out_velocities), self._vmax,
+                   out=out_velocities)
+        np.minimum(np.maximum(accelerations, self._amin, out=out_accelerations), self._amax,
+                   out=out_accelerations)
 
     def refusal(self, strokes, velocities, accelerations, limit=8):
         """Text naming each refused value (the slow path, only after :meth:`admits` failed)."""

@@ -35,13 +35,13 @@ from .deadline import DeadlineLoop
 from .declare import current_values, declare_schema
 from .diagnostics import DiagnosticsReporter
 from .messages import diagnostic_array, SetpointMessages
-from .parameters import CLOCK_PARAMETERS, NODE_PARAMETERS, PARAMETERS
+from .parameters import NODE_PARAMETERS, PARAMETERS
 from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns
 from .qos import INPUT_QOS, SETPOINT_QOS
 from .realtime import lock_memory
 from .settings import NodeSettings
 from .throttle import LogThrottle, suppressed_text
-from .timing import TickGrid, TickStats
+from .timing import InjectedPause, TickGrid, TickStats
 
 __all__ = ['ShieldIkNode', 'TakenByTickThread', 'main', 'EXIT_CONFIG_ERROR']
 
@@ -86,8 +86,9 @@ class ShieldIkNode(LifecycleNode):
         try:
             self._values = declare_schema(self, PARAMETERS, extra=_groups)
         except ParameterError as exc:
-            self.config_error, self._values = exc, None
-        self.autostart = self._values is None or self._values['autostart']
+            self.config_error = exc          # configure fails, naming it
+            self._values = current_values(self, PARAMETERS)
+        self.autostart = self._values['autostart']
         self._changes = ParameterChanges(NODE_PARAMETERS)
         self.add_pre_set_parameters_callback(self.on_pre_set_parameters)
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -153,12 +154,12 @@ class ShieldIkNode(LifecycleNode):
         self._reporter = DiagnosticsReporter()
         self._stats = TickStats()
         self._last_logged_state = self._previous_state = self._controller.decider.state
-        self._pause_countdown = s.debug_tick_pause_every
+        self._pause = InjectedPause(s.debug_tick_pause_every, s.debug_tick_pause_s)
         self._create_entities(s)
         if s.lock_memory:
             self._warn_if(lock_memory())
-        self._grid = TickGrid(s.period_ns, self._clock.now().nanoseconds)
-        self.diagnostics_due_ns = self._diagnostics_last_ns = self._grid.origin_ns
+        self.grid = TickGrid(s.period_ns, self._clock.now().nanoseconds)
+        self.diagnostics_due_ns = self._diagnostics_last_ns = self.grid.origin_ns
         if s.gc_freeze:
             # Start-up objects (modules, machine, messages) are never garbage; freezing them keeps
             # each collection during ticks short (it only scans what ticks allocate).
@@ -169,7 +170,8 @@ class ShieldIkNode(LifecycleNode):
         self._logger.info(f'{machine.cylinder_count} cylinders, {s.rate_hz:g} Hz ({s.tick_mode} '
                           f'tick), ring frame {s.ring_frame_id!r}, output {s.output}; configured')
         if s.tick_mode == 'deadline':
-            self._loop = DeadlineLoop(self, self._takes, s.realtime_priority, self._warn_if)
+            self._loop = DeadlineLoop(self, lambda: self._clock.now().nanoseconds, self._takes,
+                                      s.realtime_priority, self._warn_if)
             self._loop.start()
         else:
             self._create_tick_timer()
@@ -230,8 +232,7 @@ class ShieldIkNode(LifecycleNode):
         """Integers for double parameters at run time, as at start-up (``rate_hz:=500``)."""
         out = []
         for p in parameters:
-            spec = PARAMETERS.get(p.name)
-            value = p.value if spec is None else spec.coerce(p.value)
+            value = self._changes.coerced(p.name, p.value)
             out.append(p if value is p.value else Parameter(p.name, value=value))
         return out
 
@@ -239,22 +240,9 @@ class ShieldIkNode(LifecycleNode):
         """Validate a change on top of the last accepted one; a refusal names the value."""
         if not self._configured:
             return SetParametersResult(successful=True)     # read at configure
-        running = self._controller.lifecycle != 'inactive'
-        for p in parameters:
-            spec = PARAMETERS.get(p.name) or CLOCK_PARAMETERS.get(p.name)
-            reason = spec and spec.reason(p.name, p.value)
-            if reason:
-                return SetParametersResult(successful=False, reason=f'refused: {reason}')
-            if spec is not None and spec.idle_only and running:
-                return SetParametersResult(successful=False, reason=(
-                    f'{p.name} = {p.value!r}: refused while the node is '
-                    f'{self._controller.lifecycle}; it is writable only while inactive (it '
-                    'would change the clock or the frame of a running stream)'))
-        try:
-            self._changes.check([(p.name, p.value) for p in parameters])
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=f'refused: {exc}')
-        return SetParametersResult(successful=True)
+        reason = self._changes.refusal([(p.name, p.value) for p in parameters],
+                                       self._controller.lifecycle)
+        return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def after_callback(self):
         """After each executor callback: hand a completed parameter request to the tick."""
@@ -275,7 +263,7 @@ class ShieldIkNode(LifecycleNode):
         """What the node itself owns of a change: the grid, diagnostics period, frame ids."""
         s = self._settings = self._controller.settings
         if s.rate_hz != before.rate_hz:
-            self._grid.restart(s.period_ns, self._clock.now().nanoseconds)
+            self.grid.restart(s.period_ns, self._clock.now().nanoseconds)
             self._stats.reset_window()
             if self._timer is not None:
                 self._create_tick_timer()
@@ -292,20 +280,6 @@ class ShieldIkNode(LifecycleNode):
         if before is not None:
             self._settings_changed(before)
 
-    def next_deadline_ns(self):
-        """The next grid point's time (the deadline thread sleeps to it)."""
-        grid = self._grid
-        return grid.origin_ns + (grid.k + 1) * grid.period_ns
-
-    @property
-    def period_ns(self):
-        """The tick period in force, ns."""
-        return self._grid.period_ns
-
-    def now_ns(self):
-        """The node clock, ns."""
-        return self._clock.now().nanoseconds
-
     def report_tick_error(self, exc):
         """An exception of the tick thread, logged (throttled); the thread carries on."""
         if (n := self._throttle('tick thread')) is not None:
@@ -316,8 +290,8 @@ class ShieldIkNode(LifecycleNode):
         grid restarts just before it."""
         if self._timer is not None:
             self.destroy_timer(self._timer)
-        self._grid.restart(self._settings.period_ns, self._clock.now().nanoseconds)
-        self._timer = self.create_timer(self._grid.period_ns * 1e-9, self.on_timer)
+        self.grid.restart(self._settings.period_ns, self._clock.now().nanoseconds)
+        self._timer = self.create_timer(self.grid.period_ns * 1e-9, self.on_timer)
 
     # ------------------------------------------------------------------ inputs
     def _rejected(self, rejection):
@@ -369,11 +343,10 @@ class ShieldIkNode(LifecycleNode):
 
     def tick(self, start, now_ns):
         """One tick: grid stamp, step, publish; returns the stamp (``now_ns``: its clock read)."""
-        grid = self._grid
+        grid = self.grid
         stamp_ns, missed = grid.next(now_ns)
         self._stats.tick_started(now_ns, stamp_ns, missed, grid.period_ns)
-        if self._pause_countdown:
-            self._inject_pause()
+        self._pause()
         result = self._controller.step(now_ns, stamp_ns, grid.period_ns)
         if result.publish:
             for_ns = stamp_ns + self._settings.lead_ns
@@ -394,13 +367,6 @@ class ShieldIkNode(LifecycleNode):
         if self._loop is None and stamp_ns >= self.diagnostics_due_ns:
             self.publish_diagnostics(stamp_ns)
         return stamp_ns
-
-    def _inject_pause(self):
-        # Test only: a pause between the clock read and the publish, where a preemption hits.
-        self._pause_countdown -= 1
-        if not self._pause_countdown:
-            self._pause_countdown = self._settings.debug_tick_pause_every
-            time.sleep(self._settings.debug_tick_pause_s)
 
     def _log_state(self, status, changed):
         # Throttled: a target on the edge of a limit can flip the state every tick. A change
@@ -449,7 +415,7 @@ class ShieldIkNode(LifecycleNode):
     def write_stats(self):
         """Write the raw tick timing to ``stats_file`` (if set and configured)."""
         if self._configured and self._settings.stats_file:
-            self._stats.save(self._settings.stats_file, self._grid.period_ns)
+            self._stats.save(self._settings.stats_file, self.grid.period_ns)
 
 
 def main(args=None):

@@ -33,6 +33,10 @@ class TickGrid:
             self.origin_ns = last
         self.last_stamp_ns = last
 
+    def next_deadline_ns(self):
+        """The time of the grid point after the last stamp handed out (a tick thread's wake-up)."""
+        return self.origin_ns + (self.k + 1) * self.period_ns
+
     def next(self, now_ns):
         """The grid point a tick at ``now_ns`` serves: (stamp_ns, missed grid points).
 
@@ -167,3 +171,21 @@ class TickStats:
                  compute_ns=self.compute_ns[idx], period_ns=np.int64(period_ns),
                  gc_pauses=np.array(self.gc_pauses, dtype=np.int64).reshape(-1, 2),
                  missed_total=np.int64(self.missed_total))
+
+
+class InjectedPause:
+    """Test only: a sleep inside every ``every``-th tick, between the clock read and the
+    publish, where a preemption would hit (tests of the stamp grid under load)."""
+
+    def __init__(self, every, seconds):
+        self.every, self.seconds = every, seconds
+        self._countdown = every
+
+    def __call__(self):
+        """Count a tick; sleep on every ``every``-th (never when ``every`` is 0)."""
+        if not self._countdown:
+            return
+        self._countdown -= 1
+        if not self._countdown:
+            self._countdown = self.every
+            time.sleep(self.seconds)

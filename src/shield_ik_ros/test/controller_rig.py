@@ -10,7 +10,6 @@ stream rules.
 
 import numpy as np
 from shield_ik_core import MACHINE_PARAMETERS, machine_from_parameters
-from shield_ik_core.schema import ParameterError
 from shield_ik_core.stream import stream_violations
 
 from logic_harness import feasible_position, IDENTITY, MACHINE, N, SEC, T0
@@ -50,18 +49,13 @@ class Rig:
         """One SetParameters request; returns the refusals {name: reason} (rclpy's order)."""
         refused = {}
         for name, value in values.items():
-            spec = PARAMETERS[name]
-            value = spec.coerce(value)
-            if spec.read_only:
+            value = self.changes.coerced(name, value)
+            if PARAMETERS[name].read_only:                # rclpy refuses these itself
                 refused[name] = f'{name} is read-only'
                 continue
-            if spec.idle_only and self.c.lifecycle != 'inactive':
-                refused[name] = f'{name}: refused while {self.c.lifecycle}'
-                continue
-            try:
-                self.changes.check([(name, value)])
-            except ParameterError as exc:
-                refused[name] = str(exc)
+            reason = self.changes.refusal([(name, value)], self.c.lifecycle)
+            if reason:
+                refused[name] = reason
                 continue
             self.changes.stage()
             self.parameters[name] = value

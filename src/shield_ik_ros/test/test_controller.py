@@ -158,13 +158,14 @@ def test_a_refused_value_changes_nothing_and_names_itself():
     before = rig.c.settings
     refused = rig.set(rate_hz=5000.0)
     rig.tick()
-    assert refused['rate_hz'].startswith('rate_hz = 5000.0: expected a number in [1, 2000]')
+    assert refused['rate_hz'] == 'refused: rate_hz = 5000.0: expected a number in [1, 2000]'
     assert rig.c.settings == before
 
 
 def test_the_frame_is_refused_while_active_and_writable_while_inactive():
     rig = Rig(require_feedback=False)
-    assert 'refused while active' in rig.set(ring_frame_id='ring_2')['ring_frame_id']
+    assert "ring_frame_id = 'ring_2': refused while the node is active" in \
+        rig.set(ring_frame_id='ring_2')['ring_frame_id']
     rig.c.deactivate()
     assert rig.set(ring_frame_id='ring_2') == {}
 

@@ -130,3 +130,24 @@ def test_per_cylinder_limits_of_a_changed_machine():
     v[8] = 0.06
     assert not guard.admits(s, v, a)
     assert 'cylinder 9 velocity 0.06' in guard.refusal(s, v, a)
+
+
+def test_every_feasible_solution_is_admitted_so_the_decider_skips_its_check():
+    """The decider publishes a feasible IK solution without asking the guard first: feasible
+    must imply admitted, including right at the limits (the same limit_bounds)."""
+    from shield_ik_core import default_machine, solve
+    from shield_ik_ros.guard import OutputGuard
+    machine = default_machine()
+    guard = OutputGuard(machine)
+    rng = np.random.default_rng(7)
+    p0 = machine.retracted_position()
+    admitted = feasible = 0
+    for _ in range(3000):
+        # Near the stroke, speed and accel limits, so that both sides of each are sampled.
+        position = p0 + [rng.uniform(-0.01, 2.16), rng.uniform(-0.02, 0.02), 0.0]
+        sol = solve(machine, position, np.eye(3), velocity=[rng.uniform(-0.11, 0.11), 0, 0],
+                    acceleration=[rng.uniform(-0.022, 0.022), 0, 0])
+        if sol.feasible:
+            feasible += 1
+            admitted += guard.admits(sol.strokes, sol.velocities, sol.accelerations)
+    assert 500 < feasible < 3000 and admitted == feasible
