@@ -146,6 +146,11 @@ class ParameterSpec:
                 return f'{"an integer" if self.is_integer else "a number"} in {self.accepted()}'
         elif isinstance(self.default, bool) and not isinstance(value, bool):
             return 'true or false'
+        elif self.is_integer and (isinstance(value, bool) or not isinstance(value, int)):
+            return 'an integer'
+        elif self.is_float and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                or not math.isfinite(value)):
+            return 'a finite number'
         elif isinstance(self.default, str) and not isinstance(value, str) and self.check is None:
             return 'a string'
         if self.check is not None:

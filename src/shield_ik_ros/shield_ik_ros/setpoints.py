@@ -224,9 +224,8 @@ class SetpointDecider:
         x = extrapolate(target, horizon)
         sol = solve(self.machine, x)
         if sol.feasible:
-            # Feasible is within the machine's limit_bounds, the guard's own: no second check.
             return self._follow(sol.strokes, sol.velocities, sol.accelerations, dt, None,
-                                frozen, checked=True)
+                                frozen)
         self.infeasible = sol
         if s.scale_speed and not {v.limit for v in sol.violations} - {'speed', 'acceleration'}:
             return self._scaled(x, sol, dt, frozen)
@@ -254,12 +253,11 @@ class SetpointDecider:
         return self._follow(scaled.strokes, scaled.velocities, scaled.accelerations, dt,
                             TickState.SCALED, frozen)
 
-    def _follow(self, strokes, velocities, accelerations, dt, state, frozen=False,
-                checked=False):
+    def _follow(self, strokes, velocities, accelerations, dt, state, frozen=False):
         if frozen:
             velocities = accelerations = self._rest
         guard = self._next_guard or self.guard               # the target meets the new limits
-        if not checked and not guard.admits(strokes, velocities, accelerations):
+        if not guard.admits(strokes, velocities, accelerations):
             self.infeasible = None
             self.guard_reason = guard.refusal(strokes, velocities, accelerations)
             return self._stop(TickState.HOLD_GUARD, dt)

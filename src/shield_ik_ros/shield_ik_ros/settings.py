@@ -12,11 +12,9 @@ from shield_ik_core.schema import ParameterError
 
 from .parameters import NODE_PARAMETERS
 
-__all__ = ['NodeSettings', 'SettingsError']
+__all__ = ['NodeSettings']
 
 _NS = 1_000_000_000
-#: Kept as a name for callers; every refused parameter is a ParameterError.
-SettingsError = ParameterError
 
 #: Derived fields (integer nanoseconds, flags), computed once from the parameters.
 _DERIVED = (('period_ns', int), ('timeout_ns', int), ('max_future_ns', int),

@@ -132,9 +132,9 @@ def test_per_cylinder_limits_of_a_changed_machine():
     assert 'cylinder 9 velocity 0.06' in guard.refusal(s, v, a)
 
 
-def test_every_feasible_solution_is_admitted_so_the_decider_skips_its_check():
-    """The decider publishes a feasible IK solution without asking the guard first: feasible
-    must imply admitted, including right at the limits (the same limit_bounds)."""
+def test_every_feasible_solution_is_admitted():
+    """The guard and the solver judge by the same limit_bounds: a feasible solution is never
+    refused, including right at the limits."""
     from shield_ik_core import default_machine, solve
     from shield_ik_ros.guard import OutputGuard
     machine = default_machine()

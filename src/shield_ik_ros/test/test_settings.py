@@ -6,8 +6,9 @@ import math
 import pytest
 
 from shield_ik_core import machine_from_parameters
+from shield_ik_core.schema import ParameterError
 from shield_ik_ros.parameters import NODE_MACHINE_PARAMETERS, NODE_PARAMETERS, PARAMETERS
-from shield_ik_ros.settings import NodeSettings, SettingsError
+from shield_ik_ros.settings import NodeSettings
 
 MACHINE_RANGED = sorted(n for n, spec in NODE_MACHINE_PARAMETERS.items()
                         if spec.descriptor_range is not None)
@@ -79,7 +80,7 @@ def consistent(name, value):
 
 
 def _refused(name, value):
-    with pytest.raises(SettingsError) as info:
+    with pytest.raises(ParameterError) as info:
         NodeSettings(**{name: value})
     assert info.value.parameter == name
     assert str(info.value).startswith(f'{name} = ')
@@ -131,12 +132,12 @@ def test_integers_for_floats_are_coerced_to_float(name):
 
 
 def test_following_error_warn_level_above_the_maximum_is_refused_naming_it():
-    with pytest.raises(SettingsError) as info:
+    with pytest.raises(ParameterError) as info:
         NodeSettings(following_error_warn_m=0.03, following_error_max_m=0.02)
     assert info.value.parameter == 'following_error_warn_m'
     assert str(info.value) == ('following_error_warn_m = 0.03: expected at most '
                                'following_error_max_m = 0.02')
-    with pytest.raises(SettingsError):
+    with pytest.raises(ParameterError):
         NodeSettings().changed({'following_error_max_m': 0.001})     # below the warn default
     s = NodeSettings(following_error_warn_m=0.02, following_error_max_m=0.02)    # equal: fine
     assert s.following_error_warn_m == s.following_error_max_m == 0.02
@@ -186,7 +187,7 @@ def test_changed_returns_new_settings_and_leaves_the_old_ones():
 def test_changed_with_one_bad_value_refuses_all_and_keeps_the_old_object():
     old = NodeSettings(rate_hz=200.0)
     snapshot = dataclasses.asdict(old)
-    with pytest.raises(SettingsError) as info:
+    with pytest.raises(ParameterError) as info:
         old.changed({'input_timeout_s': 2.0, 'ring_frame_id': '/ring'})
     assert info.value.parameter == 'ring_frame_id'
     assert dataclasses.asdict(old) == snapshot
@@ -222,7 +223,7 @@ def test_the_documented_range_is_the_range_the_core_accepts(name):
     for value in (low, high):
         machine_from_parameters({name: value, **_PARTNERS.get((name, value), {})})
     beyond = high + 1 if NODE_MACHINE_PARAMETERS[name].is_integer else high * 1.5 + 1.0
-    with pytest.raises(SettingsError):
+    with pytest.raises(ParameterError):
         machine_from_parameters({name: beyond})
 
 
@@ -262,6 +263,6 @@ def test_coerce_parameter_turns_integers_into_floats_only_for_float_parameters()
     ('stats_file', 5, 'expected a string'),
 ])
 def test_flags_and_strings_of_the_wrong_type_are_refused(name, value, needle):
-    with pytest.raises(SettingsError) as info:
+    with pytest.raises(ParameterError) as info:
         NodeSettings(**{name: value})
     assert info.value.parameter == name and needle in str(info.value)
