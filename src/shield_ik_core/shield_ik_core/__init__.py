@@ -16,7 +16,7 @@ from .machine import ConfigError, Machine
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
 from .stream import (consistency_tolerances, SetpointGenerator, StreamMode, StreamSample,
-                     stream_violations)
+                     stream_violations, time_scale, TIME_SCALE_MARGIN)
 from .trajectories import paper_trajectory, steering_manoeuvre, Trajectory, trajectory_from_samples
 from .trajectory_csv import load_trajectory_csv, read_trajectory_csv, write_trajectory_csv
 from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
@@ -45,5 +45,5 @@ __all__ = [
     'forward_batch', 'ForwardBatchResult', 'ForwardEstimator', 'ForwardKinematicsError',
     'ForwardResult', 'ForwardSettings',
     'consistency_tolerances', 'SetpointGenerator', 'StreamMode', 'StreamSample',
-    'stream_violations',
+    'stream_violations', 'time_scale', 'TIME_SCALE_MARGIN',
 ]

@@ -38,8 +38,8 @@ import math
 import numpy as np
 
 __all__ = ['SetpointGenerator', 'StreamMode', 'StreamSample', 'STEP_TOLERANCE_M',
-           'STEP_TOLERANCE_M_S', 'VELOCITY_CONSISTENCY_FRACTION', 'consistency_tolerances',
-           'stream_violations']
+           'STEP_TOLERANCE_M_S', 'TIME_SCALE_MARGIN', 'VELOCITY_CONSISTENCY_FRACTION',
+           'consistency_tolerances', 'stream_violations', 'time_scale']
 
 #: Rounding tolerance on a stroke step (m) and on the stroke range: ``|x1 - x0| <= max_speed dt
 #: + STEP_TOLERANCE_M``.
@@ -57,9 +57,16 @@ _RATE_TOL = 1e-9
 #: divides small differences of strokes, which rounds at about 1e-16 m / error. The knot is then
 #: clipped onto the limits exactly (docs/stream.md).
 _PLAN_TOL = 1e-6
-#: A target faster than the limits is time-scaled (velocities by k, accelerations by k^2) onto
-#: this fraction of the limits, which leaves the plan room to catch up.
-_SCALE_MARGIN = 0.95
+#: :func:`time_scale` brings a motion onto this fraction of the limits. Both users (the
+#: generator's transition, the node's scale_speed) give the generator a scaled target whose
+#: strokes run ahead of the stream, so the plan needs error velocity beside the target to
+#: follow it: V - k v, 5 % of V here. With a rounding margin only (1 - 1e-9, the node's former
+#: one) no plan has that room: every tick falls back to the target's strokes at rest and brakes
+#: toward them (a stream on a target that speeds up to 1.05 V slowed to 0.52 V and lagged
+#: 163 mm; at 0.95 it kept 0.95 V and lagged 19 mm; 0.9 and 0.99 bracket it, docs/stream.md).
+#: A scaled knot also stays viable (``|v + a dt / 2| <= V`` while ``A dt / 2 < 0.05 V``), and
+#: a target the node scaled is within the limits and never scaled again.
+TIME_SCALE_MARGIN = 0.95
 #: Fallback plan: the target's velocity scaled to at most this fraction of max_speed, zero accel.
 _FALLBACK_SPEED_FRACTION = 0.8
 #: A plan without a final phase is accepted if it ends this close to the target (m).
@@ -197,6 +204,59 @@ def stream_violations(times, strokes, velocities, accelerations, max_speed, max_
     if len(out) > limit:
         out = out[:limit] + [f'and {len(out) - limit} more']
     return out
+
+
+def time_scale(velocities, accelerations, max_speed, max_accel):
+    """The time-scaling factor k that slows a motion onto the limits: the core's only one.
+
+    Playing a motion 1/k times as long scales its velocities by k and its accelerations by k^2
+    (the strokes' too, for a pose whose twist is scaled by k and its derivative by k^2). This is
+    the largest ``k <= 1`` with ``k |v_i| <= m max_speed_i`` and ``k^2 |a_i| <= m max_accel_i``
+    for every i, ``m = TIME_SCALE_MARGIN``: one factor for all cylinders. The generator's
+    transition toward a target faster than the limits and the node's scale_speed both use this
+    function, so both scale onto the same fraction of the limits.
+
+    Parameters
+    ----------
+    velocities, accelerations : array-like, shape (n,)
+        The motion's stroke velocities (m/s) and accelerations (m/s^2), finite.
+    max_speed, max_accel : float or array-like, shape (n,)
+        The limits (m/s, m/s^2), finite and > 0.
+
+    Returns
+    -------
+    float
+        k in (0, 1]: 1 when the motion is within the margin already (or at rest).
+
+    Raises
+    ------
+    ValueError
+        For a non-finite rate or a limit that is not finite and > 0 (named), or shapes that do
+        not broadcast.
+
+    Examples
+    --------
+    >>> round(time_scale([0.3, -0.15], [0.0, 0.0], 0.1, 0.02), 6)      # 0.95 * 0.1 / 0.3
+    0.316667
+    """
+    v = np.abs(np.asarray(velocities, dtype=float))
+    a = np.abs(np.asarray(accelerations, dtype=float))
+    vmax = np.asarray(max_speed, dtype=float)
+    amax = np.asarray(max_accel, dtype=float)
+    for name, value in (('velocities', v), ('accelerations', a)):
+        bad = ~np.isfinite(np.atleast_1d(value))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f'{name}[{i}] = {float(np.atleast_1d(value)[i])!r}: expected a '
+                             'finite number')
+    for name, value in (('max_speed', vmax), ('max_accel', amax)):
+        if not np.all(np.isfinite(value) & (value > 0)):
+            raise ValueError(f'{name} = {value.tolist()}: expected finite values > 0')
+    # k <= m V / |v| and k <= sqrt(m A / |a|): 1 / k is the largest of 1, |v| / (m V) and
+    # sqrt(|a| / (m A)) (a cylinder at rest gives 0, no bound).
+    rv = float(np.max(v / vmax)) / TIME_SCALE_MARGIN
+    ra = float(np.max(a / amax)) / TIME_SCALE_MARGIN
+    return 1.0 / max(1.0, rv, math.sqrt(ra))
 
 
 def _vector(name, value, n):
@@ -625,15 +685,13 @@ class SetpointGenerator:
         scale = 1.0
         if not in_limits:
             # A target out of range: aim at rest on the limit. A target faster than the
-            # limits: time-scale it onto _SCALE_MARGIN of them (one factor for all cylinders).
+            # limits: time-scale it onto TIME_SCALE_MARGIN of them (one factor for all).
             out = (xt < self.stroke_min) | (xt > self.stroke_max)
             if out.any():
                 xt = np.clip(xt, self.stroke_min, self.stroke_max)
                 vt, at = np.where(out, 0.0, vt), np.where(out, 0.0, at)
-            kv = float(np.max(np.abs(vt) / self.max_speed))
-            ka = float(np.max(np.abs(at) / self.max_accel))
-            if kv > 1.0 or ka > 1.0:
-                scale = _SCALE_MARGIN / max(kv, math.sqrt(ka), 1.0)
+            if (np.abs(vt) > self.max_speed).any() or (np.abs(at) > self.max_accel).any():
+                scale = time_scale(vt, at, self.max_speed, self.max_accel)
                 vt, at = vt * scale, at * (scale * scale)
         result = self._plan_toward(dt, xt, vt, at)
         if result is None:
