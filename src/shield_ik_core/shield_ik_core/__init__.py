@@ -15,8 +15,8 @@ from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ri
 from .machine import ConfigError, Machine
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
-from .stream import (consistency_tolerances, SetpointGenerator, StreamMode, StreamSample,
-                     stream_violations, time_scale, TIME_SCALE_MARGIN)
+from .stream import (consistency_tolerances, SetpointGenerator, StreamLimits, StreamMode,
+                     StreamSample, stream_violations, time_scale, TIME_SCALE_MARGIN)
 from .trajectories import paper_trajectory, steering_manoeuvre, Trajectory, trajectory_from_samples
 from .trajectory_csv import load_trajectory_csv, read_trajectory_csv, write_trajectory_csv
 from .rotations import (angular_acceleration_from_euler, angular_velocity_from_euler_rates,
@@ -44,6 +44,6 @@ __all__ = [
     'chi_square_quantile', 'chi_square_survival', 'DOF_NAMES', 'Fault', 'forward',
     'forward_batch', 'ForwardBatchResult', 'ForwardEstimator', 'ForwardKinematicsError',
     'ForwardResult', 'ForwardSettings',
-    'consistency_tolerances', 'SetpointGenerator', 'StreamMode', 'StreamSample',
+    'consistency_tolerances', 'SetpointGenerator', 'StreamLimits', 'StreamMode', 'StreamSample',
     'stream_violations', 'time_scale', 'TIME_SCALE_MARGIN',
 ]

@@ -18,7 +18,9 @@ While the target moves within the limits and the generator is on it, the output 
 target faster than the limits) the generator moves toward the target in near-minimal time, every
 cylinder on one common time scaling, and rejoins exact tracking without overshoot (mode
 TRANSITION). :meth:`SetpointGenerator.stop` brings every cylinder to standstill within
-max_accel, all stopping at the same tick (STOPPING), then holds (STOPPED).
+max_accel, all stopping at the same tick (STOPPING), then holds (STOPPED). Limits may change at
+run time (:meth:`SetpointGenerator.set_limits`) without a velocity jump: at once when the stream
+is within the new ones, otherwise once it has braked onto them under the limits in force.
 
 The transition plan (docs/stream.md): in error coordinates ``e = x - x_target(t)`` (the target
 extrapolated with its velocity and acceleration), each cylinder follows three phases with common
@@ -34,12 +36,14 @@ target). Pure numpy, no Python loop over cylinders.
 from dataclasses import dataclass
 import enum
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ['SetpointGenerator', 'StreamMode', 'StreamSample', 'STEP_TOLERANCE_M',
-           'STEP_TOLERANCE_M_S', 'TIME_SCALE_MARGIN', 'VELOCITY_CONSISTENCY_FRACTION',
-           'consistency_tolerances', 'stream_violations', 'time_scale']
+__all__ = ['SetpointGenerator', 'StreamLimits', 'StreamMode', 'StreamSample',
+           'STEP_TOLERANCE_M', 'STEP_TOLERANCE_M_S', 'TIME_SCALE_MARGIN',
+           'VELOCITY_CONSISTENCY_FRACTION', 'consistency_tolerances', 'stream_violations',
+           'time_scale']
 
 #: Rounding tolerance on a stroke step (m) and on the stroke range: ``|x1 - x0| <= max_speed dt
 #: + STEP_TOLERANCE_M``.
@@ -273,6 +277,17 @@ def _frozen(arr):
     return arr
 
 
+def _stop_point(dt, x, v, a, amax):
+    """Where each cylinder comes to rest from knot (x, v, a), braking alone at ``amax``."""
+    h = v + (0.5 * dt) * a
+    m1 = np.ceil(np.abs(h) / (amax * dt) - 1e-9)
+    d = np.where(m1 > 0, -h / (np.maximum(m1, 1.0) * dt), 0.0)
+    ticks = m1 + 1.0
+    # Knots: a, then m1 knots of d, then 0 (the knot-model sum of docs/stream.md).
+    return x + v * (ticks * dt) + (dt * dt) * (a * (0.5 * (ticks - 1.0 / 3.0))
+                                               + d * (m1 * ticks - 0.5 * m1 * (m1 + 1.0)))
+
+
 class _Errors:
     """One tick's error state against the target model, and the plan's per-cylinder constants.
 
@@ -288,7 +303,7 @@ class _Errors:
         self.dt, self.xt, self.vt, self.at = dt, xt, vt, at
         self.accel = accel
         self.moving = accel or bool(vt.any())
-        vmax, amax = gen.max_speed, gen.max_accel
+        vmax, amax = gen._vmax, gen._amax                  # the working limits
         self.e0 = e0 = gen._x - (xt - dt * vt + (0.5 * dt * dt) * at)
         self.vt0 = vt0 = vt - dt * at if accel else vt
         self.w0 = w0 = gen._v - vt0
@@ -313,6 +328,23 @@ class _Errors:
         self.qneg = 1.0 / self.lo_rate
 
 
+class StreamLimits(NamedTuple):
+    """A generator's limits, each a read-only ndarray of shape (n,).
+
+    Attributes
+    ----------
+    max_speed, max_accel : ndarray
+        Stroke speed (m/s) and acceleration (m/s^2) limits.
+    stroke_min, stroke_max : ndarray
+        Stroke range (m).
+    """
+
+    max_speed: np.ndarray
+    max_accel: np.ndarray
+    stroke_min: np.ndarray
+    stroke_max: np.ndarray
+
+
 class SetpointGenerator:
     """Time-synchronised, limit-safe setpoint stream toward a moving target (see the module doc).
 
@@ -333,13 +365,20 @@ class SetpointGenerator:
         The mode of the last output.
     n : int
         Number of cylinders.
+    max_speed, max_accel, stroke_min, stroke_max : ndarray, shape (n,)
+        The limits in force (read-only), as :attr:`limits`.
+    limits, new_limits : StreamLimits
+        The limits in force, and the limits last given (the pending ones while
+        :attr:`limits_pending`, else the limits in force).
+    limits_pending : bool
+        True while the stream still runs on earlier limits (:meth:`set_limits`).
 
     Notes
     -----
     Call :meth:`reset` first (measured strokes, bumpless start), then every tick either
-    :meth:`step` (a target) or :meth:`stop` (no usable target). Every array the generator
-    returns is read-only and never modified afterwards (no copy is needed to keep it). Not
-    thread-safe.
+    :meth:`step` (a target) or :meth:`stop` (no usable target); :meth:`set_limits` at any time.
+    Every array the generator returns is read-only and never modified afterwards (no copy is
+    needed to keep it). Not thread-safe.
 
     Examples
     --------
@@ -350,6 +389,15 @@ class SetpointGenerator:
     >>> s.mode is StreamMode.TRANSITION and bool(s.strokes[0] < 0.6)
     True
     """
+
+    # The search's constants, shared (read-only). Class attributes also keep an instance at
+    # most 30 attributes, CPython's limit for key-sharing instance dicts, whose attribute
+    # loads are faster (about 0.6 us of a 24 us tracking tick with 35).
+    # Phase-1 lengths for the coarse search: about 25 % apart, 1 .. 1e7 ticks.
+    _grid = _frozen(np.unique(np.round(1.25 ** np.arange(73))))
+    _coarse_index = {}                                       # cache: grid size -> indices
+    _unit = _frozen(np.linspace(0.0, 1.0, _FINE)[:, None])
+    _small = _frozen(np.array([[1, 0, 0]], dtype=float))    # already on the target
 
     def __init__(self, max_speed, max_accel, stroke_min, stroke_max, n=None):
         sizes = {np.size(v) for v in (max_speed, max_accel, stroke_min, stroke_max)
@@ -363,40 +411,55 @@ class SetpointGenerator:
         if n < 1:
             raise ValueError(f'n = {n}: expected at least 1 cylinder')
         self.n = n
-        self.max_speed = _frozen(_vector('max_speed', max_speed, n))
-        self.max_accel = _frozen(_vector('max_accel', max_accel, n))
-        self.stroke_min = _frozen(_vector('stroke_min', stroke_min, n))
-        self.stroke_max = _frozen(_vector('stroke_max', stroke_max, n))
-        for name in ('max_speed', 'max_accel'):
-            value = getattr(self, name)
-            if not np.all(np.isfinite(value) & (value > 0)):
-                raise ValueError(f'{name} = {value.tolist()}: expected finite values > 0')
-        if not (np.all(np.isfinite(self.stroke_min)) and np.all(np.isfinite(self.stroke_max))
-                and np.all(self.stroke_min < self.stroke_max)):
-            raise ValueError(f'stroke_min = {self.stroke_min.tolist()}, stroke_max = '
-                             f'{self.stroke_max.tolist()}: expected finite values with '
-                             'stroke_min < stroke_max')
-        self._neg_speed = _frozen(-self.max_speed)
-        self._neg_accel = _frozen(-self.max_accel)
-        self._mid = (self.stroke_min + self.stroke_max) / 2
-        self._half = (self.stroke_max - self.stroke_min) / 2
+        limits = self._validated(max_speed, max_accel, stroke_min, stroke_max)
         self._x = self._v = self._a = None
         self._mode = StreamMode.STOPPED
         self._plan = None        # the remainder (n1, n2, n3) of the last tick's plan
         self._plan_dt = None     # its tick
         self._expect = None      # its next knot's error acceleration (n,)
-        self._inv_speed = 1.0 / (self.max_speed * (1 + _PLAN_TOL))
-        self._inv_accel = 1.0 / (self.max_accel * (1 + _PLAN_TOL))
-        self._accel_min = float(self.max_accel.min())
+        self._new = None         # the pending limits (set_limits), or None
         self._buf = np.empty((7, n))
         self._inv = np.empty((7, n))
-        self._inv_dt = None
+        self._inv_dt = None      # the dt of _inv: the last tick's (s)
+        self._dt = None          # the last tick's, kept when _inv is invalidated
+        self._use(limits, limits)
+
+    def _validated(self, max_speed, max_accel, stroke_min, stroke_max):
+        limits = StreamLimits(*(_frozen(_vector(name, value, self.n)) for name, value in (
+            ('max_speed', max_speed), ('max_accel', max_accel), ('stroke_min', stroke_min),
+            ('stroke_max', stroke_max))))
+        for name in ('max_speed', 'max_accel'):
+            value = getattr(limits, name)
+            if not np.all(np.isfinite(value) & (value > 0)):
+                raise ValueError(f'{name} = {value.tolist()}: expected finite values > 0')
+        lo, hi = limits.stroke_min, limits.stroke_max
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+            raise ValueError(f'stroke_min = {lo.tolist()}, stroke_max = {hi.tolist()}: '
+                             'expected finite values with stroke_min < stroke_max')
+        return limits
+
+    def _use(self, force, work):
+        """Put ``force`` in force and work (judge targets, plan, brake) with ``work``.
+
+        ``work`` is ``force`` but while new limits are pending; then it is the part of both:
+        the smaller speed and acceleration limits, the overlap of the stroke ranges. Every
+        knot obeys the limits in force: :meth:`_advance` keeps the strokes in their range and
+        clips onto their speed; everything else uses the working limits.
+        """
+        self._lim = force
+        self._f_neg_vmax = _frozen(-force.max_speed)
+        self._vmax, self._amax, self._lo, self._hi = work
+        self._neg_speed = self._f_neg_vmax if work is force else _frozen(-work.max_speed)
+        self._neg_accel = _frozen(-work.max_accel)
+        self._mid = (work.stroke_min + work.stroke_max) / 2
+        self._half = (work.stroke_max - work.stroke_min) / 2
+        self._inv_speed = 1.0 / (work.max_speed * (1 + _PLAN_TOL))
+        self._inv_accel = 1.0 / (work.max_accel * (1 + _PLAN_TOL))
+        self._accel_min = float(work.max_accel.min())
+        self._dt = self._last_dt()
+        self._inv_dt = None      # the tracking bounds and the safe margins follow the limits
         self._safe = None
-        # Phase-1 lengths for the coarse search: about 25 % apart, 1 .. 1e7 ticks.
-        self._grid = np.unique(np.round(1.25 ** np.arange(73)))
-        self._coarse_index = {}
-        self._unit = np.linspace(0.0, 1.0, _FINE)[:, None]
-        self._small = np.array([[1, 0, 0]], dtype=float)     # already on the target
+        self._plan = None        # a plan for other limits is no optimal remainder (warm start)
 
     # ------------------------------------------------------------------ state
     @property
@@ -415,6 +478,34 @@ class SetpointGenerator:
     def mode(self):
         return self._mode
 
+    @property
+    def max_speed(self):
+        return self._lim.max_speed
+
+    @property
+    def max_accel(self):
+        return self._lim.max_accel
+
+    @property
+    def stroke_min(self):
+        return self._lim.stroke_min
+
+    @property
+    def stroke_max(self):
+        return self._lim.stroke_max
+
+    @property
+    def limits(self):
+        return self._lim
+
+    @property
+    def new_limits(self):
+        return self._lim if self._new is None else self._new
+
+    @property
+    def limits_pending(self):
+        return self._new is not None
+
     def _set(self, x, v, a, mode, remaining=0.0, scale=1.0):
         x.flags.writeable = False
         v.flags.writeable = False
@@ -423,6 +514,93 @@ class SetpointGenerator:
         return StreamSample(x, v, a, mode, remaining, scale)
 
     # ------------------------------------------------------------------ public API
+    def set_limits(self, max_speed, max_accel, stroke_min=None, stroke_max=None):
+        """New limits, taking effect without a velocity or acceleration jump.
+
+        If the last output is within the new limits they are in force at once. Otherwise the
+        stream goes on under the limits in force (:attr:`limits_pending` is True) and brakes
+        toward the new ones, each cylinder beyond the new speed limit at the smaller of the
+        two max_accel, until an output is within them; they are in force from that output
+        on. Meanwhile targets are judged by the new limits (and those in force): one beyond
+        them is a transition toward them (time-scaled, or aimed at the new stroke range).
+
+        "Within" means ``|v| <= max_speed``, ``|a| <= max_accel``, the strokes in the range,
+        and, for the last tick's dt, ``|v + a dt / 2| <= max_speed`` (coasting keeps every
+        rule) and a stop point in the range at max_accel. Moving with no tick yet (a reset
+        with velocities), the end of the first tick decides. Before the first :meth:`reset`
+        the limits are in force at once; raised limits, always. The limits in force change
+        only here, in :meth:`reset` and at the end of :meth:`step` or :meth:`stop`: each
+        step obeys the limits in force before the call, its output those after it.
+
+        Parameters
+        ----------
+        max_speed, max_accel : float or array-like, shape (n,)
+            Stroke speed (m/s) and acceleration (m/s^2) limits, > 0 and finite.
+        stroke_min, stroke_max : float or array-like, shape (n,), optional
+            Stroke range (m), ``stroke_min < stroke_max``; None keeps the range last given.
+            While the strokes are outside the new range the limits stay pending; the new range
+            must overlap the range in force (else the strokes could not move into it).
+
+        Raises
+        ------
+        ValueError
+            For a limit of the wrong shape or value, or a range that does not overlap the
+            range in force (named); a refused call changes nothing. A call while limits are
+            pending replaces them (the newest wins).
+        """
+        newest = self.new_limits
+        new = self._validated(max_speed, max_accel,
+                              newest.stroke_min if stroke_min is None else stroke_min,
+                              newest.stroke_max if stroke_max is None else stroke_max)
+        force = self._lim
+        if self._new is None and all(np.array_equal(a, b) for a, b in zip(new, force)):
+            return                                   # unchanged: keep the plan (warm start)
+        if self._x is None:
+            self._new = None                         # nothing moves yet
+            self._use(new, new)
+            return
+        lo = np.maximum(force.stroke_min, new.stroke_min)
+        hi = np.minimum(force.stroke_max, new.stroke_max)
+        apart = ~(lo < hi)
+        if apart.any():
+            i = int(np.argmax(apart))
+            raise ValueError(
+                f'stroke_min[{i}] = {new.stroke_min[i]:g}, stroke_max[{i}] = '
+                f'{new.stroke_max[i]:g}: the new range does not overlap the range in force '
+                f'[{force.stroke_min[i]:g}, {force.stroke_max[i]:g}] (cylinder {i + 1}), so '
+                'the stroke could not move into it')
+        self._new = new
+        self._use(force, StreamLimits(_frozen(np.minimum(force.max_speed, new.max_speed)),
+                                      _frozen(np.minimum(force.max_accel, new.max_accel)),
+                                      _frozen(lo), _frozen(hi)))
+        self._settle(self._last_dt())
+
+    def _last_dt(self):
+        # (_bounds caches the dt of every tick: no store of its own on the hot path.)
+        return self._dt if self._inv_dt is None else self._inv_dt
+
+    def _settle(self, dt):
+        """Put the pending limits in force if the last output is within them (set_limits)."""
+        new, x, v, a = self._new, self._x, self._v, self._a
+        tol = 1.0 + _RATE_TOL
+        with np.errstate(all='ignore'):
+            ok = ((np.abs(v) <= new.max_speed * tol).all()
+                  and (np.abs(a) <= new.max_accel * tol).all()
+                  and ((x >= new.stroke_min - STEP_TOLERANCE_M)
+                       & (x <= new.stroke_max + STEP_TOLERANCE_M)).all())
+            if ok and (v.any() or a.any()):
+                if dt is None:
+                    return
+                # Viable (a1 = 0 is safe next), and able to stop in the range: otherwise the
+                # new limits' first knot might break a rule they set.
+                xs = _stop_point(dt, x, v, a, new.max_accel)
+                ok = ((np.abs(v + (0.5 * dt) * a) <= new.max_speed * tol).all()
+                      and ((xs >= new.stroke_min - STEP_TOLERANCE_M)
+                           & (xs <= new.stroke_max + STEP_TOLERANCE_M)).all())
+        if ok:
+            self._new = None
+            self._use(new, new)
+
     def reset(self, strokes, velocities=None, accelerations=None):
         """Start at measured strokes (bumpless): the returned sample is the first setpoint.
 
@@ -447,20 +625,28 @@ class SetpointGenerator:
         ------
         ValueError
             For a wrong shape or a non-finite value (named).
+
+        Notes
+        -----
+        The clipping is into the limits in force; pending limits take over when the start is
+        within them (:meth:`set_limits`).
         """
-        x = np.clip(self._checked('strokes', strokes), self.stroke_min, self.stroke_max)
+        vmax, amax, lo, hi = self._lim
+        x = np.clip(self._checked('strokes', strokes), lo, hi)
         v = np.zeros(self.n)
         if velocities is not None:
-            v = np.clip(self._checked('velocities', velocities), self._neg_speed, self.max_speed)
-            room = np.where(v > 0, self.stroke_max - x, x - self.stroke_min)
-            v = np.sign(v) * np.minimum(np.abs(v), np.sqrt(2.0 * self.max_accel * room))
+            v = np.clip(self._checked('velocities', velocities), -vmax, vmax)
+            room = np.where(v > 0, hi - x, x - lo)
+            v = np.sign(v) * np.minimum(np.abs(v), np.sqrt(2.0 * amax * room))
         a = np.zeros(self.n)
         if accelerations is not None:
-            a = np.clip(self._checked('accelerations', accelerations), self._neg_accel,
-                        self.max_accel)
+            a = np.clip(self._checked('accelerations', accelerations), -amax, amax)
         self._plan = None
-        return self._set(x, v, a,
-                         StreamMode.STOPPING if v.any() or a.any() else StreamMode.STOPPED)
+        sample = self._set(x, v, a,
+                           StreamMode.STOPPING if v.any() or a.any() else StreamMode.STOPPED)
+        if self._new is not None:
+            self._settle(self._last_dt())
+        return sample
 
     def step(self, dt, target_strokes, target_velocities, target_accelerations):
         """The next setpoint, ``dt`` seconds after the last one, toward the target at that time.
@@ -520,10 +706,13 @@ class SetpointGenerator:
             b *= inv
             if b.max() <= 1.0:
                 self._plan = None
-                return self._set(np.minimum(np.maximum(xt, self.stroke_min), self.stroke_max),
-                                 np.minimum(np.maximum(vt, self._neg_speed), self.max_speed),
-                                 np.minimum(np.maximum(at, self._neg_accel), self.max_accel),
-                                 StreamMode.TRACKING)
+                sample = self._set(np.minimum(np.maximum(xt, self._lo), self._hi),
+                                   np.minimum(np.maximum(vt, self._neg_speed), self._vmax),
+                                   np.minimum(np.maximum(at, self._neg_accel), self._amax),
+                                   StreamMode.TRACKING)
+                if self._new is not None:
+                    self._settle(dt)
+                return sample
             in_limits = b[4:].max() <= 1.0
         if not in_limits:
             self._checked('target_strokes', xt)
@@ -532,14 +721,18 @@ class SetpointGenerator:
         with np.errstate(all='ignore'):
             a1, remaining, scale = self._transition(dt, xt, vt, at, in_limits)
             x, v, a = self._advance(dt, a1)
-        return self._set(x, v, a, StreamMode.TRANSITION, remaining, scale)
+        sample = self._set(x, v, a, StreamMode.TRANSITION, remaining, scale)
+        if self._new is not None:
+            self._settle(dt)
+        return sample
 
     def stop(self, dt):
         """The next setpoint of a controlled stop: every cylinder to standstill, then hold.
 
         All cylinders decelerate on one common scaling (their velocities stay proportional and
         reach zero at the same tick), the one that needs it most at max_accel. At standstill the
-        strokes are held with zero velocity and acceleration (STOPPED).
+        strokes are held with zero velocity and acceleration (STOPPED). While new limits are
+        pending, a cylinder beyond the new speed limit brakes onto it first (set_limits).
 
         Parameters
         ----------
@@ -558,28 +751,34 @@ class SetpointGenerator:
         self._plan = None
         zero = np.zeros(self.n)
         if self._mode is StreamMode.STOPPED or not (self._v.any() or self._a.any()):
-            return self._set(self._x, zero, zero, StreamMode.STOPPED)
-        with np.errstate(all='ignore'):
-            v0, a0 = self._v, self._a
-            half = v0 + (0.5 * dt) * a0
-            if self._mode is StreamMode.STOPPING and (
-                    (v0 * half < 0.0) & (np.abs(half) > 1e-9 * self._accel_min * dt)).any():
-                # A stop under way, on a tick longer than the last (missed ticks; with equal
-                # ticks its ramp never flips half): the braking a0 alone carries v through
-                # zero, and the common ramp from half would reverse the stop (by up to
-                # amax dt^2 / 6 in this tick and more after it). The knot a1 = -a0
-                # instead keeps v1 = v0 and moves each stroke by v0 dt + a0 dt^2 / 6, the
-                # farthest along v0 any knot within max_accel goes without speeding up; the
-                # stop then goes on from there. (In a common-scaled stop v0 and a0 share one
-                # direction, and so does a1.)
-                x, v, a = self._advance(dt, -a0)
-                return self._set(x, v, a, StreamMode.STOPPING, dt)
-            a1, ticks = self._stop_knot(dt)
-            x, v, a = self._advance(dt, a1)
-        if ticks == 0:
-            # The last knot (a = 0): v = v0 + a0 dt / 2 = 0 to rounding; at rest from now on.
-            return self._set(x, zero, zero, StreamMode.STOPPED)
-        return self._set(x, v, a, StreamMode.STOPPING, ticks * dt)
+            sample = self._set(self._x, zero, zero, StreamMode.STOPPED)
+        else:
+            with np.errstate(all='ignore'):
+                v0, a0 = self._v, self._a
+                half = v0 + (0.5 * dt) * a0
+                if self._mode is StreamMode.STOPPING and (
+                        (v0 * half < 0.0) & (np.abs(half) > 1e-9 * self._accel_min * dt)).any():
+                    # A stop under way, on a tick longer than the last (missed ticks; with
+                    # equal ticks its ramp never flips half): the braking a0 alone carries v
+                    # through zero, and the common ramp from half would reverse the stop (by
+                    # up to amax dt^2 / 6 in this tick and more after it). The knot a1 = -a0
+                    # instead keeps v1 = v0 and moves each stroke by v0 dt + a0 dt^2 / 6, the
+                    # farthest along v0 any knot within max_accel goes without speeding up;
+                    # the stop then goes on from there. (In a common-scaled stop v0 and a0
+                    # share one direction, and so does a1.)
+                    x, v, a = self._advance(dt, -a0)
+                    ticks = -1
+                else:
+                    a1, ticks = self._stop_knot(dt)
+                    x, v, a = self._advance(dt, a1)
+            if ticks == 0:
+                # The last knot (a = 0): v = v0 + a0 dt / 2 = 0 to rounding; at rest now.
+                sample = self._set(x, zero, zero, StreamMode.STOPPED)
+            else:
+                sample = self._set(x, v, a, StreamMode.STOPPING, dt if ticks < 0 else ticks * dt)
+        if self._new is not None:
+            self._settle(dt)
+        return sample
 
     # ------------------------------------------------------------------ checks
     def _checked(self, name, value):
@@ -596,18 +795,20 @@ class SetpointGenerator:
     def _bounds(self, dt):
         """1 / bound of each row of the tracking check, for this dt (cached)."""
         if dt != self._inv_dt:
-            inv, vmax, amax = self._inv, self.max_speed, self.max_accel
+            # Steps and consistency: the rules in force; values: the working limits.
+            inv = self._inv
+            vmax, amax, lo_f, hi_f = self._lim
             inv[0] = 1.0 / (vmax * dt + STEP_TOLERANCE_M)
             inv[1] = 1.0 / (amax * dt + STEP_TOLERANCE_M_S)
             xtol, vtol = consistency_tolerances(dt, amax)
             inv[2] = 1.0 / xtol
             inv[3] = 1.0 / vtol
-            inv[4] = 1.0 / (vmax * (1 + _RATE_TOL))
-            inv[5] = 1.0 / (amax * (1 + _RATE_TOL))
+            inv[4] = 1.0 / (self._vmax * (1 + _RATE_TOL))
+            inv[5] = 1.0 / (self._amax * (1 + _RATE_TOL))
             inv[6] = 1.0 / (self._half + STEP_TOLERANCE_M)
             # Cylinders this far inside the range can always stop in it (no range check).
             margin = vmax * vmax / (2.0 * amax) + 3.0 * vmax * dt
-            self._safe = (self.stroke_min + margin, self.stroke_max - margin)
+            self._safe = (lo_f + margin, hi_f - margin)
             self._inv_dt = dt
         return self._inv
 
@@ -620,12 +821,14 @@ class SetpointGenerator:
         """
         self._bounds(dt)
         x0, v0, a0 = self._x, self._v, self._a
-        vmax, amax = self.max_speed, self.max_accel
+        vmax, amax = self._vmax, self._amax
         a1 = np.where(np.isfinite(a1), a1, 0.0)
         # Safe set: |a1| <= A, |v1| <= V and the viability condition |v1 + a1 dt / 2| <= V,
         # from which coasting (a = 0) keeps every rule, so a1 = 0 is inside whenever the
         # current knot is viable. With y = (V - h) / dt, h = v0 + a0 dt / 2: v1 <= V is
-        # a1 <= 2 y and viability a1 <= y.
+        # a1 <= 2 y and viability a1 <= y. (The working limits: while new limits are
+        # pending, a cylinder beyond the new speed limit gets a1 = -A until v1 is on it,
+        # without a sign change.)
         h = v0 + (0.5 * dt) * a0
         y = (vmax - h) / dt
         z = (self._neg_speed - h) / dt
@@ -635,18 +838,19 @@ class SetpointGenerator:
         a1 = np.minimum(np.maximum(a1, self._neg_accel), amax)
         drift = x0 + dt * v0 + (dt * dt / 3.0) * a0
         safe_lo, safe_hi = self._safe
+        vmax_f, amax_f, lo_f, hi_f = self._lim
         if not ((x0 >= safe_lo) & (x0 <= safe_hi)).all():
             # Near a stroke limit: one tick in range, and still able to stop in range at
             # max_accel; a cylinder that could not takes its own full-braking knot instead
             # (whose stop point is the current one's): safety before the common scaling.
+            # (The range and max_accel in force: the working ones may be tighter.)
             k = 6.0 / (dt * dt)
-            a1 = np.minimum(np.maximum(a1, (self.stroke_min - drift) * k),
-                            (self.stroke_max - drift) * k)
+            a1 = np.minimum(np.maximum(a1, (lo_f - drift) * k), (hi_f - drift) * k)
             v1 = v0 + (0.5 * dt) * (a0 + a1)
-            xs = self._stop_point(dt, drift + (dt * dt / 6.0) * a1, v1, a1)
-            late = (xs < self.stroke_min) | (xs > self.stroke_max)
+            xs = _stop_point(dt, drift + (dt * dt / 6.0) * a1, v1, a1, amax_f)
+            late = (xs < lo_f) | (xs > hi_f)
             if late.any():
-                m0 = np.ceil(np.abs(h) / (amax * dt) - 1e-9)
+                m0 = np.ceil(np.abs(h) / (amax_f * dt) - 1e-9)
                 brake = np.where(m0 > 0, -h / (np.maximum(m0, 1.0) * dt), 0.0)
                 a1 = np.where(late, brake, a1)
         v1 = v0 + (0.5 * dt) * (a0 + a1)
@@ -654,18 +858,8 @@ class SetpointGenerator:
         if not (np.isfinite(x1).all() and np.isfinite(v1).all()):
             # Overflow at an absurd dt: hold, which a dt that large allows.
             return x0.copy(), np.zeros(self.n), np.zeros(self.n)
-        return (np.minimum(np.maximum(x1, self.stroke_min), self.stroke_max),
-                np.minimum(np.maximum(v1, self._neg_speed), vmax), a1)
-
-    def _stop_point(self, dt, x, v, a):
-        """Where each cylinder comes to rest from knot (x, v, a), braking alone at max_accel."""
-        h = v + (0.5 * dt) * a
-        m1 = np.ceil(np.abs(h) / (self.max_accel * dt) - 1e-9)
-        d = np.where(m1 > 0, -h / (np.maximum(m1, 1.0) * dt), 0.0)
-        ticks = m1 + 1.0
-        # Knots: a, then m1 knots of d, then 0 (the knot-model sum of docs/stream.md).
-        return x + v * (ticks * dt) + (dt * dt) * (a * (0.5 * (ticks - 1.0 / 3.0))
-                                                   + d * (m1 * ticks - 0.5 * m1 * (m1 + 1.0)))
+        return (np.minimum(np.maximum(x1, lo_f), hi_f),
+                np.minimum(np.maximum(v1, self._f_neg_vmax), vmax_f), a1)
 
     def _stop_knot(self, dt):
         """Knot acceleration of the common-scaled stop, and the ticks to standstill after it."""
@@ -673,7 +867,7 @@ class SetpointGenerator:
         # proportional to the half-tick velocity v0 + a0 dt/2, so every cylinder's velocity is
         # that vector times one common ramp; the cylinder that needs it most brakes at max_accel.
         half = self._v + (0.5 * dt) * self._a
-        ticks = float(np.max(np.abs(half) / (self.max_accel * dt)))
+        ticks = float(np.max(np.abs(half) / (self._amax * dt)))
         m = math.ceil(ticks - 1e-9) if 1e-9 < ticks < 1e15 else (0 if ticks <= 1e-9 else 1e15)
         if m == 0:
             return np.zeros(self.n), 0
@@ -686,12 +880,12 @@ class SetpointGenerator:
         if not in_limits:
             # A target out of range: aim at rest on the limit. A target faster than the
             # limits: time-scale it onto TIME_SCALE_MARGIN of them (one factor for all).
-            out = (xt < self.stroke_min) | (xt > self.stroke_max)
+            out = (xt < self._lo) | (xt > self._hi)
             if out.any():
-                xt = np.clip(xt, self.stroke_min, self.stroke_max)
+                xt = np.clip(xt, self._lo, self._hi)
                 vt, at = np.where(out, 0.0, vt), np.where(out, 0.0, at)
-            if (np.abs(vt) > self.max_speed).any() or (np.abs(at) > self.max_accel).any():
-                scale = time_scale(vt, at, self.max_speed, self.max_accel)
+            if (np.abs(vt) > self._vmax).any() or (np.abs(at) > self._amax).any():
+                scale = time_scale(vt, at, self._vmax, self._amax)
                 vt, at = vt * scale, at * (scale * scale)
         result = self._plan_toward(dt, xt, vt, at)
         if result is None:
@@ -833,8 +1027,8 @@ class SetpointGenerator:
             # Bound of the phase-1 length: a crude bound of the whole transition, in ticks
             # (match the velocity, then make up the distance, including the lag of the
             # matching, at the speed left beside the target's).
-            amax = self.max_accel
-            room = np.maximum(self.max_speed - np.abs(err.vt), 1e-3 * self.max_speed)
+            amax = self._amax
+            room = np.maximum(self._vmax - np.abs(err.vt), 1e-3 * self._vmax)
             gap = np.abs(err.e0) + err.w0 * err.w0 / (2.0 * amax)
             bound = float(np.max(2.0 * np.abs(err.w0) / amax + 2.0 * np.sqrt(gap / amax)
                                  + gap / room)) / dt + 4.0
@@ -863,7 +1057,7 @@ class SetpointGenerator:
     def _evaluate(self, err, n1, n2, n3):
         """Exact feasibility of candidate plans (K, 1) each: ok (K,), p, q (K, n), ticks (K,)."""
         dt = err.dt
-        vmax, amax = self.max_speed * (1 + _PLAN_TOL), self.max_accel * (1 + _PLAN_TOL)
+        vmax, amax = self._vmax * (1 + _PLAN_TOL), self._amax * (1 + _PLAN_TOL)
         ticks = n1 + n2 + n3 + 1.0                                    # (K, 1)
         # Knot model (docs/stream.md): p, q the knot error accelerations of phases 1 and 3,
         # c the cruise error velocity; e_N = w_N = 0 gives them in closed form. A plan without
@@ -892,7 +1086,7 @@ class SetpointGenerator:
             # Stroke range: the target model at the plan's end.
             span = (ticks - 1.0) * dt
             x_end = err.xt + err.vt * span + (0.5 * at) * (span * span)
-            ok &= (x_end >= self.stroke_min) & (x_end <= self.stroke_max)
+            ok &= (x_end >= self._lo) & (x_end <= self._hi)
         h = err.h
         if h.any():
             # Stroke range at the turning point of phase 1 when the initial velocity points
@@ -900,7 +1094,7 @@ class SetpointGenerator:
             turn = (h * v_c < 0) & (acc != 0)
             if turn.any():
                 x_turn = err.x_half - (0.5 * h * h) / np.where(turn, acc, 1.0)
-                ok &= ~turn | ((x_turn >= self.stroke_min) & (x_turn <= self.stroke_max))
+                ok &= ~turn | ((x_turn >= self._lo) & (x_turn <= self._hi))
         # (NaN or inf in p fails the comparisons above.)
         ok = ok.all(axis=1) & ((final[:, 0]) | (np.abs(pd).max(axis=1) <= _END_RESIDUAL_M))
         return ok, p, q, ticks[:, 0]
