@@ -490,3 +490,22 @@ def test_a_smooth_target_that_accelerates_is_joined_exactly():
     k = tracking_tick(out)
     assert k is not None and all(m is StreamMode.TRACKING for m in out['modes'][k:])
     np.testing.assert_array_equal(out['x'][-1], target(len(out['t']) - 1)[0])
+
+
+@pytest.mark.xfail(strict=True, reason='known defect: tracking admits a knot on the speed limit '
+                   'that accelerates beyond it (v + a dt / 2 > max_speed, not viable); no next '
+                   'knot then keeps the stroke step within max_speed dt (by up to max_accel '
+                   'dt^2 / 6, here 3e-9 m); a fix costs the tracking check one row')
+def test_tracking_up_to_the_speed_limit_while_accelerating_keeps_every_rule():
+    dt, vmax, accel = 0.01, 0.1, 0.01
+    gen = SetpointGenerator(vmax, 0.02, -10.0, 10.0, n=1)
+    v0 = vmax - 5 * accel * dt           # on the limit after 5 ticks, then beyond it
+
+    def target(k):
+        t = k * dt
+        return [v0 * t + accel * t * t / 2], [v0 + accel * t], [accel]
+
+    gen.reset(*target(0))
+    out = run(gen, dt, target, 20, stop_when_tracking=False)
+    assert out['modes'][5] is StreamMode.TRACKING and out['v'][5, 0] == pytest.approx(vmax)
+    assert_safe(gen, out)
