@@ -62,14 +62,14 @@ _RATE_TOL = 1e-9
 #: clipped onto the limits exactly (docs/stream.md).
 _PLAN_TOL = 1e-6
 #: :func:`time_scale` brings a motion onto this fraction of the limits. Both users (the
-#: generator's transition, the node's scale_speed) give the generator a scaled target whose
-#: strokes run ahead of the stream, so the plan needs error velocity beside the target to
-#: follow it: V - k v, 5 % of V here. With a rounding margin only (1 - 1e-9, the node's former
-#: one) no plan has that room: every tick falls back to the target's strokes at rest and brakes
-#: toward them (a stream on a target that speeds up to 1.05 V slowed to 0.52 V and lagged
-#: 163 mm; at 0.95 it kept 0.95 V and lagged 19 mm; 0.9 and 0.99 bracket it, docs/stream.md).
-#: A scaled knot also stays viable (``|v + a dt / 2| <= V`` while ``A dt / 2 < 0.05 V``), and
-#: a target the node scaled is within the limits and never scaled again.
+#: generator's transition, the node's scale_speed) hand the generator a scaled target whose
+#: strokes run ahead of the stream, which the plan follows with the room V - k v beside it:
+#: so the margin is a trade, not a rounding guard. On a mildly too fast target the stream runs
+#: at about margin x V (at 1.01 V: 0.978 V with 0.95, 0.953 V with 0.9); a faster one uses up
+#: the room and falls back to the target at rest, which brakes (at 1.2 V: 0.65 V with 0.95,
+#: 0.71 V with 0.9). A rounding margin only (1 - 1e-9, the node's former) leaves no room:
+#: 0.5 V at 1.01 V. 0.95 also keeps a scaled knot viable (A dt / 2 < 0.05 V) and is the
+#: margin of the figures in docs/stream.md (bench/bench_time_scale.py).
 TIME_SCALE_MARGIN = 0.95
 #: Fallback plan: the target's velocity scaled to at most this fraction of max_speed, zero accel.
 _FALLBACK_SPEED_FRACTION = 0.8
