@@ -528,9 +528,10 @@ class SetpointGenerator:
         and, for the last tick's dt, ``|v + a dt / 2| <= max_speed`` (coasting keeps every
         rule) and a stop point in the range at max_accel. Moving with no tick yet (a reset
         with velocities), the end of the first tick decides. Before the first :meth:`reset`
-        the limits are in force at once; raised limits, always. The limits in force change
-        only here, in :meth:`reset` and at the end of :meth:`step` or :meth:`stop`: each
-        step obeys the limits in force before the call, its output those after it.
+        the limits are in force at once, and raised ones (none lower, no range narrower) are
+        within as a rule. The limits in force change only here, in :meth:`reset` and at the
+        end of :meth:`step` or :meth:`stop`: each step obeys the limits in force before the
+        call, its output those after it.
 
         Parameters
         ----------
