@@ -10,18 +10,14 @@ why in :attr:`SetpointDecider.state`, a :class:`TickState`. No rclpy.
 """
 
 import enum
-import math
 
 import numpy as np
 from shield_ik_core import extrapolate, solve
-from shield_ik_core.stream import SetpointGenerator, StreamMode
+from shield_ik_core.stream import SetpointGenerator, StreamMode, time_scale
 
 from .guard import OutputGuard
 
-__all__ = ['SetpointDecider', 'TickState', 'SCALE_MARGIN']
-
-#: Margin below a limit for time-scaled setpoints, so rounding cannot put them on the wrong side.
-SCALE_MARGIN = 1.0 - 1e-9
+__all__ = ['SetpointDecider', 'TickState']
 
 
 class TickState(enum.Enum):
@@ -97,8 +93,8 @@ class SetpointDecider:
         self._start_unsent = False    # the start sample is the next setpoint (bumpless)
         self._rest = np.zeros(len(strokes))
         self._rest.flags.writeable = False
-        self._next_guard = None       # new limits the stream is not within yet
-        self.set_machine(machine)
+        self.machine = machine
+        self.restart()
 
     @property
     def started(self):
@@ -110,29 +106,25 @@ class SetpointDecider:
 
         Targets are judged by the new limits at once. A stream moving faster than a new speed
         limit (or accelerating beyond a new max_accel) cannot meet it without a velocity jump:
-        it keeps its previous limits until a tick finds its velocities and accelerations within
-        the new ones (:attr:`limits_pending`), decelerating within the previous max_accel.
+        the generator keeps its previous limits while it brakes onto the new ones
+        (:attr:`limits_pending`, ``SetpointGenerator.set_limits``), and the output guard judges
+        by the limits the stream is on.
         """
         self.machine = machine
-        self._next_guard = OutputGuard(machine)
-        self._change_limits()
+        b = machine.limit_bounds
+        self.generator.set_limits(b.max_speed, b.max_accel)
+        self._follow_limits()
 
     @property
     def limits_pending(self):
         """True while the stream still runs on the previous limits (see :meth:`set_machine`)."""
-        return self._next_guard is not None
+        return self.generator.limits_pending
 
-    def _change_limits(self):
-        guard, old = self._next_guard, self.generator
-        started = old is not None and old.strokes is not None
-        if started and not guard.admits(old.strokes, old.velocities, old.accelerations):
-            return
-        self.guard, self._next_guard = guard, None
-        b = guard.bounds
-        self.generator = SetpointGenerator(b.max_speed, b.max_accel, b.stroke_min, b.stroke_max)
-        if started:
-            # With the accelerations: the next step must agree with the published ones.
-            self.generator.reset(old.strokes, old.velocities, old.accelerations)
+    def _follow_limits(self):
+        """One guard, of the limits the stream is on: the new machine's once the generator
+        runs on them (an identity check per tick otherwise)."""
+        if self._guard_for is not self.machine and not self.generator.limits_pending:
+            self.guard, self._guard_for = OutputGuard(self.machine), self.machine
 
     def start(self, strokes, velocities=None):
         """Bumpless start at the measured strokes (and velocities); the next setpoint is them."""
@@ -142,8 +134,7 @@ class SetpointDecider:
 
     def restart(self):
         """Forget the stream (deactivated and silent): the next activation starts anew."""
-        if self._next_guard is not None:
-            self.guard, self._next_guard = self._next_guard, None
+        self.guard, self._guard_for = OutputGuard(self.machine), self.machine
         b = self.guard.bounds
         self.generator = SetpointGenerator(b.max_speed, b.max_accel, b.stroke_min, b.stroke_max)
         self.sample = None
@@ -206,8 +197,7 @@ class SetpointDecider:
                     return False
                 self.start(first.strokes)
         dt = self._dt(tick_ns, period_ns)
-        if self._next_guard is not None:
-            self._change_limits()
+        self._follow_limits()
         if stop is not None:
             return self._stop(stop, dt)
         if target is None:
@@ -238,11 +228,8 @@ class SetpointDecider:
         those). The generator then moves the strokes toward the scaled target's within the
         limits; they catch up with the target once it slows down.
         """
-        bounds = (self._next_guard or self.guard).bounds      # the new limits, if pending
-        with np.errstate(divide='ignore', invalid='ignore'):
-            k_v = np.min(bounds.max_speed / np.abs(sol.velocities))
-            k_a = math.sqrt(np.min(bounds.max_accel / np.abs(sol.accelerations)))
-        k = min(1.0, float(k_v), k_a) * SCALE_MARGIN
+        bounds = self.machine.limit_bounds                    # the new limits, if pending
+        k = time_scale(sol.velocities, sol.accelerations, bounds.max_speed, bounds.max_accel)
         scaled = solve(self.machine, x.position, x.rotation, velocity=x.velocity * k,
                        angular_velocity=x.angular_velocity * k,
                        acceleration=x.acceleration * (k * k),
@@ -256,7 +243,7 @@ class SetpointDecider:
     def _follow(self, strokes, velocities, accelerations, dt, state, frozen=False):
         if frozen:
             velocities = accelerations = self._rest
-        guard = self._next_guard or self.guard               # the target meets the new limits
+        guard = self.guard
         if not guard.admits(strokes, velocities, accelerations):
             self.infeasible = None
             self.guard_reason = guard.refusal(strokes, velocities, accelerations)

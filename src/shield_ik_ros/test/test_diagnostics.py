@@ -308,7 +308,8 @@ def test_feasibility_scaled_is_warn_with_the_factor():
     assert d.state is TickState.SCALED
     r, v = feasibility(d)
     assert r.level is Level.WARN
-    assert r.message.startswith(TickState.SCALED.text + ' by 0.3333: cylinder 1: speed 0.3 m/s')
+    # 0.3 m/s against 0.1 m/s, onto the time scaling's margin 0.95 of the limit: 0.95 / 3.
+    assert r.message.startswith(TickState.SCALED.text + ' by 0.3167: cylinder 1: speed 0.3 m/s')
     assert v['scale factor'] == f'{d.scale:.6g}' and v['unreachable_policy'] == 'scale_speed'
     assert v['limits at fault'] == 'speed'
     assert 'strokes m' in v

@@ -20,7 +20,8 @@ from logic_harness import (feasible_position, MACHINE, machine_with, make_decide
 import shield_ik_ros.setpoints as setpoints
 from shield_ik_ros.guard import OutputGuard
 from shield_ik_ros.settings import NodeSettings
-from shield_ik_ros.setpoints import SCALE_MARGIN, TickState
+from shield_ik_core.stream import TIME_SCALE_MARGIN
+from shield_ik_ros.setpoints import TickState
 
 PERIOD = NodeSettings().period_ns
 DT = PERIOD * 1e-9
@@ -282,7 +283,7 @@ def test_without_feedback_under_scale_speed_a_too_fast_first_target_starts_at_it
     assert d.tick(T0, fast, T0, PERIOD) is True and d.state is TickState.SCALED
     np.testing.assert_array_equal(d.strokes, strokes_of(fast))
     assert_at_rest(d)
-    assert d.scale == pytest.approx(0.5 * SCALE_MARGIN, rel=1e-6)
+    assert d.scale == pytest.approx(0.5 * TIME_SCALE_MARGIN, rel=1e-6)
 
 
 def test_restart_forgets_the_stream_and_waits_for_a_new_start():
@@ -553,9 +554,11 @@ def test_scale_speed_time_scales_the_rates_and_moves_within_the_limits():
     assert not sol.feasible and {v.limit for v in sol.violations} == {'speed'}
     assert record.tick(T0 + 3 * PERIOD, fast, T0 + 3 * PERIOD, PERIOD) is True
     assert d.state is TickState.SCALED
-    k = min(1.0, float(np.min(VMAX / np.abs(sol.velocities))),
-            float(np.sqrt(np.min(AMAX / np.abs(sol.accelerations))))) * SCALE_MARGIN
-    assert d.scale == pytest.approx(k, rel=1e-12) and d.scale == pytest.approx(1 / 3, rel=1e-3)
+    # The one time scaling (the core's time_scale): k |v| <= m V and k^2 |a| <= m A.
+    m = TIME_SCALE_MARGIN
+    k = min(1.0, float(np.min(m * VMAX / np.abs(sol.velocities))),
+            float(np.sqrt(np.min(m * AMAX / np.abs(sol.accelerations)))))
+    assert d.scale == pytest.approx(k, rel=1e-12) and d.scale == pytest.approx(m / 3, rel=1e-3)
     assert 'speed' in d.state_text() and d.state_text().startswith(TickState.SCALED.text)
     # The guidance runs away at 0.3 m/s for 2 s: the stream follows within the limits.
     run(record, fast, 200, start_tick=4)
