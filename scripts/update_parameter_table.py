@@ -1,4 +1,7 @@
-"""Rewrite the generated parameter table of docs/node.md (python scripts/update_parameter_table.py)."""
+"""Rewrite the generated parameter table of docs/node.md.
+
+Run in the project environment: ``python scripts/update_parameter_table.py``.
+"""
 
 from pathlib import Path
 

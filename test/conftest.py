@@ -35,7 +35,7 @@ def launch(ros, tmp_path):
         # Tests of other things run without feedback (the node then assumes the cylinders rest
         # at the first target's strokes); the feedback tests set require_feedback themselves.
         params = {'require_feedback': False, **(params or {})}
-        # SHIELD_IK_TICK_MODE=deadline runs every node test with the deadline tick.
+        # SHIELD_IK_TICK_MODE=timer runs every node test with the timer tick.
         mode = os.environ.get('SHIELD_IK_TICK_MODE')
         if mode and 'tick_mode' not in (params or {}):
             params = {**(params or {}), 'tick_mode': mode}

@@ -269,8 +269,9 @@ class Probe:
                     return status
         return None
 
-    def wait_for_status(self, part, predicate, timeout=TIMEOUT_S):
-        """Wait for a report of ``part`` newer than now that satisfies ``predicate``."""
+    def wait_for_status(self, part, predicate, timeout=TIMEOUT_S, every=None):
+        """Wait for a report of ``part`` newer than now that satisfies ``predicate``
+        (``every`` is called each 0.05 s meanwhile)."""
         start = len(self.diagnostics)
 
         def found():
@@ -279,7 +280,7 @@ class Probe:
                     if status.name.endswith(f': {part}') and predicate(status):
                         return status
             return None
-        return self.spin_until(found, timeout)
+        return self.spin_until(found, timeout, every=every)
 
     def wait_for_tracking(self, timeout=TIMEOUT_S, every=None, period_s=0.05):
         """Wait for a 'feasibility' report newer than now in state 'tracking' (the stream is the

@@ -64,30 +64,54 @@ def test_a_rate_change_takes_effect_from_the_change(launch):
     assert first_new - last < 1_000_000_000
 
 
+def test_a_rate_change_from_a_fast_rate_is_never_stamped_early(launch):
+    """500 Hz -> 1 Hz: the first 1 Hz tick comes one new period after the change, and no
+    setpoint is written before its stamp (a tick right after the change served the first
+    grid point of the new rate a whole period early)."""
+    _, probe = launch(params={'rate_hz': 500.0})
+    position = _retracted(0.5)
+    probe.wait_for_tracking(every=lambda: _feed(probe, position))
+    probe.expect_rate(1.0)
+    set_parameters(probe, [Parameter('rate_hz', value=1.0)])
+
+    def three_at_1_hz():
+        stamps = [stamp_ns(m) for m in probe.setpoints[-3:]]
+        return len(stamps) == 3 and np.diff(stamps).min() > 500_000_000
+    assert probe.spin_until(three_at_1_hz, every=lambda: _feed(probe, position))
+    for msg, written_ns in zip(probe.setpoints, probe.setpoints_tx_ns):
+        assert written_ns >= stamp_ns(msg) - 1_000_000, 'written before its stamp'
+    stamps = [stamp_ns(m) for m in probe.setpoints[-3:]]
+    assert np.diff(stamps).min() == 1_000_000_000
+
+
 def test_two_parameters_in_one_request_take_effect_together(launch):
-    _, probe = launch()
+    proc, probe = launch()
     position = _retracted(0.5)
     probe.wait_for_tracking(every=lambda: _feed(probe, position))
     results = set_parameters(probe, [Parameter('max_target_distance_m', value=0.1),
                                      Parameter('input_timeout_s', value=0.6)])
     assert all(r.successful for r in results), results
-    for _ in range(5):
-        _feed(probe, position)                            # 3.x m from the ring: now too far
+    # 3.x m from the ring: now too far. (Fed until counted: the change takes effect at the
+    # node's next tick, not before a message that crosses the service's answer.)
     status = probe.wait_for_status(
-        'inputs', lambda s: int(values(s).get('rejected out_of_bounds', 0)) >= 5)
+        'inputs', lambda s: int(values(s).get('rejected out_of_bounds', 0)) >= 5,
+        every=lambda: _feed(probe, position))
     assert status is not None
     timing = _timing_values(probe)
     assert timing['parameter max_target_distance_m'] == '0.1'
     assert timing['parameter input_timeout_s'] == '0.6'
+    # One change for the request: one log line naming both.
+    assert probe.spin_until(lambda: 'parameters changed: input_timeout_s, '
+                            'max_target_distance_m' in proc.output())
 
 
-def test_use_sim_time_is_refused_while_active(launch):
+def test_use_sim_time_is_refused_once_configured(launch):
     _, probe = launch()
     position = _retracted(0.5)
     probe.wait_for_tracking(every=lambda: _feed(probe, position))
     (result,) = set_parameters(probe, [Parameter('use_sim_time', value=True)])
     assert not result.successful
-    assert 'use_sim_time = True: refused while the node is active' in result.reason
+    assert 'use_sim_time = True: refused, it is read at configure only' in result.reason
     assert get_parameter(probe, 'use_sim_time') is False
     n = len(probe.setpoints)
     assert probe.spin_until(lambda: len(probe.setpoints) > n + 20,

@@ -133,7 +133,7 @@ class ParameterSpec:
         return value
 
     def expectation(self, value):
-        """None if ``value`` (coerced) is accepted, else what was expected (``a number in ...``)."""
+        """None if ``value`` (coerced) is accepted, else what was expected (``a number ...``)."""
         if self.choices:
             if value not in self.choices:
                 return f'one of {self.accepted()}'

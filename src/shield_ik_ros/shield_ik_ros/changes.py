@@ -28,8 +28,8 @@ class ParameterChanges:
         self._candidate = None          # checked, not yet stored by rclpy
         self._staged = None             # (settings, machine or None, names) for the tick
 
-    def reset(self, settings, values, machine):
-        """The state at configure: settings, every parameter value and the machine."""
+    def reset(self, settings, values):
+        """The state at configure: the settings and every parameter value."""
         self._accepted = (settings, {n: values.get(n) for n in values
                                      if n in NODE_MACHINE_PARAMETERS or n.startswith('groups.')})
         self._candidate = self._staged = None
@@ -43,6 +43,9 @@ class ParameterChanges:
         """
         for name, value in parameters:
             spec = _SPECS.get(name)
+            if name in CLOCK_PARAMETERS:
+                return (f'{name} = {value!r}: refused, it is read at configure only (the '
+                        "node's grid, stamps and held inputs are on the clock it chose)")
             reason = spec and spec.reason(name, value)
             if reason:
                 return f'refused: {reason}'

@@ -97,15 +97,20 @@ class TickController:
         return self.estimate.update(self.feedback.latest.strokes, self.inputs.pose)
 
     # ------------------------------------------------------------------ settings
-    def request(self, settings=None, machine=None):
-        """Queue a change for the next tick (thread-safe: a deque append)."""
-        self._changes.append((settings, machine))
+    def request(self, settings=None, machine=None, lifecycle=None):
+        """Queue a change for the next tick (thread-safe: a deque append): new settings and/or
+        machine, or a lifecycle change ('activate', 'deactivate'), applied in order."""
+        self._changes.append((settings, machine, lifecycle))
 
     def apply_requested(self):
-        """Apply the queued changes in order; returns the settings before them (or None)."""
+        """Apply the queued changes in order (in the thread that ticks); returns the settings
+        before them if settings changed, else None."""
         before = None
         while self._changes:
-            settings, machine = self._changes.popleft()
+            settings, machine, lifecycle = self._changes.popleft()
+            if lifecycle is not None:
+                getattr(self, lifecycle)()
+                continue
             before = before or self.settings
             self.apply(settings, machine)
         return before
@@ -141,7 +146,7 @@ class TickController:
         m = self.machine
         values.update({'limits.max_speed_m_s': float(m.max_speed[0]),
                        'limits.max_accel_m_s2': float(m.max_accel[0]),
-                       'limits.max_sway_angle_deg': m.max_sway_angle_deg,
+                       'limits.max_sway_angle_deg': m.max_sway_angle_deg or 0.0,   # 0: off
                        'limits.max_condition_number': m.max_condition_number})
         return values
 

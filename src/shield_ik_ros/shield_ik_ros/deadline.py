@@ -27,9 +27,9 @@ class DeadlineLoop:
     """The tick thread of one configured node.
 
     ``node`` provides ``tick(start, now_ns) -> stamp_ns``, ``grid`` (a TickGrid),
-    ``apply_requested()``, ``diagnostics_due_ns``, ``publish_diagnostics(stamp_ns)``,
-    ``report_tick_error(exc)`` and ``context``; ``clock_ns()`` reads the node clock; ``takes``
-    are (subscription, callback) pairs.
+    ``apply_requested()`` (True if the grid restarted), ``diagnostics_due_ns``,
+    ``publish_diagnostics(stamp_ns)``, ``report_tick_error(exc)`` and ``context``;
+    ``clock_ns()`` reads the node clock; ``takes`` are (subscription, callback) pairs.
     """
 
     def __init__(self, node, clock_ns, takes, realtime_priority=0, warn=None):
@@ -66,6 +66,8 @@ class DeadlineLoop:
             if self._wake.wait((remaining - _WAKEABLE_NS) * 1e-9):
                 self._wake.clear()
                 return False
+            if self._node.apply_requested():      # changes first: inputs meet the new ones
+                return False
             self._take_inputs()
         sleep_until_realtime_ns(deadline_ns)
         return True
@@ -100,8 +102,8 @@ class DeadlineLoop:
     def _once(self, node):
         deadline = node.grid.next_deadline_ns()
         woken = not self._sleep_until(deadline)
-        node.apply_requested()
-        if woken or self._stop:
+        regridded = node.apply_requested()
+        if woken or regridded or self._stop:
             return                     # a new deadline (a new rate) from the change on
         start = time.perf_counter_ns()
         stamp_ns = node.tick(start, self._clock_ns())

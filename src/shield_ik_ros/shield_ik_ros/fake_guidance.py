@@ -184,8 +184,8 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = FakeGuidance()
-    except (ValueError, ParameterException, ParameterError) as exc:
-        # ParameterException: e.g. `-p rate_hz:=10`, an integer for a double parameter.
+    except (ValueError, ParameterException) as exc:
+        # ParameterError (a ValueError): a bad or unknown parameter, named.
         rclpy.logging.get_logger('fake_guidance').fatal(str(exc))
         rclpy.try_shutdown()
         sys.exit(2)

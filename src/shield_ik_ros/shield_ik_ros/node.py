@@ -83,10 +83,11 @@ class ShieldIkNode(LifecycleNode):
         self._loop = None
         self._timer = None
         self.config_error = None
+        self._declare_error = None
         try:
             self._values = declare_schema(self, PARAMETERS, extra=_groups)
         except ParameterError as exc:
-            self.config_error = exc          # configure fails, naming it
+            self._declare_error = exc        # a start-up value: every configure names it
             self._values = current_values(self, PARAMETERS)
         self.autostart = self._values['autostart']
         self._changes = ParameterChanges(NODE_PARAMETERS)
@@ -97,9 +98,10 @@ class ShieldIkNode(LifecycleNode):
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state):
         """Parameters, machine, topics and the tick; a bad configuration fails, named."""
+        self.config_error = None
         try:
-            if self.config_error is not None:
-                raise self.config_error
+            if self._declare_error is not None:
+                raise self._declare_error
             self._configure()
         except ParameterError as exc:
             self.config_error = exc
@@ -114,7 +116,7 @@ class ShieldIkNode(LifecycleNode):
 
     def on_activate(self, state):
         """Bumpless start: the first setpoint is the measured (or last published) strokes."""
-        self._controller.activate()
+        self._lifecycle_change('activate')
         if self._settings.require_feedback:
             self._logger.info('active: waiting for joint_states, then starting at the measured '
                               'strokes')
@@ -125,10 +127,18 @@ class ShieldIkNode(LifecycleNode):
 
     def on_deactivate(self, state):
         """Controlled stop of every cylinder, then silence (the ticks finish the stop)."""
-        self._controller.deactivate()
+        self._lifecycle_change('deactivate')
         self._logger.info('deactivated: ' + ('stopping the cylinders, then silent'
-                                             if self._controller.deactivating else 'silent'))
+                                             if self._controller.decider.started else 'silent'))
         return TransitionCallbackReturn.SUCCESS
+
+    def _lifecycle_change(self, change):
+        # In the thread that ticks: the deadline thread takes it from the controller's queue.
+        if self._loop is not None:
+            self._controller.request(lifecycle=change)
+            self._loop.wake()
+        else:
+            getattr(self._controller, change)()
 
     def on_cleanup(self, state):
         """Back to unconfigured: topics, timers and the tick thread are destroyed."""
@@ -143,8 +153,12 @@ class ShieldIkNode(LifecycleNode):
     def _configure(self):
         values = current_values(self, self._values)
         settings = NodeSettings.from_parameters(values)
+        if settings.tick_mode == 'deadline' and self.get_parameter('use_sim_time').value:
+            raise ParameterError('use_sim_time', "use_sim_time = True: expected false with "
+                                 "tick_mode 'deadline', which sleeps on the system clock (use "
+                                 "tick_mode 'timer' on simulated time)")
         machine = machine_from_parameters(values)
-        self._changes.reset(settings, values, machine)
+        self._changes.reset(settings, values)
         self._settings, s = settings, settings
         self._messages = SetpointMessages(machine.cylinder_names, s)
         resume = self._controller.decider.held if getattr(self, '_controller', None) else None
@@ -256,8 +270,11 @@ class ShieldIkNode(LifecycleNode):
             self._loop.wake()
         else:
             before = self._controller.settings
-            self._controller.apply(settings, machine)
-            self._settings_changed(before)
+            try:
+                self._controller.apply(settings, machine)
+                self._settings_changed(before)
+            except Exception as exc:  # noqa: BLE001 - the executor must go on
+                self.report_tick_error(exc)
 
     def _settings_changed(self, before):
         """What the node itself owns of a change: the grid, diagnostics period, frame ids."""
@@ -275,10 +292,14 @@ class ShieldIkNode(LifecycleNode):
         self._messages.set_frame_id(s.ring_frame_id)
 
     def apply_requested(self):
-        """Deadline mode, on the tick thread: the queued changes, in order."""
+        """Deadline mode, on the tick thread: the queued changes, in order; True if the grid
+        restarted (the thread then sleeps to its first point: a tick now would serve it a
+        whole new period early)."""
         before = self._controller.apply_requested()
-        if before is not None:
-            self._settings_changed(before)
+        if before is None:
+            return False
+        self._settings_changed(before)
+        return before.rate_hz != self._settings.rate_hz
 
     def report_tick_error(self, exc):
         """An exception of the tick thread, logged (throttled); the thread carries on."""

@@ -141,10 +141,13 @@ NODE_PARAMETERS = {
 }
 
 
-#: rclpy's own parameter: it swaps the node's clock, so it is writable only while inactive.
+#: rclpy's own parameter: it swaps the node's clock, which a configured node's grid, stamps
+#: and held inputs are on; so it is read at configure only (refused afterwards), and the
+#: deadline tick, which sleeps on the system clock, refuses it at configure.
 CLOCK_PARAMETERS = {'use_sim_time': node_parameter(
-    False, 'use the /clock topic as the node clock (declared by rclpy); writable only while '
-    'inactive: a running stream cannot change clocks', idle_only=True)}
+    False, 'use the /clock topic as the node clock (declared by rclpy); read at configure '
+    "(refused once configured); only with tick_mode 'timer' (the deadline tick sleeps on the "
+    'system clock)', read_only=True)}
 
 #: Machine parameters as the node declares them: the core's, read-only, but the limits that can
 #: change at run time (the Machine is rebuilt and validated). Geometry and the stroke range stay

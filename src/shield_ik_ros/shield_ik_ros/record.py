@@ -20,13 +20,14 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import rclpy
+import rclpy.logging
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from shield_ik_core.schema import ParameterSpec
+from shield_ik_core.schema import ParameterError, ParameterSpec
 
 from .declare import declare_schema
 from .msg_yaml import message_to_dict
@@ -174,7 +175,12 @@ def main(args=None):
     """Record until SIGINT/SIGTERM or stop_after_s, then write."""
     signal.signal(signal.SIGTERM, _interrupt)
     rclpy.init(args=args)
-    node = SetpointRecorder()
+    try:
+        node = SetpointRecorder()
+    except ParameterError as exc:             # a bad or unknown parameter, named: exit 2
+        rclpy.logging.get_logger('record_setpoints').fatal(f'invalid configuration: {exc}')
+        rclpy.try_shutdown()
+        sys.exit(2)
     try:
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.1)

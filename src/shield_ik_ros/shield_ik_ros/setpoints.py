@@ -69,10 +69,10 @@ class SetpointDecider:
     -----
     The stream starts with :meth:`start` (the measured strokes: bumpless) or, when
     ``require_feedback`` is false, at the last published strokes at rest (after a
-    deactivation), or before anything was published at the first target's strokes at rest. Every stop (stale
-    guidance, unreachable target, guard refusal, internal error, stale feedback, following
-    error, deactivation) is the generator's controlled stop: all cylinders decelerate within
-    max_accel on one common scaling, then hold at rest.
+    deactivation), or before anything was published at the first target's strokes at rest.
+    Every stop (stale guidance, unreachable target, guard refusal, internal error, stale
+    feedback, following error, deactivation) is the generator's controlled stop: all
+    cylinders decelerate within max_accel on one common scaling, then hold at rest.
     """
 
     def __init__(self, machine, settings, strokes, velocities, accelerations):

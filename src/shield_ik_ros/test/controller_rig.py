@@ -34,7 +34,7 @@ class Rig:
         values = {**self.settings.parameters(), **machine_values()}
         self.parameters = dict(values)          # what get_parameters would report
         self.changes = ParameterChanges()
-        self.changes.reset(self.settings, values, MACHINE)
+        self.changes.reset(self.settings, values)
         self.out = tuple(np.zeros(N) for _ in range(3))
         self.c = TickController(MACHINE, self.settings, *self.out)
         self.now_ns = T0
@@ -60,8 +60,12 @@ class Rig:
             self.changes.stage()
             self.parameters[name] = value
         change = self.changes.take()             # the request is complete
+        queued = len(self.c._changes)
         if change is not None:
             self.c.request(change[0], change[1])
+        # One request, one change (whatever number of parameters it set), or none.
+        assert len(self.c._changes) - queued == (change is not None)
+        assert change is None or set(change[2]) == set(values) - set(refused)
         return refused
 
     def in_force(self):
@@ -100,14 +104,13 @@ class Rig:
 
     def violations(self):
         """Broken stream rules over every consecutive published pair, each pair judged by the
-        more permissive of the two ticks' limits (a lowered limit is met by braking)."""
+        limits the stream was on for its second setpoint (a lowered limit is met by braking,
+        on the old limits until the stream is within the new ones)."""
         out = []
         for k in range(1, len(self.rows)):
             a, b = self.rows[k - 1], self.rows[k]
-            vmax = np.maximum(a[4][0], b[4][0])
-            amax = np.maximum(a[4][1], b[4][1])
             out += stream_violations([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], [a[3], b[3]],
-                                     vmax, amax, MACHINE.stroke_min, MACHINE.stroke_max)
+                                     b[4][0], b[4][1], MACHINE.stroke_min, MACHINE.stroke_max)
         return out
 
 

@@ -133,6 +133,23 @@ def test_the_result_is_one_frozen_status_and_kept_while_nothing_changes():
         a.status.state = TickState.HOLD_STALE
 
 
+def test_lifecycle_requests_are_applied_in_order_at_the_next_tick():
+    """The deadline tick takes activate/deactivate from the queue, so they never interleave
+    with a tick or a settings change."""
+    rig = started()
+    rig.c.request(lifecycle='deactivate')
+    assert rig.c.active                                    # queued, not applied yet
+    rig.tick()
+    assert not rig.c.active                                # at rest: stopped at once, silent
+    rig.tick(5)
+    assert not rig.results[-1].publish
+    rig.c.request(lifecycle='activate')
+    rig.set(input_timeout_s=0.7)
+    rig.tick(50, guidance=True)
+    assert rig.c.active and rig.c.settings.input_timeout_s == 0.7
+    assert rig.violations() == []
+
+
 # ---------------------------------------------------------------- parameter changes
 def test_changes_in_one_request_take_effect_together_at_the_next_tick():
     rig = started()
@@ -321,14 +338,13 @@ EFFECTS = {
     'ring_frame_id': ({'active': False}, {'ring_frame_id': 'ring_2'},
                       lambda r: _reason(r.pose(frame_id='ring_2')), 'wrong_frame_id', None),
 }
-#: Writable parameters whose effect only the node shows (grid timer, report timer, rclpy's
-#: clock), and the process test that checks it.
+#: Writable parameters whose effect only the node shows (its grid, its report schedule), and
+#: the process test that checks it.
 NODE_EFFECTS = {
     'rate_hz': 'test/test_node_parameters.py::test_ticks_follow_the_rate_and_a_rate_change_at_'
                'run_time, test_node_changes.py::test_a_rate_change_takes_effect_from_the_change',
     'diagnostics_period_s': 'test/test_node_changes.py::test_a_shorter_diagnostics_period_'
                             'takes_effect_from_the_change',
-    'use_sim_time': 'test/test_node_changes.py::test_use_sim_time_is_refused_while_active',
 }
 
 

@@ -24,7 +24,7 @@ POOL = {
     'sensor_window': [3],
     'limits.max_speed_m_s': [0.01, 0.1, 0.0],
     'limits.max_accel_m_s2': [0.005, 0.02, 200.0],
-    'limits.max_sway_angle_deg': [2.0, 5.0, 95.0],
+    'limits.max_sway_angle_deg': [0.0, 2.0, 5.0, 95.0],
     'limits.max_condition_number': [500.0, 1000.0, 0.5],
 }
 REQUEST = st.dictionaries(st.sampled_from(sorted(POOL)), st.none(), min_size=1, max_size=3) \
