@@ -24,7 +24,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from shield_ik_core import extrapolate, load_machine, paper_trajectory, quaternion_from_matrix
-from shield_ik_core.schema import ParameterError, ParameterSpec
+from shield_ik_core.schema import ParameterSpec
 from shield_ik_core.trajectories import PAPER_DURATION_S
 from shield_ik_core.trajectory_csv import load_trajectory_csv
 
