@@ -80,5 +80,7 @@ def test_relative_links_resolve(page):
 @pytest.mark.parametrize('page', PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_nothing_cites_a_path_outside_the_repository(page):
     text = page.read_text(encoding='utf-8')
-    assert '../shared' not in text
+    # The design folder beside the checkout is not part of the project (spelled in two parts
+    # so that this file does not cite it either).
+    assert '..' + '/shared' not in text
     assert not re.search(r'(?<![\w.])/(work|home|root|tmp)/', text)

@@ -22,8 +22,7 @@ __all__ = ['ParameterChanges']
 class ParameterChanges:
     """The accepted parameter state of one node, and the change waiting for the tick."""
 
-    def __init__(self, node_parameters=NODE_PARAMETERS):
-        self._node_parameters = node_parameters
+    def __init__(self):
         self._accepted = None           # (settings, machine values) accepted so far
         self._candidate = None          # checked, not yet stored by rclpy
         self._staged = None             # (settings, machine or None, names) for the tick
@@ -38,7 +37,8 @@ class ParameterChanges:
         """Why ``[(name, value)]`` cannot be set now (a sentence naming the value), or None.
 
         ``lifecycle`` is the node's ('active', 'deactivating', 'inactive'): a parameter that
-        would change the clock or the frame of a running stream is refused unless inactive.
+        would change the frame of a running stream is refused unless inactive, and the clock
+        (``use_sim_time``) once configured.
         An accepted request is kept for :meth:`stage`.
         """
         for name, value in parameters:
@@ -51,8 +51,8 @@ class ParameterChanges:
                 return f'refused: {reason}'
             if spec is not None and spec.idle_only and lifecycle != 'inactive':
                 return (f'{name} = {value!r}: refused while the node is {lifecycle}; it is '
-                        'writable only while inactive (it would change the clock or the frame '
-                        'of a running stream)')
+                        'writable only while inactive (it would change the frame of a running '
+                        'stream)')
         try:
             self.check(parameters)
         except ParameterError as exc:
@@ -72,7 +72,7 @@ class ParameterChanges:
         """
         self._candidate = None
         settings, machine_values = self._accepted
-        node = {n: v for n, v in parameters if n in self._node_parameters}
+        node = {n: v for n, v in parameters if n in NODE_PARAMETERS}
         machine_changes = {n: NODE_MACHINE_PARAMETERS[n].checked(n, v) for n, v in parameters
                            if n in RUNTIME_MACHINE_PARAMETERS}
         new_settings = settings.changed(node) if node else settings

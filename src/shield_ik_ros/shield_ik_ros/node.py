@@ -35,7 +35,7 @@ from .deadline import DeadlineLoop
 from .declare import current_values, declare_schema
 from .diagnostics import DiagnosticsReporter
 from .messages import diagnostic_array, SetpointMessages
-from .parameters import NODE_PARAMETERS, PARAMETERS
+from .parameters import PARAMETERS
 from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns
 from .qos import INPUT_QOS, SETPOINT_QOS
 from .realtime import lock_memory
@@ -90,7 +90,7 @@ class ShieldIkNode(LifecycleNode):
             self._declare_error = exc        # a start-up value: every configure names it
             self._values = current_values(self, PARAMETERS)
         self.autostart = self._values['autostart']
-        self._changes = ParameterChanges(NODE_PARAMETERS)
+        self._changes = ParameterChanges()
         self.add_pre_set_parameters_callback(self.on_pre_set_parameters)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.add_post_set_parameters_callback(self._changes.stage)
