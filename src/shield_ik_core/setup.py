@@ -14,7 +14,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('shield_ik_core/config/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'scipy'],
     zip_safe=True,
     maintainer='shield_ik developers',
     maintainer_email='dev@shield-ik.invalid',
