@@ -1,0 +1,219 @@
+"""fake_erector's decisions (shield_ik_ros.erector) on a fake clock against a simulated node.
+
+The simulated node keeps the ring-build rules of docs/ring_build.md that the erector relies on:
+start is refused while the shield moves, release_next while cylinders seat, segment_placed
+while they retract; the phase shows in diagnostics published every DIAG_PERIOD_S; the last
+segment's seating ends in a change of reference on ring_transforms. Answers, diagnostics and
+ring changes arrive LATENCY_S after they are made.
+"""
+
+import heapq
+import itertools
+
+import pytest
+
+from shield_ik_ros.erector import ErectorLogic, Step
+
+DT = 0.01
+LATENCY_S = 0.03
+DIAG_PERIOD_S = 0.2
+RETRACT_S = 1.3
+SEAT_S = 0.4
+
+
+class SimulatedNode:
+    """The ring-build side of shield_ik_node, in time: which step it accepts when."""
+
+    def __init__(self, segments=3, push_end_s=2.0, number=5):
+        self.segments = segments
+        self.push_end_s = push_end_s      # the shield moves until then
+        self.number = number
+        self.building = False
+        self.released = 0
+        self.retract_until = None        # released cylinders retract until then
+        self.retracted = False
+        self.seat_until = None
+        self.calls = []                  # (time, call, success)
+        self.changes = []                # (time, new ring number)
+
+    def phase(self, now):
+        if not self.building:
+            return 'pushing'
+        if self.retract_until is not None:
+            return 'retracting' if now < self.retract_until else 'retracted'
+        if self.seat_until is not None and now < self.seat_until:
+            return 'seating'
+        return 'holding'
+
+    def call(self, name, now):
+        ok, message = self._call(name, now)
+        self.calls.append((now, name, ok))
+        return ok, message
+
+    def _call(self, name, now):
+        if name == 'start':
+            if now < self.push_end_s:
+                return False, f'the shield is moving (largest stroke velocity {0.2 + now:.3g} m/s)'
+            if self.building:
+                return False, 'ring build already started'
+            self.building, self.released = True, 0
+            return True, f'ring build of ring {self.number + 1} started'
+        if name == 'release_next':
+            if not self.building:
+                return False, 'release_next: no ring build in progress'
+            if self.phase(now) == 'seating':
+                return False, 'cylinders are still seating: wait until they are seated'
+            if self.retract_until is not None:
+                return False, f'segment {self.released} is released: call segment_placed'
+            if self.released == self.segments:
+                return False, 'every segment is placed'
+            self.released += 1
+            self.retract_until = now + RETRACT_S
+            return True, f'segment {self.released} released'
+        if name == 'segment_placed':
+            if self.retract_until is None:
+                return False, 'no segment is released'
+            if now < self.retract_until:
+                return False, f'segment {self.released}: cylinders 13, 14 not yet retracted'
+            self.retract_until = None
+            self.seat_until = now + SEAT_S
+            return True, f'segment {self.released} placed'
+        if name == 'abort':
+            was = self.building
+            self.building, self.retract_until = False, None
+            return was, 'aborted' if was else 'abort: no ring build in progress'
+        raise AssertionError(name)
+
+    def tick(self, now):
+        """The change of reference once the last segment is seated; returns the new number."""
+        if self.building and self.released == self.segments and self.retract_until is None \
+                and self.seat_until is not None and now >= self.seat_until:
+            self.building, self.seat_until = False, None
+            self.number += 1
+            self.changes.append((now, self.number))
+            self.push_end_s = now + 1.5          # the next push
+            return self.number
+        return None
+
+
+def run(logic, node, until_s, unanswered=()):
+    """Drive ``logic`` against ``node`` on a fake clock; returns the erector's log."""
+    events = []                         # (time, seq, kind, payload): what reaches the erector
+    seq = itertools.count()
+    log = []
+    next_diag = 0.0
+    now = 0.0
+    while now < until_s and not logic.finished:
+        while events and events[0][0] <= now:
+            _, _, kind, payload = heapq.heappop(events)
+            if kind == 'answer':
+                logic.on_response(*payload, now)
+            elif kind == 'phase':
+                logic.on_phase(*payload, now)
+            else:
+                logic.on_ring_transform(*payload, now)
+        call = logic.due(now)
+        if call is not None and call not in unanswered:
+            ok, message = node.call(call, now)
+            heapq.heappush(events, (now + LATENCY_S, next(seq), 'answer', (call, ok, message)))
+        number = node.tick(now)
+        if number is not None:
+            heapq.heappush(events, (now + LATENCY_S, next(seq), 'ring', (number, now)))
+        if now >= next_diag:
+            heapq.heappush(events, (now + LATENCY_S, next(seq), 'phase', (node.phase(now), now)))
+            next_diag += DIAG_PERIOD_S
+        log += logic.log
+        logic.log.clear()
+        now = round(now + DT, 10)
+    return log
+
+
+def test_two_builds_go_through_every_segment_in_order_and_end():
+    node = SimulatedNode(segments=3)
+    logic = ErectorLogic(rings=2, place_time_s=0.5, poll_period_s=0.1, timeout_s=60.0)
+    log = run(logic, node, 60.0)
+    assert logic.step == Step.DONE
+    assert logic.new_rings == [6, 7] and [n for _, n in node.changes] == [6, 7]
+    accepted = [name for _, name, ok in node.calls if ok]
+    build = ['start'] + ['release_next', 'segment_placed'] * 3
+    assert accepted == build * 2
+    # start was tried during each push and refused, every poll period (not faster).
+    refused = [t for t, name, ok in node.calls if name == 'start' and not ok]
+    first_change = node.changes[0][0]
+    pushes = [(0.0, 2.0), (first_change, first_change + 1.5)]
+    assert all(any(a <= t < b for a, b in pushes) for t in refused), refused
+    assert all(any(a <= t < b for t in refused) for a, b in pushes)
+    assert min(b - a for a, b in zip(refused, refused[1:])) >= 0.1 - 1e-9
+    # Each segment_placed comes at least the placing time after its cylinders were retracted
+    # (the erector learns it from the diagnostics, at most a period late).
+    releases = [t for t, name, ok in node.calls if ok and name == 'release_next']
+    placed = [t for t, name, ok in node.calls if ok and name == 'segment_placed']
+    for r, p in zip(releases, placed):
+        assert r + RETRACT_S + 0.5 <= p <= r + RETRACT_S + 0.5 + DIAG_PERIOD_S + 3 * LATENCY_S \
+            + 2 * DT, (r, p)
+    # No segment_placed was refused: the erector waited for 'retracted'.
+    assert not [1 for _, name, ok in node.calls if name == 'segment_placed' and not ok]
+    texts = [text for _, text in log]
+    assert any('ring 7 built (3 segments): ring build 2 of 2 complete' in t for t in texts)
+
+
+def test_a_repeated_refusal_is_logged_once_per_period_with_its_count():
+    node = SimulatedNode(segments=1, push_end_s=12.0)
+    logic = ErectorLogic(rings=1, place_time_s=0.1, poll_period_s=0.1, timeout_s=60.0,
+                         refusal_log_period_s=5.0)
+    log = run(logic, node, 30.0)
+    assert logic.step == Step.DONE
+    refusals = [text for _, text in log if text.startswith('start refused')]
+    tries = sum(1 for _, name, ok in node.calls if name == 'start' and not ok)
+    # ~90 refusals over 12 s (a poll period and the answer's latency apart), whose numbers
+    # differ: logged at 0, ~5 and ~10 s, each with the count since the one before.
+    assert tries > 80 and len(refusals) == 3, refusals
+    assert 'more times since' in refusals[1]
+    repeats = [int(t.split('(and ')[1].split()[0]) for t in refusals[1:]]
+    # Those after the last line are not counted yet (at most its period's worth).
+    assert tries - 5.0 / 0.1 <= sum(repeats) + len(refusals) <= tries
+
+
+def test_no_answer_times_out_aborts_and_fails():
+    node = SimulatedNode(segments=2)
+    logic = ErectorLogic(rings=1, place_time_s=0.2, poll_period_s=0.1, timeout_s=5.0)
+    # segment_placed is never answered (a node that hangs there).
+    log = run(logic, node, 30.0, unanswered=('segment_placed',))
+    assert logic.step == Step.FAILED
+    assert [name for _, name, _ in node.calls][-1] == 'abort'
+    assert any('no progress for' in text and 'aborting' in text for _, text in log)
+
+
+def test_a_change_from_before_the_build_is_history_not_its_end():
+    logic = ErectorLogic(rings=1, place_time_s=0.0, poll_period_s=0.1)
+    assert logic.due(10.0) == 'start'
+    logic.on_ring_transform(5, 3.0, 10.01)          # transient-local history, stamped earlier
+    logic.on_response('start', True, 'ring build of ring 6 started', 10.02)
+    logic.on_ring_transform(5, 3.0, 10.03)
+    assert logic.step == Step.RELEASING and logic.built == 0
+
+
+def test_an_answer_after_the_change_is_ignored_and_the_next_build_starts():
+    logic = ErectorLogic(rings=2, place_time_s=0.0, poll_period_s=0.1)
+    assert logic.due(0.0) == 'start'
+    logic.on_response('start', True, 'started', 0.1)
+    assert logic.due(0.2) == 'release_next'
+    logic.on_response('release_next', True, 'released', 0.3)
+    logic.on_phase('retracted', 0.4, 0.45)
+    assert logic.due(0.5) == 'segment_placed'
+    logic.on_response('segment_placed', True, 'placed', 0.6)
+    assert logic.due(0.7) == 'release_next'
+    logic.on_ring_transform(2, 0.75, 0.8)            # the change comes before the answer
+    assert logic.built == 1 and logic.step == Step.STARTING
+    logic.on_response('release_next', False, 'release_next: no ring build in progress', 0.85)
+    assert logic.due(0.9) == 'start'
+    with pytest.raises(ValueError, match='pending call'):
+        logic.on_response('segment_placed', True, 'x', 1.0)
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    (dict(rings=0), 'rings = 0'), (dict(rings=1, poll_period_s=0.0), 'poll_period_s'),
+    (dict(rings=1, place_time_s=-1.0), 'place_time_s')])
+def test_bad_settings_are_refused_naming_them(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ErectorLogic(**kwargs)
