@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
-# The README's main command: builds the workspace and runs two closed-loop scenarios, each
+# The README's main command: builds the workspace and runs closed-loop scenarios, each
 # guidance -> shield_ik_node -> fake_hydraulics -> joint_states -> shield_ik_node:
 #   eq37  fake_guidance plays the paper's Eq. 37 run at 10x speed; summary + out/demo.png
 #         (setpoints, measured strokes, following error);
 #   jump  shield_ik_ros.demo_jump at the real limits: a 50 mm target jump, an unreachable
-#         target (controlled stop) and a recovery 80 mm away; summary + out/demo_jump.png.
-# `bash scripts/demo.sh` runs both (about 30 s after the build), `bash scripts/demo.sh jump` one.
-# Ends by itself and stops every process it started.
+#         target (controlled stop) and a recovery 80 mm away; summary + out/demo_jump.png;
+#   ring  three ring cycles (push, ring build by fake_erector, change of reference) on tapered
+#         rings, time-compressed, recorded as an MCAP bag; summary + out/demo_ring.png, copied
+#         to docs/figures/ring_cycle.png.
+# `bash scripts/demo.sh` runs eq37 and jump (about 30 s after the build), `bash scripts/demo.sh
+# ring` the ring cycles (about 90 s). Ends by itself and stops every process it started.
 set -eo pipefail
 scenarios=("$@")
 [ ${#scenarios[@]} -gt 0 ] || scenarios=(eq37 jump)
 for s in "${scenarios[@]}"; do
-  case "$s" in eq37|jump) ;; *) echo "usage: bash scripts/demo.sh [eq37] [jump]" >&2; exit 2 ;; esac
+  case "$s" in eq37|jump|ring) ;; *) echo "usage: bash scripts/demo.sh [eq37] [jump] [ring]" >&2; exit 2 ;; esac
 done
 root="$(cd "$(dirname "$0")/.." && pwd)"
 # shellcheck disable=SC1091
@@ -83,6 +86,56 @@ jump() {
     echo "demo_jump failed:" >&2; tail -n 5 "$out/demo_jump.log" >&2; return 1; }
   stop_all
   python -m shield_ik_ros.demo_jump "$out/demo_jump.npz" "$out/demo_jump.png" --from
+}
+
+ring() {
+  # Tapered rings (taper 0.04 m, widest on the right, 270 deg): every ring turns the drive
+  # 0.36 deg to the left. The node and fake_guidance get the same geometry.
+  local rings=3 width=1.5 taper=0.04 widest=270.0 diameter=6.3
+  # The cylinders start 0.1 m out (more than ring_build.clearance_m, 0.05 m): after a push of one
+  # ring width every shoe can retract clear of the new ring's face.
+  local start=0.1
+  echo "== ring: $rings ring cycles on tapered rings (taper $taper m, widest side at $widest deg),"
+  echo "  time-compressed (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, logs in out/demo_ring_*.log)"
+  echo "  Pushes at 0.25 m/s (real drives: 20-80 mm/min), retraction at 1 m/s, each segment"
+  echo "  placed in 0.3 s; config/demo_10x.yaml's limits and config/demo_ring.yaml's build speeds."
+  rm -f "$out/demo_ring.mcap"
+  "$lib/record_bag" --ros-args -p output:="$out/demo_ring.mcap" \
+    >"$out/demo_ring_record.log" 2>&1 & pids+=($!)
+  "$lib/fake_hydraulics" --ros-args -p max_speed_m_s:=1.5 -p max_extrapolation_s:=0.5 \
+    -p initial_stroke_m:=$start >"$out/demo_ring_hydraulics.log" 2>&1 & pids+=($!)
+  "$lib/shield_ik_node" --ros-args --params-file "$share/paper_machine.yaml" \
+    --params-file "$share/demo_10x.yaml" --params-file "$share/demo_ring.yaml" \
+    -p ring.width_m:=$width -p ring.taper_m:=$taper -p ring.widest_angle_deg:=$widest \
+    -p ring.outer_diameter_m:=$diameter >"$out/demo_ring_node.log" 2>&1 & pids+=($!)
+  "$lib/fake_erector" --ros-args -p rings:=$rings -p place_time_s:=0.3 -p poll_period_s:=0.1 \
+    -p timeout_s:=60.0 >"$out/demo_ring_erector.log" 2>&1 & local erector=$!; pids+=($!)
+  # The node publishes the measured strokes at rest once it has feedback: all connected.
+  wait_for "$out/demo_ring_record.log" 'first message on .*cylinder_setpoints'
+  "$lib/fake_guidance" --ros-args -p mode:=ring_cycle -p ring_cycles:=$rings \
+    -p ring_width_m:=$width -p ring_taper_m:=$taper -p ring_widest_angle_deg:=$widest \
+    -p ring_outer_diameter_m:=$diameter -p start_advance_m:=$start -p push_speed_m_s:=0.25 \
+    -p push_accel_m_s2:=0.25 -p wait_for_subscribers:=1 \
+    >"$out/demo_ring_guidance.log" 2>&1 & pids+=($!)
+  # Until the erector has built every ring (it exits 0; 1 after a timeout), at most 300 s.
+  local status=
+  for _ in $(seq 3000); do
+    if ! kill -0 "$erector" 2>/dev/null; then
+      wait "$erector" && status=0 || status=$?
+      break
+    fi
+    for p in "${pids[@]}"; do
+      kill -0 "$p" 2>/dev/null || [ "$p" = "$erector" ] || {
+        echo "a demo process exited early; see out/demo_ring_*.log" >&2; return 1; }
+    done
+    sleep 0.1
+  done
+  [ "$status" = 0 ] || { echo "fake_erector failed (status ${status:-timeout}):" >&2
+    tail -n 5 "$out/demo_ring_erector.log" >&2; return 1; }
+  sleep 1.0   # at rest on the last ring: its last reports
+  stop_all
+  python -m shield_ik_ros.demo_ring "$out/demo_ring.mcap" "$out/demo_ring.png" \
+    --copy "$root/docs/figures/ring_cycle.png"
 }
 
 for s in "${scenarios[@]}"; do

@@ -28,6 +28,8 @@ setup(
             'fake_guidance = shield_ik_ros.fake_guidance:main',
             'record_setpoints = shield_ik_ros.record:main',
             'fake_hydraulics = shield_ik_ros.fake_hydraulics:main',
+            'fake_erector = shield_ik_ros.fake_erector:main',
+            'record_bag = shield_ik_ros.record_bag:main',
         ],
     },
 )

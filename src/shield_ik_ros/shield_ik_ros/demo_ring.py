@@ -283,7 +283,7 @@ def plot(run, png, machine):
     ax.set_ylabel('smallest tail gap\nover the cylinders (mm)')
     ax = axes[3]
     t, p, r = run.in_first_ring(run.targets)
-    ax.plot(t - origin, p[:, 0], color=colors[0], lw=1.3, label='x, target')
+    ax.plot(t - origin, p[:, 0], color=colors[0], lw=3.0, alpha=0.5, label='x, target')
     right = ax.twinx()
     yaw = np.degrees([euler_zyx_from_matrix(m)[2] for m in r]) if len(r) else np.zeros(0)
     right.plot(t - origin, p[:, 1] * 1e3, color=colors[1], lw=1.3, label='y (mm), target')
