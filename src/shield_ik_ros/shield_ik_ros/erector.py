@@ -8,7 +8,8 @@ A ring build, as a segment erector drives it through shield_ik_node's services
 2. per segment, ``release_next`` (refused while the previous segment's cylinders still seat),
    then wait until the node reports the released cylinders retracted (phase ``retracted`` in
    its 'ring build' diagnostics), then the placing time, then ``segment_placed`` (refused while
-   they still retract);
+   they still retract, and then retried); with ``wait_retracted`` false the placing time starts
+   at the release and ``segment_placed`` is polled until the node accepts it;
 3. after the last segment the node changes the reference to the new ring and publishes it on
    ``ring_transforms``: the build is complete (the erector does not need to know how many
    segments a ring has: until that message it keeps asking for the next release).
@@ -61,10 +62,13 @@ class ErectorLogic:
     refusal_log_period_s : float
         A refusal that repeats (the same text but for its numbers) is logged again only after
         this long, with how often it came meanwhile.
+    wait_retracted : bool
+        Start the placing time when the node reports the cylinders retracted (:meth:`on_phase`);
+        False: at the release (then segment_placed is refused until they are).
     """
 
     def __init__(self, rings, place_time_s=1.0, poll_period_s=0.2, timeout_s=300.0,
-                 refusal_log_period_s=5.0):
+                 refusal_log_period_s=5.0, wait_retracted=True):
         if rings < 1:
             raise ValueError(f'rings = {rings}: expected at least one ring build')
         for name, value in (('place_time_s', place_time_s), ('timeout_s', timeout_s),
@@ -78,6 +82,7 @@ class ErectorLogic:
         self.poll_period_s = float(poll_period_s)
         self.timeout_s = float(timeout_s)
         self.refusal_log_period_s = float(refusal_log_period_s)
+        self.wait_retracted = bool(wait_retracted)
         self.step = Step.STARTING
         self.built = 0                  # ring builds completed
         self.segment = 0                # segments released in the current build
@@ -164,6 +169,8 @@ class ErectorLogic:
             self._released_s = now_s
             self._say('info', f'segment {self.segment} released: {message}')
             self.step = Step.RETRACTING
+            if not self.wait_retracted:
+                self._place(now_s, 'placing it')
         elif call == PLACED:
             self.placed += 1
             self._say('info', f'segment {self.segment} placed: {message}')
@@ -187,11 +194,13 @@ class ErectorLogic:
         """The node's ring-build phase (its 'ring build' diagnostics, stamped ``stamp_s``)."""
         if self.step == Step.RETRACTING and phase == 'retracted' \
                 and stamp_s >= self._released_s:
-            self._placing_until_s = now_s + self.place_time_s
-            self._since_s = now_s
-            self._say('info', f'segment {self.segment}: cylinders retracted; placing it '
-                      f'({self.place_time_s:g} s)')
-            self.step = Step.PLACING
+            self._place(now_s, 'cylinders retracted; placing it')
+
+    def _place(self, now_s, what):
+        self._placing_until_s = now_s + self.place_time_s
+        self._since_s = now_s
+        self._say('info', f'segment {self.segment}: {what} ({self.place_time_s:g} s)')
+        self.step = Step.PLACING
 
     def on_ring_transform(self, child_number, stamp_s, now_s):
         """A ``ring_transforms`` message: ring ``child_number`` is the reference since

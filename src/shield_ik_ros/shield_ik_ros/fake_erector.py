@@ -1,8 +1,9 @@
 """``fake_erector``: a segment erector that runs ring builds through shield_ik_node's services.
 
 It calls ``<node>/ring_build/start``, then per segment ``release_next``, waits for the node's
-'ring build' diagnostics to report the released cylinders retracted, takes ``place_time_s`` to
-place the segment and calls ``segment_placed``, until the node publishes the change to the new
+'ring build' diagnostics to report the released cylinders retracted (or, ``wait_retracted``
+false, polls ``segment_placed`` until accepted), takes ``place_time_s`` to place the segment
+and calls ``segment_placed``, until the node publishes the change to the new
 ring on ``ring_transforms``; ``rings`` times, then it exits (status 0; 1 when a wait exceeded
 ``timeout_s``, after calling ``abort``). A refused call is retried every ``poll_period_s``: start
 is refused while the shield moves or has not advanced far enough, so a build starts when the
@@ -41,6 +42,9 @@ PARAMETERS = {
                                   0.0, 3600.0),
     'poll_period_s': ParameterSpec(0.2, 'wait after a refused call before the next try, s',
                                    0.01, 60.0),
+    'wait_retracted': ParameterSpec(True, "start the placing time when the node's 'ring build' "
+                                    'diagnostics report the cylinders retracted; false: at the '
+                                    'release, then poll segment_placed until it is accepted'),
     'timeout_s': ParameterSpec(300.0, 'longest wait for any step (start included) before the '
                                'build is aborted and the erector exits with status 1, s; '
                                '0 = no limit', 0.0, 1e6),
@@ -64,7 +68,8 @@ class FakeErector(Node):
         self._target = values['node']
         self._fqn = _node_fqn(self.get_namespace(), self._target)
         self.logic = ErectorLogic(values['rings'], values['place_time_s'],
-                                  values['poll_period_s'], values['timeout_s'])
+                                  values['poll_period_s'], values['timeout_s'],
+                                  wait_retracted=values['wait_retracted'])
         self._clients = {step: self.create_client(Trigger, f'{self._target}/ring_build/{step}')
                          for step in STEPS}
         self._waiting_logged = 0.0

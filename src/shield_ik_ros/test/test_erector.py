@@ -157,6 +157,24 @@ def test_two_builds_go_through_every_segment_in_order_and_end():
     assert any('ring 7 built (3 segments): ring build 2 of 2 complete' in t for t in texts)
 
 
+def test_without_the_diagnostics_it_polls_segment_placed_after_the_placing_time():
+    node = SimulatedNode(segments=2)
+    logic = ErectorLogic(rings=1, place_time_s=0.5, poll_period_s=0.1, timeout_s=60.0,
+                         wait_retracted=False)
+    run(logic, node, 60.0)
+    assert logic.step == Step.DONE and logic.new_rings == [6]
+    releases = [t for t, name, ok in node.calls if ok and name == 'release_next']
+    placed = [(t, ok) for t, name, ok in node.calls if name == 'segment_placed']
+    accepted = [t for t, ok in placed if ok]
+    for r, p in zip(releases, accepted):
+        # The first try a placing time after the release's answer, refused until RETRACT_S, then
+        # every poll period (plus the answer's latency) until accepted.
+        first = min(t for t, _ in placed if t > r)
+        assert first == pytest.approx(r + LATENCY_S + 0.5, abs=2 * DT)
+        assert r + RETRACT_S <= p <= r + RETRACT_S + 0.1 + 2 * LATENCY_S + 2 * DT
+    assert sum(1 for _, ok in placed if not ok) >= 2 * 5       # ~0.8 s of refusals each
+
+
 def test_a_repeated_refusal_is_logged_once_per_period_with_its_count():
     node = SimulatedNode(segments=1, push_end_s=12.0)
     logic = ErectorLogic(rings=1, place_time_s=0.1, poll_period_s=0.1, timeout_s=60.0,
