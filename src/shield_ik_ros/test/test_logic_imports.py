@@ -22,6 +22,8 @@ ROS_MODULES = frozenset((
     'fake_guidance',    # console script: a guidance publisher node
     'fake_hydraulics',  # console script: the ROS node around hydraulics.py (logic, checked)
     'record',           # console script record_setpoints: a subscriber node writing a file
+    'fake_erector',     # console script: the ROS node around erector.py (logic, checked)
+    'record_bag',       # console script: raw subscriptions written by bag.py (logic, checked)
 ))
 # Not listed, so checked: demo_jump and demo_report are `python -m` tools whose scenario and
 # report code is tested without ROS (test_demo_tools.py); demo_jump imports rclpy in run() only.
