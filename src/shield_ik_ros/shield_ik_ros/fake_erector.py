@@ -70,7 +70,7 @@ class FakeErector(Node):
         self.logic = ErectorLogic(values['rings'], values['place_time_s'],
                                   values['poll_period_s'], values['timeout_s'],
                                   wait_retracted=values['wait_retracted'])
-        self._clients = {step: self.create_client(Trigger, f'{self._target}/ring_build/{step}')
+        self._trigger_clients = {step: self.create_client(Trigger, f'{self._target}/ring_build/{step}')
                          for step in STEPS}
         self._waiting_logged = 0.0
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
@@ -99,7 +99,7 @@ class FakeErector(Node):
         now = self._now_s()
         call = self.logic.due(now)
         if call is not None:
-            client = self._clients[call]
+            client = self._trigger_clients[call]
             if not client.service_is_ready():
                 # Said here once in a few seconds, not at every poll.
                 self.logic.on_no_response(call, f'service {client.srv_name} not available', now,
