@@ -70,8 +70,9 @@ class FakeErector(Node):
         self.logic = ErectorLogic(values['rings'], values['place_time_s'],
                                   values['poll_period_s'], values['timeout_s'],
                                   wait_retracted=values['wait_retracted'])
-        self._trigger_clients = {step: self.create_client(Trigger, f'{self._target}/ring_build/{step}')
-                         for step in STEPS}
+        self._trigger_clients = {
+            step: self.create_client(Trigger, f'{self._target}/ring_build/{step}')
+            for step in STEPS}
         self._waiting_logged = 0.0
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
         self.create_subscription(TransformStamped, 'ring_transforms', self.on_ring_transform,
