@@ -267,10 +267,10 @@ class RingCycle:
             event = f'push {self.pushes} done: waiting for the build of ring {self.number + 1}'
         if self.phase == CyclePhase.PUSHING:
             target = self.push.target(*self._base, t)
-        elif self.phase == CyclePhase.RESTING:
-            target = self.push.target(*self._base, 0.0)
+        elif self.phase == CyclePhase.WAITING:
+            target = self.push.target(*self._base, math.inf)      # the push's end
         else:
-            target = self.push.target(*self._base, math.inf)
+            target = self.push.target(*self._base, 0.0)           # at rest on the base pose
         return self._in_current(target), event
 
     def _in_current(self, target):

@@ -174,10 +174,13 @@ def test_the_cycle_pushes_waits_follows_the_change_and_ends():
         t += 0.05
         cycle.sample(t)
     assert cycle.pushes == 2
+    waiting, _ = cycle.sample(t)
     assert 'cycles done' in cycle.on_ring_transform(5, 6, origin, rotation, t)
-    assert cycle.phase == CyclePhase.DONE
+    assert cycle.phase == CyclePhase.DONE and cycle.frame_id() == 'ring_6'
     last, _ = cycle.sample(t + 30.0)
     assert cycle.phase == CyclePhase.DONE and not np.any(last.velocity)
+    # It stays where the last push ended, now in ring 6.
+    np.testing.assert_allclose(rotation @ last.position + origin, waiting.position, atol=1e-12)
 
 
 def test_a_change_during_a_push_keeps_the_motion_continuous_in_the_first_ring():
