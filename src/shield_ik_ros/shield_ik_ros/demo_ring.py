@@ -42,9 +42,9 @@ def _ring_number(frame_id):
 class RingRun:
     """What a ring-cycle bag holds, as arrays on one clock (s, the stamps' epoch)."""
 
-    changes: list = field(default_factory=list)       # (stamp, parent, child, origin, R)
-    targets: list = field(default_factory=list)       # (stamp, frame_id, P, R)
-    estimates: list = field(default_factory=list)     # (stamp, frame_id, P, R)
+    changes: list = field(default_factory=list)       # (stamp, parent, child, origin, R, log)
+    targets: list = field(default_factory=list)       # (stamp, frame_id, P, R, log time)
+    estimates: list = field(default_factory=list)     # (stamp, frame_id, P, R, log time)
     measured_t: np.ndarray = None
     measured: np.ndarray = None                       # (M, n) strokes, joint order of names
     names: list = None
@@ -56,7 +56,7 @@ class RingRun:
         """The first ring's number: the oldest change's parent, else the targets' frame."""
         if self.changes:
             return self.changes[0][1]
-        numbers = [_ring_number(f) for _, f, _, _ in self.targets]
+        numbers = [_ring_number(target[1]) for target in self.targets]
         numbers = [n for n in numbers if n is not None]
         if numbers:
             return min(numbers)
@@ -65,7 +65,7 @@ class RingRun:
     def chain(self):
         """{N: (R, p)}: ring N's frame in the first ring's, composed from ring_transforms."""
         out = {self.first_ring: (np.eye(3), np.zeros(3))}
-        for _, parent, child, origin, rotation in self.changes:
+        for _, parent, child, origin, rotation, _ in self.changes:
             if parent not in out:
                 raise ValueError(f'ring_transforms ring_{parent} -> ring_{child}: ring {parent} '
                                  'is not known (a change missing from the recording)')
@@ -77,15 +77,18 @@ class RingRun:
         """(t (K,), P (K, 3), R (K, 3, 3)) of poses, each in the first ring's frame.
 
         A pose in ``ring_<N>`` is converted with ring N's frame; one in the plain ring frame
-        (``ring``) means the ring that was current at its stamp (the node's rule).
+        (``ring``, the node's ``estimated_pose``) means the ring current when it was received:
+        its stamp is the measurement's, which may be a tick before the change it was computed
+        after.
         """
         chain = self.chain()
-        change_t = np.array([c[0] for c in self.changes])
+        change_log = np.array([c[5] for c in self.changes])
         t, ps, rs = [], [], []
-        for stamp, frame_id, position, rotation in poses:
+        for stamp, frame_id, position, rotation, log_time in poses:
             number = _ring_number(frame_id)
             if number is None:
-                number = self.first_ring + int(np.searchsorted(change_t, stamp, side='right'))
+                number = self.first_ring + int(np.searchsorted(change_log, log_time,
+                                                               side='right'))
             if number not in chain:
                 continue
             r, p = chain[number]
@@ -112,7 +115,8 @@ def load_run(path):
     """Read a ring-cycle bag into a :class:`RingRun` (needs mcap-ros2-support)."""
     run = RingRun()
     measured_t, measured = [], []
-    for topic, _, _, msg in read_bag(path):
+    for topic, _, log_ns, msg in read_bag(path):
+        log_time = log_ns * 1e-9
         run.topics[topic] = run.topics.get(topic, 0) + 1
         name = topic.rsplit('/', 1)[-1]
         if name == 'ring_transforms':
@@ -121,12 +125,13 @@ def load_run(path):
             if parent is not None and child is not None:
                 run.changes.append((_stamp(msg.header), parent, child,
                                     np.array([t.x, t.y, t.z]),
-                                    matrix_from_quaternion((q.x, q.y, q.z, q.w))))
+                                    matrix_from_quaternion((q.x, q.y, q.z, q.w)), log_time))
         elif name == 'target_pose':
-            run.targets.append((_stamp(msg.header), msg.header.frame_id, *_pose(msg.pose)))
+            run.targets.append((_stamp(msg.header), msg.header.frame_id, *_pose(msg.pose),
+                                log_time))
         elif name == 'estimated_pose':
             run.estimates.append((_stamp(msg.header), msg.header.frame_id,
-                                  *_pose(msg.pose.pose)))
+                                  *_pose(msg.pose.pose), log_time))
         elif name == 'joint_states':
             names = list(msg.name)
             if run.names is None:
@@ -212,7 +217,7 @@ def summarize(run):
             f'{b["end"] - origin:.2f} s ({b["end"] - b["start"]:.2f} s)'
         lines.append(f'ring build of ring {b["ring"]}: {b["start"] - origin:.2f} s .. {end}, '
                      f'segments released {b["segments"]}')
-    for stamp, parent, child, o, r in run.changes:
+    for stamp, parent, child, o, r, _ in run.changes:
         angle = math.degrees(float(np.linalg.norm(rotation_log(r))))
         lines.append(f'ring_transforms at {stamp - origin:.2f} s: ring_{parent} -> '
                      f'ring_{child}, origin ({o[0]:.4f}, {o[1]:.4f}, {o[2]:.4f}) m, turned '

@@ -7,7 +7,7 @@ into the first ring continuously, find the pushes and the build, and name the sm
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, TransformStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TransformStamped
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
@@ -53,6 +53,7 @@ def make_bag(path):
         for topic, kind in (('target_pose', 'geometry_msgs/msg/PoseStamped'),
                             ('ring_transforms', 'geometry_msgs/msg/TransformStamped'),
                             ('joint_states', 'sensor_msgs/msg/JointState'),
+                            ('estimated_pose', 'geometry_msgs/msg/PoseWithCovarianceStamped'),
                             ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')):
             writer.add_topic(topic if topic.startswith('/') else f'{NS}/{topic}', kind)
         t = T0
@@ -65,6 +66,15 @@ def make_bag(path):
             p.x, p.y, p.z = (float(x) for x in target.position)
             q.x, q.y, q.z, q.w = (float(x) for x in quaternion_from_matrix(target.rotation))
             writer.write(f'{NS}/target_pose', serialize_message(msg), int(t * 1e9))
+            # The node's estimate: frame 'ring', stamped with a measurement 150 ms before it is
+            # published, received 10 ms later (the next one after the change, stamped before
+            # it, is in the new ring).
+            estimate = PoseWithCovarianceStamped()
+            _stamp(estimate.header, t - 0.15)
+            estimate.header.frame_id = 'ring'
+            estimate.pose.pose = msg.pose
+            writer.write(f'{NS}/estimated_pose', serialize_message(estimate),
+                         int((t + 0.01) * 1e9))
             js = JointState(name=machine.cylinder_names,
                             position=[float(target.position[0] - 2.8)] * 27)
             _stamp(js.header, t)
@@ -82,7 +92,7 @@ def make_bag(path):
                     # Twice (a transient-local history after a reconnection): kept once.
                     for _ in range(2):
                         writer.write(f'{NS}/ring_transforms', serialize_message(change),
-                                     int(t * 1e9))
+                                     int((t + 0.02) * 1e9))
                     cycle.on_ring_transform(1, 2, origin, rotation, t)
                     change_t = t
             if cycle.phase == CyclePhase.WAITING and cycle.number == 2:
@@ -118,6 +128,19 @@ def test_targets_are_continuous_in_the_first_ring_across_the_change(recorded):
     end_expected = rotation @ (rotation @ np.array([2.8, 0, 0]) + origin) + origin
     np.testing.assert_allclose(p[-1], end_expected, atol=1e-9)
     np.testing.assert_allclose(r[-1], rotation @ rotation, atol=1e-12)
+
+
+def test_estimates_in_the_plain_ring_frame_go_to_the_ring_current_when_received(recorded):
+    path, _, (_, change_t) = recorded
+    run = demo_ring.load_run(path)
+    t, p, _ = run.in_first_ring(run.targets)
+    te, pe, _ = run.in_first_ring(run.estimates)
+    # Each estimate is its target's pose: the same in the first ring, also the ones stamped
+    # before the change but published after it (in the new ring).
+    np.testing.assert_allclose(te, t - 0.15, atol=1e-6)
+    np.testing.assert_allclose(pe, p, atol=1e-9)
+    after = np.flatnonzero(t > change_t)[0]
+    assert te[after] < change_t                  # stamped before, received after the change
 
 
 def test_summary_names_pushes_build_change_and_smallest_gap(recorded):
