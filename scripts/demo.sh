@@ -115,7 +115,7 @@ ring() {
   "$lib/fake_guidance" --ros-args -p mode:=ring_cycle -p ring_cycles:=$rings \
     -p ring_width_m:=$width -p ring_taper_m:=$taper -p ring_widest_angle_deg:=$widest \
     -p ring_outer_diameter_m:=$diameter -p start_advance_m:=$start -p push_speed_m_s:=0.25 \
-    -p push_accel_m_s2:=0.25 -p wait_for_subscribers:=1 \
+    -p push_accel_m_s2:=0.25 -p rate_hz:=50.0 -p wait_for_subscribers:=1 \
     >"$out/demo_ring_guidance.log" 2>&1 & pids+=($!)
   # Until the erector has built every ring (it exits 0; 1 after a timeout), at most 300 s.
   local status=

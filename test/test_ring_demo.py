@@ -60,7 +60,7 @@ def test_one_ring_cycle_builds_the_ring_and_records_the_bag(launch, tmp_path):
             'ring_widest_angle_deg': RING['ring.widest_angle_deg'],
             'ring_outer_diameter_m': RING['ring.outer_diameter_m'],
             'start_advance_m': START_STROKE_M, 'push_speed_m_s': 0.5, 'push_accel_m_s2': 0.5,
-            'push_pause_s': 0.5, 'wait_for_subscribers': 1})
+            'push_pause_s': 0.5, 'rate_hz': 50.0, 'wait_for_subscribers': 1})
         assert probe.spin_until(lambda: erector.proc.poll() is not None,
                                 timeout=RUN_TIMEOUT_S + TIMEOUT_S), erector.output()
         assert erector.proc.returncode == 0, erector.output()

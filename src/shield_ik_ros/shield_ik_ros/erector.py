@@ -162,18 +162,18 @@ class ErectorLogic:
         if call == START:
             self.segment = self.placed = 0
             self._build_start_s = now_s
-            self._say('info', f'ring build {self.built + 1} of {self.rings} started: {message}')
+            self._say('info', f'start (ring build {self.built + 1} of {self.rings}): {message}')
             self.step = Step.RELEASING
         elif call == RELEASE:
             self.segment += 1
             self._released_s = now_s
-            self._say('info', f'segment {self.segment} released: {message}')
+            self._say('info', f'release_next: {message}')
             self.step = Step.RETRACTING
             if not self.wait_retracted:
                 self._place(now_s, 'placing it')
         elif call == PLACED:
             self.placed += 1
-            self._say('info', f'segment {self.segment} placed: {message}')
+            self._say('info', f'segment_placed: {message}')
             self.step = Step.RELEASING
 
     def on_no_response(self, call, reason, now_s, quiet=False):
