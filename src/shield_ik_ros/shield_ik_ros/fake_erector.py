@@ -86,8 +86,14 @@ class FakeErector(Node):
         return self._clock.now().nanoseconds * 1e-9
 
     def _flush(self):
+        # One call site per severity: rclpy refuses another severity from the same line.
         for level, text in self.logic.log:
-            getattr(self._logger, level)(text)
+            if level == 'error':
+                self._logger.error(text)
+            elif level == 'warning':
+                self._logger.warning(text)
+            else:
+                self._logger.info(text)
         self.logic.log.clear()
 
     @property
