@@ -7,7 +7,8 @@ step the origin (w, 0, 0) is perpendicular to the rotation axis (in the face pla
 motion is a rotation by the ring's angle about an axis through a fixed point C (the centre of the
 curve the tapered rings make; a translation for parallel rings): the shield turns as it
 advances, at a constant rate per metre, and its pose relative to each new ring is the one it
-had relative to the old. Along the path the advance follows a trapezoidal speed profile.
+had relative to the old. Along the path the advance follows a smooth speed profile
+(:func:`speed_profile`: no acceleration step).
 
 :class:`RingCycle` runs the cycle: rest, push, wait for the build, and on ``ring_transforms``
 re-express the pose in the new ring (P' = R^T (P - o), R' = R^T R) and push again from there.
@@ -64,36 +65,47 @@ def ring_step(width_m, taper_m=0.0, widest_angle_deg=0.0, outer_diameter_m=6.2):
 
 
 def speed_profile(t, distance, speed, accel):
-    """Trapezoidal rest-to-rest motion over ``distance``: (s, ds/dt, d2s/dt2) at time ``t``.
+    """Rest-to-rest motion over ``distance``: (s, ds/dt, d2s/dt2) at time ``t``.
 
-    Accelerates at ``accel`` to ``speed`` (a triangle when the distance is too short to reach
-    it), cruises, decelerates to rest at ``distance``. Before 0: at 0; after the end: at
-    ``distance``, at rest.
+    The speed ramps up to ``speed`` (less when the distance is too short) along a cycloid,
+    v = v_p (u - sin(2 pi u) / (2 pi)), u = t / T, so that the acceleration rises from 0 to
+    ``accel`` and back (a = (v_p / T)(1 - cos(2 pi u)), T = 2 v_p / accel) without a step; it
+    cruises, then ramps down the same way to rest at ``distance``. A stream of setpoints
+    follows that exactly (an acceleration step would not be trackable within a tick). Before
+    0: at 0; after the end: at ``distance``, at rest.
     """
     if distance <= 0.0:
         return 0.0, 0.0, 0.0
-    peak = min(speed, math.sqrt(distance * accel))
-    ramp = peak / accel                      # time to reach the peak speed
-    ramp_s = 0.5 * peak * ramp
-    cruise = (distance - 2.0 * ramp_s) / peak
+    peak = min(speed, math.sqrt(0.5 * distance * accel))
+    ramp = 2.0 * peak / accel                # each ramp's time; it covers peak * ramp / 2
+    cruise = (distance - peak * ramp) / peak
     end = 2.0 * ramp + cruise
     if t <= 0.0:
         return 0.0, 0.0, 0.0
     if t >= end:
         return float(distance), 0.0, 0.0
+    if t > ramp + cruise:                    # the ramp down: the ramp up mirrored
+        s, v, a = _ramp(end - t, peak, ramp)
+        return distance - s, v, -a
     if t < ramp:
-        return 0.5 * accel * t * t, accel * t, accel
-    if t <= ramp + cruise:
-        return ramp_s + peak * (t - ramp), peak, 0.0
-    left = end - t
-    return distance - 0.5 * accel * left * left, accel * left, -accel
+        return _ramp(t, peak, ramp)
+    return 0.5 * peak * ramp + peak * (t - ramp), peak, 0.0
+
+
+def _ramp(t, peak, ramp):
+    """(s, v, a) at ``t`` into a cycloidal ramp from rest to ``peak`` over ``ramp`` s."""
+    w = 2.0 * math.pi / ramp
+    u = t / ramp
+    s = peak * ramp * (0.5 * u * u + (math.cos(w * t) - 1.0) / (2.0 * math.pi) ** 2)
+    return s, peak * (u - math.sin(w * t) / (2.0 * math.pi)), peak / ramp * (1 - math.cos(w * t))
 
 
 def _profile_duration(distance, speed, accel):
     if distance <= 0.0:
         return 0.0
-    peak = min(speed, math.sqrt(distance * accel))
-    return 2.0 * peak / accel + (distance - peak * peak / accel) / peak
+    peak = min(speed, math.sqrt(0.5 * distance * accel))
+    ramp = 2.0 * peak / accel
+    return 2.0 * ramp + (distance - peak * ramp) / peak
 
 
 @dataclass(frozen=True)

@@ -149,7 +149,8 @@ def test_summary_names_pushes_build_change_and_smallest_gap(recorded):
     pushes = demo_ring.pushes(run)
     assert len(pushes) == 2
     for start, end, advance in pushes:
-        assert end - start == pytest.approx(1.5 / 0.5 + 1.0, abs=0.21)   # 3 s + the ramps
+        # Two ramps of 2 v / a = 2 s (0.5 m each), 0.5 m at 0.5 m/s between them.
+        assert end - start == pytest.approx(2 * 2.0 + 0.5 / 0.5, abs=0.21)
         assert advance == pytest.approx(1.5, abs=1e-3)
     builds = demo_ring.builds(run)
     assert len(builds) == 1 and builds[0]['ring'] == 2

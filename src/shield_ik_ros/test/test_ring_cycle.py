@@ -57,15 +57,23 @@ def test_ring_step_refuses_bad_geometry_naming_it(value, name):
         ring_step(**args)
 
 
-def test_speed_profile_is_rest_to_rest_within_the_limits():
-    t = np.linspace(-1.0, 12.0, 13001)
+def test_speed_profile_is_rest_to_rest_within_the_limits_without_an_acceleration_step():
+    t = np.linspace(-1.0, 22.0, 23001)
     s, v, a = np.array([speed_profile(x, 1.5, 0.2, 0.1) for x in t]).T
-    assert s[0] == 0.0 and s[-1] == 1.5 and v[-1] == 0.0
-    assert v.max() == pytest.approx(0.2) and np.abs(a).max() == pytest.approx(0.1)
-    np.testing.assert_allclose(np.gradient(s, t), v, atol=2e-3)
-    # A short distance: a triangle that never reaches the speed.
+    assert s[0] == 0.0 and s[-1] == 1.5 and v[-1] == 0.0 and a[-1] == 0.0
+    assert v.max() == pytest.approx(0.2) and np.abs(a).max() == pytest.approx(0.1, rel=1e-6)
+    # v and a are the derivatives of s and v (central differences, h = 1 ms).
+    np.testing.assert_allclose(np.gradient(s, t), v, atol=1e-6)
+    np.testing.assert_allclose(np.gradient(v, t), a, atol=1e-4)
+    # No step anywhere: consecutive accelerations 1 ms apart differ by at most jerk * 1 ms.
+    jerk = 2 * np.pi * 0.1 / (2 * 0.2 / 0.1)          # peak of d/dt (v_p / T)(1 - cos)
+    assert np.max(np.abs(np.diff(a))) <= jerk * 1e-3 * 1.001
+    # The duration the push reports: it ends at rest exactly then.
+    end = t[np.flatnonzero(s < 1.5)[-1] + 1]
+    assert end == pytest.approx(2 * 2 * 0.2 / 0.1 + (1.5 - 0.2 * 4.0) / 0.2, abs=2e-3)
+    # A short distance never reaches the speed: peak sqrt(d a / 2).
     s, v, _ = np.array([speed_profile(x, 0.1, 0.2, 0.1) for x in t]).T
-    assert s[-1] == 0.1 and v.max() == pytest.approx(math.sqrt(0.1 * 0.1), rel=1e-3)
+    assert s[-1] == 0.1 and v.max() == pytest.approx(math.sqrt(0.1 * 0.1 / 2), rel=1e-4)
 
 
 def _push(taper=TAPER, widest=270.0):
