@@ -76,10 +76,12 @@ class RingRun:
     def in_first_ring(self, poses):
         """(t (K,), P (K, 3), R (K, 3, 3)) of poses, each in the first ring's frame.
 
-        A pose in ``ring_<N>`` is converted with ring N's frame; one in the plain ring frame
-        (``ring``, the node's ``estimated_pose``) means the ring current when it was received:
-        its stamp is the measurement's, which may be a tick before the change it was computed
-        after.
+        A pose in ``ring_<N>`` is converted with ring N's frame. One in the plain ring frame
+        (``ring``: the node's ``estimated_pose``) is ambiguous for a few ticks around a change:
+        its stamp is the measurement's and it is computed on the estimate's own thread, so one
+        received just after the change may still be in the old ring, one stamped just before it
+        already in the new. Such a pose is taken in the ring current when it was received or
+        the one before, whichever keeps the series continuous (rings are a width apart).
         """
         chain = self.chain()
         change_log = np.array([c[5] for c in self.changes])
@@ -87,8 +89,14 @@ class RingRun:
         for stamp, frame_id, position, rotation, log_time in poses:
             number = _ring_number(frame_id)
             if number is None:
-                number = self.first_ring + int(np.searchsorted(change_log, log_time,
+                current = self.first_ring + int(np.searchsorted(change_log, log_time,
                                                                side='right'))
+                candidates = [n for n in (current, current - 1) if n in chain]
+                if ps and len(candidates) == 2:
+                    number = min(candidates, key=lambda n: float(np.linalg.norm(
+                        chain[n][0] @ position + chain[n][1] - ps[-1])))
+                else:
+                    number = current
             if number not in chain:
                 continue
             r, p = chain[number]

@@ -68,13 +68,16 @@ def make_bag(path):
             writer.write(f'{NS}/target_pose', serialize_message(msg), int(t * 1e9))
             # The node's estimate: frame 'ring', stamped with a measurement 150 ms before it is
             # published, received 10 ms later (the next one after the change, stamped before
-            # it, is in the new ring).
+            # it, is in the new ring). The one of the change's step comes late: received
+            # after the change but still in the old ring.
             estimate = PoseWithCovarianceStamped()
             _stamp(estimate.header, t - 0.15)
             estimate.header.frame_id = 'ring'
             estimate.pose.pose = msg.pose
+            late = cycle.phase == CyclePhase.WAITING and cycle.number == 1 and build \
+                is not None and t >= build + 3.0
             writer.write(f'{NS}/estimated_pose', serialize_message(estimate),
-                         int((t + 0.01) * 1e9))
+                         int((t + (0.03 if late else 0.01)) * 1e9))
             js = JointState(name=machine.cylinder_names,
                             position=[float(target.position[0] - 2.8)] * 27)
             _stamp(js.header, t)
@@ -130,7 +133,7 @@ def test_targets_are_continuous_in_the_first_ring_across_the_change(recorded):
     np.testing.assert_allclose(r[-1], rotation @ rotation, atol=1e-12)
 
 
-def test_estimates_in_the_plain_ring_frame_go_to_the_ring_current_when_received(recorded):
+def test_estimates_in_the_plain_ring_frame_are_continuous_across_the_change(recorded):
     path, _, (_, change_t) = recorded
     run = demo_ring.load_run(path)
     t, p, _ = run.in_first_ring(run.targets)
