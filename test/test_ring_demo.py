@@ -1,4 +1,4 @@
-"""The ring demo's closed loop, short: one ring cycle of three segments (scripts/demo.sh ring).
+"""The ring demo's closed loop, short: one ring cycle of four segments (scripts/demo.sh ring).
 
 fake_guidance (ring_cycle) pushes one ring -> shield_ik_node -> fake_hydraulics -> joint_states;
 fake_erector builds the ring through the node's services; record_bag writes the run as MCAP.
@@ -16,7 +16,7 @@ from node_harness import INSTALL, Process, TIMEOUT_S
 
 LIB = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
 MACHINE = default_machine()
-#: As scripts/demo.sh ring, with three segments and one ring.
+#: As scripts/demo.sh ring, with four segments and one ring.
 RING = {'ring.width_m': 1.5, 'ring.taper_m': 0.04, 'ring.widest_angle_deg': 270.0,
         'ring.outer_diameter_m': 6.3}
 START_STROKE_M = 0.1
@@ -24,8 +24,8 @@ NODE_PARAMS = {'require_feedback': True, 'limits.max_speed_m_s': 1.0,
                'limits.max_accel_m_s2': 2.0, 'following_error_warn_m': 0.05,
                'following_error_max_m': 0.5, 'diagnostics_period_s': 0.2,
                'ring_build.retract_speed_m_s': 1.0, 'ring_build.approach_speed_m_s': 0.25,
-               'ring.segment_count': 3, **RING}
-#: The push (1.5 m at 0.5 m/s: 4 s) and three segments (about 3 s each), with room.
+               'ring.segment_count': 4, **RING}
+#: The push (1.5 m at 0.5 m/s: 5 s) and four segments (about 3.5 s each), with room.
 RUN_TIMEOUT_S = 60.0
 
 
@@ -65,8 +65,8 @@ def test_one_ring_cycle_builds_the_ring_and_records_the_bag(launch, tmp_path):
                                 timeout=RUN_TIMEOUT_S + TIMEOUT_S), erector.output()
         assert erector.proc.returncode == 0, erector.output()
         log = erector.output()
-        assert 'ring 2 built (3 segments): ring build 1 of 1 complete' in log, log
-        assert all(f'segment {k} placed: ' in log for k in (1, 2, 3)), log
+        assert 'ring 2 built (4 segments): ring build 1 of 1 complete' in log, log
+        assert all(f'segment {k} placed: ' in log for k in (1, 2, 3, 4)), log
         # The one change, ring_1 -> ring_2, and the guidance re-expressed its pose in ring 2.
         assert probe.spin_until(lambda: changes)
         probe.spin_until(lambda: False, timeout=1.0)
