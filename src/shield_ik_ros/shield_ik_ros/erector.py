@@ -96,6 +96,8 @@ class ErectorLogic:
         self._since_s = None            # start of the current wait (for the timeout)
         self._build_start_s = None      # when start succeeded (ring changes before it: history)
         self._released_s = None
+        self._asked_s = None            # the first call of the current step
+        self._last_call = None
         self._placing_until_s = None
         self._refusal = (None, None, 0, 0.0)   # (key, text, repeats, last logged time)
 
@@ -140,6 +142,9 @@ class ErectorLogic:
         call = {Step.STARTING: START, Step.RELEASING: RELEASE, Step.PLACE: PLACED,
                 Step.ABORTING: ABORT}.get(self.step)
         self._pending = call
+        if call != self._last_call:          # the first attempt at this step
+            self._asked_s = now_s
+            self._last_call = call
         return call
 
     # ------------------------------------------------------------------ feedback
@@ -190,8 +195,32 @@ class ErectorLogic:
                 self._say('error', f'abort: no answer after {ABORT_TRIES} tries ({reason})')
                 self.step = Step.FAILED
 
-    def on_phase(self, phase, stamp_s, now_s):
-        """The node's ring-build phase (its 'ring build' diagnostics, stamped ``stamp_s``)."""
+    def on_phase(self, phase, stamp_s, now_s, released=None):
+        """The node's ring-build phase and segments released (its 'ring build' diagnostics,
+        stamped ``stamp_s``).
+
+        The diagnostics also mend a lost answer: a call that the node took although its answer
+        said otherwise (or never came) shows there as one segment more released, or as the
+        released segment seating. The erector then goes on from there, saying so.
+        """
+        if self.step == Step.RELEASING and released == self.segment + 1 \
+                and phase in ('retracting', 'retracted') and self._asked_s is not None \
+                and stamp_s >= self._asked_s and self._pending is None:
+            self.segment += 1
+            self._released_s = self._asked_s
+            self._since_s = now_s
+            self._say('warning', f'the node reports segment {self.segment} released although '
+                      'release_next was not answered so: going on from there')
+            self.step = Step.RETRACTING
+        if self.step == Step.PLACE and released == self.segment and self._pending is None \
+                and phase in ('seating', 'holding') and self._asked_s is not None \
+                and stamp_s >= self._asked_s:
+            self.placed += 1
+            self._since_s = now_s
+            self._say('warning', f'the node reports segment {self.segment} placed although '
+                      'segment_placed was not answered so: going on from there')
+            self.step = Step.RELEASING
+            self._next_s = None
         if self.step == Step.RETRACTING and phase == 'retracted' \
                 and stamp_s >= self._released_s:
             self._place(now_s, 'cylinders retracted; placing it')

@@ -141,8 +141,10 @@ class FakeErector(Node):
             if values.get('node', self._fqn) != self._fqn:
                 continue
             phase = values.get('phase')
+            released = values.get('segments released', '').split(' of ')[0]
             if phase is not None:
-                self.logic.on_phase(phase, stamp_ns(msg.header.stamp) * 1e-9, self._now_s())
+                self.logic.on_phase(phase, stamp_ns(msg.header.stamp) * 1e-9, self._now_s(),
+                                    int(released) if released.isdigit() else None)
         self._flush()
 
     def on_ring_transform(self, msg):

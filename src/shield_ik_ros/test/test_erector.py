@@ -24,8 +24,9 @@ SEAT_S = 0.4
 class SimulatedNode:
     """The ring-build side of shield_ik_node, in time: which step it accepts when."""
 
-    def __init__(self, segments=3, push_end_s=2.0, number=5):
+    def __init__(self, segments=3, push_end_s=2.0, number=5, lose=()):
         self.segments = segments
+        self.lose = set(lose)             # calls taken once but answered as if not
         self.push_end_s = push_end_s      # the shield moves until then
         self.number = number
         self.building = False
@@ -48,6 +49,9 @@ class SimulatedNode:
     def call(self, name, now):
         ok, message = self._call(name, now)
         self.calls.append((now, name, ok))
+        if ok and name in self.lose:      # a tick thread too slow to answer in time
+            self.lose.discard(name)
+            return False, 'no answer from the tick thread within 2 s'
         return ok, message
 
     def _call(self, name, now):
@@ -109,7 +113,8 @@ def run(logic, node, until_s, unanswered=()):
             if kind == 'answer':
                 logic.on_response(*payload, now)
             elif kind == 'phase':
-                logic.on_phase(*payload, now)
+                phase, stamp, released = payload
+                logic.on_phase(phase, stamp, now, released)
             else:
                 logic.on_ring_transform(*payload, now)
         call = logic.due(now)
@@ -120,7 +125,8 @@ def run(logic, node, until_s, unanswered=()):
         if number is not None:
             heapq.heappush(events, (now + LATENCY_S, next(seq), 'ring', (number, now)))
         if now >= next_diag:
-            heapq.heappush(events, (now + LATENCY_S, next(seq), 'phase', (node.phase(now), now)))
+            heapq.heappush(events, (now + LATENCY_S, next(seq), 'phase',
+                                    (node.phase(now), now, node.released)))
             next_diag += DIAG_PERIOD_S
         log += logic.log
         logic.log.clear()
@@ -173,6 +179,19 @@ def test_without_the_diagnostics_it_polls_segment_placed_after_the_placing_time(
         assert first == pytest.approx(r + LATENCY_S + 0.5, abs=2 * DT)
         assert r + RETRACT_S <= p <= r + RETRACT_S + 0.1 + 2 * LATENCY_S + 2 * DT
     assert sum(1 for _, ok in placed if not ok) >= 2 * 5       # ~0.8 s of refusals each
+
+
+@pytest.mark.parametrize('lost', ['release_next', 'segment_placed'])
+def test_a_step_the_node_took_without_saying_so_is_picked_up_from_the_diagnostics(lost):
+    node = SimulatedNode(segments=3, lose=[lost])
+    logic = ErectorLogic(rings=1, place_time_s=0.2, poll_period_s=0.1, timeout_s=30.0)
+    log = run(logic, node, 60.0)
+    assert logic.step == Step.DONE and logic.new_rings == [6], log[-5:]
+    texts = [text for _, text in log]
+    assert sum(f'although {lost} was not answered so' in t for t in texts) == 1, texts
+    # Every step taken once by the node.
+    assert [name for _, name, ok in node.calls if ok] == \
+        ['start'] + ['release_next', 'segment_placed'] * 3
 
 
 def test_a_repeated_refusal_is_logged_once_per_period_with_its_count():
