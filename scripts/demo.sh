@@ -9,7 +9,7 @@
 #         rings, time-compressed, recorded as an MCAP bag; summary + out/demo_ring.png, copied
 #         to docs/figures/ring_cycle.png.
 # `bash scripts/demo.sh` runs eq37 and jump (about 30 s after the build), `bash scripts/demo.sh
-# ring` the ring cycles (about 90 s). Ends by itself and stops every process it started.
+# ring` the ring cycles (about 100 s). Ends by itself and stops every process it started.
 set -eo pipefail
 scenarios=("$@")
 [ ${#scenarios[@]} -gt 0 ] || scenarios=(eq37 jump)
