@@ -64,6 +64,29 @@ MACHINE_PARAMETERS = {
         'on top, left, bottom, right'),
 }
 
+#: The ring build's own parameters (the node runs the build; the file is shared with the CLI).
+RING_BUILD_PARAMETERS = {
+    'ring.number': ParameterSpec(
+        1, "the current ring's number at start (frames ring_<N>); counts up at each change of "
+        'reference', 0, 1_000_000),
+    'ring.segment_count': ParameterSpec(
+        6, 'segments per ring, for the default erection order (equal spans, the invert first, '
+        'then alternating left and right, the key at the top last)', 1, 36),
+    'ring.segment_cylinders': ParameterSpec(
+        None, 'erection order: one entry per segment, each the 1-based numbers of the '
+        'cylinders behind it, e.g. ["13,14,15,16", "9,10,11,12"]; unset: from '
+        'ring.segment_count', array='string_array'),
+    'ring_build.retract_speed_m_s': ParameterSpec(
+        0.05, 'stroke speed of released cylinders retracting from the ring, m/s', 1e-4, 10.0),
+    'ring_build.approach_speed_m_s': ParameterSpec(
+        0.01, 'stroke speed of cylinders extending onto a segment (or back onto the ring), m/s',
+        1e-4, 10.0),
+    'ring_build.clearance_m': ParameterSpec(
+        0.05, 'released cylinders retract to this far short of the new ring face, m',
+        0.0, 1.0),
+}
+MACHINE_PARAMETERS.update(RING_BUILD_PARAMETERS)
+
 
 def default_config_path():
     """Path of the embedded default file: the paper's machine (Table 1).

@@ -11,8 +11,9 @@ parameters takes effect as one change.
 from shield_ik_core import machine_from_parameters
 from shield_ik_core.schema import ParameterError
 
-from .parameters import (CLOCK_PARAMETERS, NODE_MACHINE_PARAMETERS, NODE_PARAMETERS, PARAMETERS,
-                         RUNTIME_MACHINE_PARAMETERS)
+from .parameters import (BUILD_PARAMETER_PREFIXES, CLOCK_PARAMETERS, NODE_MACHINE_PARAMETERS,
+                         NODE_PARAMETERS, PARAMETERS, RUNTIME_MACHINE_PARAMETERS)
+from .ring_build import build_config
 
 _SPECS = {**PARAMETERS, **CLOCK_PARAMETERS}
 
@@ -33,15 +34,19 @@ class ParameterChanges:
                                      if n in NODE_MACHINE_PARAMETERS or n.startswith('groups.')})
         self._candidate = self._staged = None
 
-    def refusal(self, parameters, lifecycle):
+    def refusal(self, parameters, lifecycle, building=None):
         """Why ``[(name, value)]`` cannot be set now (a sentence naming the value), or None.
 
         ``lifecycle`` is the node's ('active', 'deactivating', 'inactive'): a parameter that
         would change the frame of a running stream is refused unless inactive, and the clock
-        (``use_sim_time``) once configured.
+        (``use_sim_time``) once configured. ``building``: the number of the ring being built,
+        or None; the next ring's and the build's parameters are refused during a build.
         An accepted request is kept for :meth:`stage`.
         """
         for name, value in parameters:
+            if building is not None and name.startswith(BUILD_PARAMETER_PREFIXES):
+                return (f'{name} = {value!r}: refused during the build of ring {building} (the '
+                        'build runs on the values in force at ring_build/start)')
             spec = _SPECS.get(name)
             if name in CLOCK_PARAMETERS:
                 return (f'{name} = {value!r}: refused, it is read at configure only (the '
@@ -76,16 +81,16 @@ class ParameterChanges:
         machine_changes = {n: NODE_MACHINE_PARAMETERS[n].checked(n, v) for n, v in parameters
                            if n in RUNTIME_MACHINE_PARAMETERS}
         new_settings = settings.changed(node) if node else settings
-        machine = None
+        machine = build = None
         if machine_changes:
             machine_values = {**machine_values, **machine_changes}
             machine = machine_from_parameters(machine_values)
-        staged_machine = machine if machine is not None else (
-            self._staged[1] if self._staged else None)
-        names = {n for n, _ in parameters if n in node or n in machine_changes}
-        if self._staged:
-            names |= self._staged[2]
-        self._candidate = ((new_settings, machine_values), (new_settings, staged_machine, names))
+            build = build_config(machine_values, machine)
+        staged = self._staged or (None, None, set(), None)
+        names = {n for n, _ in parameters if n in node or n in machine_changes} | staged[2]
+        self._candidate = ((new_settings, machine_values), (
+            new_settings, machine if machine is not None else staged[1], names,
+            build if build is not None else staged[3]))
 
     def stage(self, parameters=None):
         """rclpy stored the checked parameters: they are accepted (post-set callback)."""
@@ -97,6 +102,7 @@ class ParameterChanges:
             self._staged = staged
 
     def take(self):
-        """The complete accepted change, ``(settings, machine or None, names)``, or None."""
+        """The complete accepted change, ``(settings, machine or None, names, build or
+        None)``, or None; ``build`` is the next ring and build settings."""
         staged, self._staged = self._staged, None
         return staged

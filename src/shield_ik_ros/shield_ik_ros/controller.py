@@ -13,12 +13,34 @@ a synthetic clock (src/shield_ik_ros/test/test_controller.py). No rclpy.
 import collections
 from dataclasses import dataclass
 
+import numpy as np
+from shield_ik_core import DOF_NAMES
+from shield_ik_core.rings import tail_gaps
+
 from .feedback import FollowingError, PoseFromStrokes, SetpointHistory, StrokeFeedback
-from .inputs import GuidanceInputs
+from .inputs import GuidanceInputs, RingFrames
 from .parameters import NODE_PARAMETERS
+from .ring_build import MachinePicture, RingBuild
 from .setpoints import SetpointDecider, TickState
 
-__all__ = ['Status', 'StepResult', 'TickController']
+__all__ = ['Status', 'StepResult', 'TickController', 'RingChange', 'RING_COMMANDS']
+
+#: The ring-build services' steps (``~/ring_build/<step>``).
+RING_COMMANDS = ('start', 'release_next', 'segment_placed', 'abort')
+#: States in which the machine counts as faulted: no ring-build step starts.
+_FAULTS = (TickState.HOLD_FAULT, TickState.HOLD_GUARD, TickState.HOLD_FEEDBACK,
+           TickState.HOLD_FOLLOWING)
+
+
+@dataclass(frozen=True)
+class RingChange:
+    """A change of reference: ring ``number`` (frame ``origin``, ``rotation`` in ring
+    ``number - 1``'s) became the reference at ``stamp_ns``."""
+
+    number: int
+    origin: object
+    rotation: object
+    stamp_ns: int
 
 
 @dataclass(frozen=True)
@@ -53,9 +75,16 @@ class TickController:
         passes views of its message buffers: no per-tick copy).
     """
 
-    def __init__(self, machine, settings, strokes, velocities, accelerations):
+    def __init__(self, machine, settings, strokes, velocities, accelerations, build=None,
+                 ring_number=1):
         self.machine, self.settings = machine, settings
         self.inputs = GuidanceInputs(settings)
+        self.inputs.frames = RingFrames(settings.ring_frame_id, ring_number)
+        self.build = RingBuild(machine, ring_number)
+        self.build_config = build         # (next Ring, BuildSettings) from the parameters
+        self.events = collections.deque()  # ring-build log lines and RingChanges, for the node
+        self._estimate_on = (machine, None)  # (machine with each shoe on its ring, bearing mask)
+        self._now_ns = None
         self.feedback = StrokeFeedback(machine, settings.feedback_stroke_margin_m)
         self.estimate = PoseFromStrokes(
             machine, settings.sensor_sigma_m, settings.sensor_alpha,
@@ -94,36 +123,44 @@ class TickController:
         """The pose from the latest measurement (ForwardResult), or None (see estimate.error)."""
         if self.estimate is None or self.feedback.latest is None:
             return None
-        return self.estimate.update(self.feedback.latest.strokes, self.inputs.pose)
+        machine, bearing = self._estimate_on
+        return self.estimate.update(self.feedback.latest.strokes, self.inputs.pose,
+                                    valid=bearing, machine=machine)
 
     # ------------------------------------------------------------------ settings
-    def request(self, settings=None, machine=None, lifecycle=None):
-        """Queue a change for the next tick (thread-safe: a deque append): new settings and/or
-        machine, or a lifecycle change ('activate', 'deactivate'), applied in order."""
-        self._changes.append((settings, machine, lifecycle))
+    def request(self, settings=None, machine=None, lifecycle=None, build=None, command=None):
+        """Queue a change for the next tick (thread-safe: a deque append): new settings,
+        machine and/or build configuration, a lifecycle change ('activate', 'deactivate'), or
+        a ring-build ``command`` ``(step, answer)`` whose ``answer(success, message)`` is
+        called from the tick's thread; applied in order."""
+        self._changes.append((settings, machine, lifecycle, build, command))
 
     def apply_requested(self):
         """Apply the queued changes in order (in the thread that ticks); returns the settings
         before them if settings changed, else None."""
         before = None
         while self._changes:
-            settings, machine, lifecycle = self._changes.popleft()
+            settings, machine, lifecycle, build, command = self._changes.popleft()
             if lifecycle is not None:
                 getattr(self, lifecycle)()
-                continue
-            before = before or self.settings
-            self.apply(settings, machine)
+            elif command is not None:
+                command[1](*self.ring_command(command[0], self._now_ns))
+            else:
+                before = before or self.settings
+                self.apply(settings, machine, build)
         return before
 
-    def apply(self, settings=None, machine=None):
+    def apply(self, settings=None, machine=None, build=None):
         """Put new settings and/or a new machine (same cylinders, new limits) in force.
 
         The one place where settings reach their consumers; what each change does to the
         stream is in docs/node.md (run-time parameters).
         """
         old = self.settings
+        if build is not None:
+            self.build_config = build
         if machine is not None:
-            self.machine = machine
+            self.machine = self.build.machine = machine
             self.decider.set_machine(machine)
         if settings is not None:
             self.settings = settings
@@ -136,8 +173,7 @@ class TickController:
                 machine is not None
                 or (s.sensor_sigma_m, s.sensor_alpha, s.feedback_stroke_margin_m)
                 != (old.sensor_sigma_m, old.sensor_alpha, old.feedback_stroke_margin_m)):
-            self.estimate.configure(self.machine, s.sensor_sigma_m, s.sensor_alpha,
-                                    s.feedback_stroke_margin_m)
+            self._attachment_changed(force=True)
 
     def in_force(self):
         """The writable parameters the tick runs on, ``{name: value}`` (for diagnostics)."""
@@ -149,6 +185,143 @@ class TickController:
                        'limits.max_sway_angle_deg': m.max_sway_angle_deg or 0.0,   # 0: off
                        'limits.max_condition_number': m.max_condition_number})
         return values
+
+    # ------------------------------------------------------------------ the ring build
+    def ring_command(self, step, now_ns=None):
+        """A ring-build step (one of RING_COMMANDS) -> ``(success, message)``; a refusal
+        changes nothing. In the thread that ticks (:meth:`request` from another)."""
+        try:
+            refusal = self._refusal(step, now_ns)
+            if refusal is None:
+                refusal = self._ring_step(step)
+        except Exception as exc:  # noqa: BLE001 - a service must answer, the tick go on
+            refusal = f'internal error: {type(exc).__name__}: {exc}'
+        if refusal is not None:
+            self.events.append(f'ring_build/{step} refused: {refusal}')
+            return False, refusal
+        self._attachment_changed()
+        self.events.append(self.build.last_event)
+        return True, self.build.last_event
+
+    def _refusal(self, step, now_ns):
+        """Why no ring-build step can be taken now (lifecycle, motion, faults), or None."""
+        if step not in RING_COMMANDS:
+            return f'unknown ring-build step {step!r}, expected one of {", ".join(RING_COMMANDS)}'
+        d, s = self.decider, self.settings
+        if step == 'abort':
+            return None                    # always allowed, also stopped or faulted
+        if not self.active:
+            return f'the node is {self.lifecycle}: activate it first'
+        if not d.started or d.held is None:
+            return 'no setpoint published yet: the held strokes are not known'
+        if d.state in _FAULTS or self.following.fault is not None:
+            return f'faulted: {self.status}'
+        latest = self.feedback.latest
+        if s.require_feedback and (latest is None or now_ns is None
+                                   or now_ns - latest.receive_ns > s.feedback_timeout_ns):
+            age = 'never received' if latest is None or now_ns is None else \
+                f'{self.feedback.age_s(now_ns):.3f} s old'
+            return (f'joint_states stale ({age}, feedback_timeout_s '
+                    f'{s.feedback_timeout_s:g}): the build needs the measured strokes')
+        if step == 'start':
+            speed = float(max(abs(x) for x in d.velocities))
+            accel = float(max(abs(x) for x in d.accelerations))
+            if speed != 0.0 or accel != 0.0:
+                return (f'the shield is moving (largest stroke velocity {speed:.3g} m/s, '
+                        f'acceleration {accel:.3g} m/s^2): bring it to rest first')
+        return None
+
+    def _ring_step(self, step):
+        b = self.build
+        if step == 'start':
+            ring, settings = self.build_config
+            pose = self.inputs.pose
+            result = self.estimate.result if self.estimate is not None else None
+            prior = pose or result
+            return b.start(self.decider.held.copy(), None if prior is None else prior.position,
+                           None if prior is None else prior.rotation, ring, settings)
+        if step == 'release_next':
+            return b.release_next()
+        if step == 'segment_placed':
+            return b.segment_placed()
+        return b.abort()
+
+    def _attachment_changed(self, force=False):
+        """The pose estimate on the cylinders bearing on a ring, each on its own ring."""
+        b = self.build
+        machine = b.attachment()
+        bearing = b.bearing
+        on = (machine, None if bearing.all() else bearing)
+        if not force and on[0] is self._estimate_on[0] and (
+                (on[1] is None) == (self._estimate_on[1] is None)) and (
+                on[1] is None or (on[1] == self._estimate_on[1]).all()):
+            return
+        self._estimate_on = on            # one reference: the estimate's thread reads it
+        s = self.settings
+        if force and self.estimate is not None:
+            self.estimate.configure(machine, s.sensor_sigma_m, s.sensor_alpha,
+                                    s.feedback_stroke_margin_m)
+
+    def _build_tick(self, for_ns, now_ns, period_ns, stop):
+        """A tick during the ring build: the stream to the build's target strokes."""
+        b, decider = self.build, self.decider
+        publish = decider.hold_strokes(for_ns, period_ns, b.targets, b.speeds, stop)
+        if not publish or stop is not None:
+            return publish
+        event = b.update(decider.strokes, decider.velocities)
+        self._attachment_changed()
+        if event == 'changed':
+            origin, rotation, _ = b.change_reference()
+            self.inputs.change_reference(origin, rotation, now_ns)
+            self.events.append(RingChange(b.number, origin, rotation, for_ns))
+            self.events.append(b.last_event)
+            decider.end_build()
+            self._attachment_changed()
+        elif event == 'ended':
+            decider.end_build()
+            self.events.append(f'ring build of ring {b.number + 1} ended: every cylinder back '
+                               f'on ring {b.number}')
+        return publish
+
+    def picture(self):
+        """The machine now, for diagnostics and markers (:class:`MachinePicture`)."""
+        b = self.build
+        machine = b.attachment()
+        pose, source = None, ''
+        result = self.estimate.result if self.estimate is not None else None
+        if b.building:
+            pose, source = b.pose, f'held since ring_build/start (ring {b.number})'
+        elif result is not None:
+            pose, source = (result.position, result.rotation), 'estimated from the strokes'
+        elif self.inputs.pose is not None:
+            pose, source = (self.inputs.pose.position, self.inputs.pose.rotation), 'target'
+        gaps = None if pose is None else tail_gaps(machine, pose[0], pose[1])
+        ring = self.build_config[0]
+        faces = [(number, t[0], t[1], ring.outer_diameter_m)
+                 for number, t in self.inputs.frames.faces(4)]
+        if b.building:
+            origin, rotation = b.ring.transform()
+            faces.append((b.number + 1, rotation, origin, b.ring.outer_diameter_m))
+        bearing = b.bearing
+        text = 'every cylinder'
+        if result is not None:
+            prior = [d for d in DOF_NAMES if d not in result.estimated_dofs]
+            text = (f'{int(np.sum(result.used))} cylinders bearing on a ring, each on its own '
+                    f'(ring {b.number}: {int(np.sum(bearing & ~b.on_next))}, ring {b.number + 1}: '
+                    f'{int(np.sum(bearing & b.on_next))}); estimated '
+                    f'{", ".join(result.estimated_dofs)}'
+                    + (f'; from the prior: {", ".join(prior)}' if prior else '')
+                    + '; sd ' + ', '.join(f'{d} {sd:.3g}' for d, sd in
+                                          zip(DOF_NAMES, result.standard_deviations)))
+        limit = self.machine.min_tail_gap
+        return MachinePicture(machine, b.number, b.phase, tuple(b.state_names()), b.segment,
+                              len(self.build_config[1].segments), pose, source, gaps,
+                              tuple(faces), text, limit)
+
+    @property
+    def status(self):
+        """The last tick's Status."""
+        return self._status
 
     # ------------------------------------------------------------------ lifecycle
     def activate(self):
@@ -196,7 +369,12 @@ class TickController:
         if not decider.started and measured is not None and not self.deactivating:
             decider.start(measured.strokes, measured.velocities)    # bumpless
         stop = self._stop(measured, now_ns)
-        publish = decider.tick(for_ns, inputs.target, inputs.target_stamp_ns, period_ns, stop)
+        self._now_ns = now_ns
+        if self.build.building:
+            publish = self._build_tick(for_ns, now_ns, period_ns, stop)
+        else:
+            publish = decider.tick(for_ns, inputs.target, inputs.target_stamp_ns, period_ns,
+                                   stop)
         if publish:
             self.history.record(for_ns, decider.strokes, decider.velocities)
             self._compare(measured, period_ns)

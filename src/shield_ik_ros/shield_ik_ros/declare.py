@@ -19,7 +19,8 @@ __all__ = ['current_values', 'declare_schema', 'descriptor']
 _RCLPY_OWN = {'use_sim_time', 'start_type_description_service'}
 _RCLPY_PREFIXES = ('qos_overrides.',)
 _ARRAY_TYPES = {'double_array': Parameter.Type.DOUBLE_ARRAY,
-                'integer_array': Parameter.Type.INTEGER_ARRAY}
+                'integer_array': Parameter.Type.INTEGER_ARRAY,
+                'string_array': Parameter.Type.STRING_ARRAY}
 
 
 def descriptor(spec):

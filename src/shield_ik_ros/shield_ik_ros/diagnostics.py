@@ -1,7 +1,7 @@
 """What the node's /diagnostics reports say: level, message and key values. No rclpy.
 
-:class:`DiagnosticsReporter` builds the four reports (inputs, feasibility, timing, stroke
-sensors) from the objects that own the facts; the node only turns each :class:`Report` into a
+:class:`DiagnosticsReporter` builds the five reports (inputs, feasibility, timing, stroke
+sensors, ring build) from the objects that own the facts; the node only turns each :class:`Report` into a
 DiagnosticStatus.
 """
 
@@ -265,6 +265,43 @@ class DiagnosticsReporter:
                    ('gc max pause in window us', f'{w.gc_max_pause_us:.1f}')]
         values += [(f'parameter {name}', value) for name, value in (in_force or {}).items()]
         return Report('timing', level, message, _strings(values))
+
+    @staticmethod
+    def ring_build(picture):
+        """The 'ring build' report of a :class:`~shield_ik_ros.ring_build.MachinePicture`.
+
+        OK while pushing or building; WARN when the smallest tail gap is within half the limit
+        of it, ERROR below the limit (the tail touches the ring soon or now).
+        """
+        p = picture
+        values = [('ring', p.number), ('phase', p.phase),
+                  ('segments released', f'{p.segment} of {p.segments}'),
+                  ('engaged count', sum(s in ('engaged', 'seated') for s in p.states)),
+                  ('pose source', p.pose_source or 'none yet'),
+                  ('estimate', p.estimate)]
+        values += [(f'cylinder_{i + 1:02d}', state) for i, state in enumerate(p.states)]
+        smallest = p.smallest_gap()
+        level = Level.OK
+        if p.phase == 'pushing':
+            message = f'pushing against ring {p.number}'
+        else:
+            message = (f'building ring {p.number + 1}: {p.phase}, segment {p.segment} of '
+                       f'{p.segments}')
+        if smallest is not None:
+            gap, cylinder, angle = smallest
+            values += [('min_tail_gap_m', f'{gap:.4f}'), ('min_tail_gap_cylinder', cylinder),
+                       ('min_tail_gap_clock_deg', f'{angle:.1f}')]
+            limit = p.min_tail_gap_m
+            where = f'tail gap {gap * 1e3:.1f} mm at cylinder {cylinder} ({angle:.0f} deg)'
+            if limit and gap < limit:
+                level, message = Level.ERROR, f'{where} below limits.min_tail_gap_m ' \
+                    f'{limit * 1e3:g} mm; {message}'
+            elif limit and gap < 1.5 * limit:
+                level, message = Level.WARN, f'{where} near limits.min_tail_gap_m ' \
+                    f'{limit * 1e3:g} mm; {message}'
+            else:
+                message = f'{message}; smallest {where}'
+        return Report('ring build', level, message, _strings(values))
 
 
 def _strings(values):

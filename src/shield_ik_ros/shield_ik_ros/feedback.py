@@ -164,23 +164,29 @@ class PoseFromStrokes:
         residuals normalised by two sigmas. The last result stays until the next estimate.
         """
         self._machine = machine
+        self._margin = stroke_margin_m
         margin = {} if stroke_margin_m is None else {
             'stroke_margin_m': stroke_margin_m + STROKE_TOLERANCE_M}   # as StrokeFeedback's
         self.sigma_m, self.alpha = sigma_m, alpha
         self._estimator = ForwardEstimator(machine, ForwardSettings(
             sigma_m=sigma_m, alpha=alpha, window=self._window, **margin))
 
-    def update(self, strokes, guidance_pose=None):
+    def update(self, strokes, guidance_pose=None, valid=None, machine=None):
         """Estimate from ``strokes`` (n,); the guidance HeldPose (or None) is the prior.
 
-        Returns the :class:`shield_ik_core.ForwardResult`, or None after a failure (kept in
-        :attr:`error`; the previous estimate stays).
+        ``valid`` (n,) bool: only those cylinders' strokes are used (during a ring build, the
+        ones bearing on a ring); ``machine``: the layout with each shoe on its own ring (a new
+        one restarts the estimator, in this thread). Returns the
+        :class:`shield_ik_core.ForwardResult`, or None after a failure (kept in :attr:`error`;
+        the previous estimate stays).
         """
+        if machine is not None and machine is not self._machine:
+            self.configure(machine, self.sigma_m, self.alpha, self._margin)
         prior_p = prior_r = None
         if guidance_pose is not None:
             prior_p, prior_r = guidance_pose.position, guidance_pose.rotation
         try:
-            result = self._estimator.update(strokes, prior_position=prior_p,
+            result = self._estimator.update(strokes, valid=valid, prior_position=prior_p,
                                             prior_orientation=prior_r)
         except (ForwardKinematicsError, ValueError, ArithmeticError) as exc:
             self.failures += 1

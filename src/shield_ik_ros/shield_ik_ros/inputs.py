@@ -13,7 +13,7 @@ import numpy as np
 from shield_ik_core import (matrix_from_quaternion, QuaternionError, ring_from_shield, Target,
                             twist_from_poses)
 
-__all__ = ['GuidanceInputs', 'HeldPose', 'HeldVectors', 'Rejection', 'REJECT_REASONS', 'TOPICS']
+__all__ = ['GuidanceInputs', 'HeldPose', 'RingFrames', 'HeldVectors', 'Rejection', 'REJECT_REASONS', 'TOPICS']
 
 #: Why a target input is refused, each counted separately (docs/node.md lists them).
 REJECT_REASONS = ('non_finite', 'out_of_bounds', 'bad_quaternion', 'wrong_frame_id',
@@ -37,12 +37,70 @@ class Rejection:
 
 @dataclass(frozen=True)
 class HeldPose:
-    """The last valid target_pose: stamp (ns), position (3,) m and rotation (3, 3), in {A}."""
+    """The last valid target_pose: stamp (ns), position (3,) m and rotation (3, 3), in {A}.
+
+    ``frame`` is the rotation from the frame the pose was given in (``ring_<N>``, or ``ring``
+    before a change of reference) into the current ring's, or None when it was the current
+    ring's: target_twist and target_accel are taken in the pose's frame and rotated with it.
+    """
 
     stamp_ns: int
     position: np.ndarray
     rotation: np.ndarray
     receive_ns: int
+    frame: np.ndarray = None
+
+
+class RingFrames:
+    """The rings the node knows: each one's frame in the current ring's, exact.
+
+    Ring ``number`` is the current one (frame id ``ring``, or ``ring_<number>``); each change
+    of reference (:meth:`advance`) adds the next ring. ``lookup(frame_id, stamp_ns)`` gives the
+    transform ``(rotation, origin)`` of a known frame into the current ring (None for the
+    current ring itself), or raises KeyError: a ``ring`` pose stamped before the last change
+    meant the ring that was current then.
+    """
+
+    def __init__(self, base_frame_id, number):
+        self.base = base_frame_id
+        self.number = number
+        self.change_ns = None               # when the current ring became the reference
+        self._in_current = {number: None}   # N -> (R, p) of ring N in the current ring
+
+    def known(self):
+        """The frame ids accepted, as text for a refusal."""
+        numbers = sorted(self._in_current)
+        span = (f'{self.base}_{numbers[0]}' if len(numbers) == 1
+                else f'{self.base}_{numbers[0]} .. {self.base}_{numbers[-1]}')
+        return f'{self.base!r} (ring {self.number}) or {span}'
+
+    def lookup(self, frame_id, stamp_ns):
+        """``(R, p)`` of ``frame_id`` in the current ring, None for the current ring."""
+        if frame_id == self.base:
+            if self.change_ns is not None and stamp_ns < self.change_ns:
+                return self._in_current[self.number - 1]
+            return None
+        prefix = self.base + '_'
+        if not frame_id.startswith(prefix) or not frame_id[len(prefix):].isdigit():
+            raise KeyError(frame_id)
+        return self._in_current[int(frame_id[len(prefix):])]
+
+    def faces(self, count):
+        """The last ``count`` known rings, ``(number, (R, p))`` in the current ring's frame."""
+        eye = (np.eye(3), np.zeros(3))
+        numbers = sorted(self._in_current)[-count:]
+        return [(k, self._in_current[k] or eye) for k in numbers]
+
+    def advance(self, origin, rotation, change_ns):
+        """Ring ``number + 1`` (frame ``origin``, ``rotation`` in the current) becomes the
+        reference."""
+        rt = rotation.T
+        self._in_current = {k: (rt, -rt @ origin) if t is None else
+                            (rt @ t[0], rt @ (t[1] - origin))
+                            for k, t in self._in_current.items()}
+        self.number += 1
+        self._in_current[self.number] = None
+        self.change_ns = change_ns
 
 
 @dataclass(frozen=True)
@@ -81,6 +139,7 @@ class GuidanceInputs:
         self.received = dict.fromkeys(TOPICS, 0)
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
         self.last_rejection = None
+        self.frames = RingFrames(settings.ring_frame_id, 1)
 
     @property
     def settings(self):
@@ -91,6 +150,7 @@ class GuidanceInputs:
     def settings(self, settings):
         old = self._settings
         self._settings = settings
+        self.frames.base = settings.ring_frame_id
         if (old.twist_in_shield, old.derive_twist_from_poses, old.timeout_ns) != \
                 (settings.twist_in_shield, settings.derive_twist_from_poses, settings.timeout_ns):
             self._rebuild()
@@ -168,14 +228,21 @@ class GuidanceInputs:
             # A caller's bug (internal_error), which would otherwise be held and fail every tick.
             raise ValueError(f'position needs 3 values and orientation 4, got {len(position)} '
                              f'and {len(quaternion)}')
-        if frame_id != s.ring_frame_id:
-            shown = frame_id if len(frame_id) <= 40 else frame_id[:40] + '...'
-            return self._reject('wrong_frame_id', 'target_pose',
-                                f'frame_id {shown!r}, expected {s.ring_frame_id!r}')
+        frame = None
+        if frame_id != s.ring_frame_id or self.frames.change_ns is not None:
+            try:
+                frame = self.frames.lookup(frame_id, stamp_ns)
+            except KeyError:
+                shown = frame_id if len(frame_id) <= 40 else frame_id[:40] + '...'
+                return self._reject('wrong_frame_id', 'target_pose',
+                                    f'frame_id {shown!r}, expected {self.frames.known()}')
         if not all(map(math.isfinite, position)) or not all(map(math.isfinite, quaternion)):
             return self._reject('non_finite', 'target_pose',
                                 f'position [{_numbers(position)}], '
                                 f'orientation [{_numbers(quaternion)}]')
+        if frame is not None:
+            # Exactly into the current ring: P = R_f P_N + p_f (the rings are fixed frames).
+            position = tuple(frame[0] @ np.asarray(position, dtype=float) + frame[1])
         distance = math.hypot(*position)
         if distance > s.max_target_distance_m:
             return self._reject('out_of_bounds', 'target_pose',
@@ -185,6 +252,8 @@ class GuidanceInputs:
             rotation = matrix_from_quaternion(quaternion, s.quaternion_tolerance)
         except QuaternionError as exc:
             return self._reject('bad_quaternion', 'target_pose', str(exc))
+        if frame is not None:
+            rotation = frame[0] @ rotation
         if stamp_ns == 0:
             return self._reject('zero_stamp', 'target_pose',
                                 'header.stamp is 0 (the publisher did not stamp the message)')
@@ -207,9 +276,24 @@ class GuidanceInputs:
         elif stamp_ns > held.stamp_ns:
             self.derived_twist = twist_from_poses(held.position, held.rotation, position,
                                                   rotation, (stamp_ns - held.stamp_ns) * 1e-9)
-        self.pose = HeldPose(stamp_ns, position, rotation, now_ns)
+        self.pose = HeldPose(stamp_ns, position, rotation, now_ns,
+                             None if frame is None else frame[0])
         self._rebuild()
         return None
+
+    def change_reference(self, origin, rotation, change_ns):
+        """The next ring (frame ``origin``, ``rotation`` in the current ring's) becomes the
+        reference at ``change_ns``: the held pose is re-expressed in it exactly, and a
+        ``ring`` pose stamped before the change still means the old ring."""
+        self.frames.advance(origin, rotation, change_ns)
+        pose = self.pose
+        if pose is not None:
+            rt = rotation.T
+            frame = rt if pose.frame is None else rt @ pose.frame
+            self.pose = HeldPose(pose.stamp_ns, rt @ (pose.position - origin), rt @ pose.rotation,
+                                 pose.receive_ns, frame)
+        self.derived_twist = None
+        self._rebuild()
 
     def _vectors(self, values, topic, now_ns, max_linear, max_angular, linear_unit,
                  angular_unit):
@@ -244,6 +328,9 @@ class GuidanceInputs:
         if s.twist_in_shield:
             # Body-frame ({B}) vectors expressed in {A} with the held attitude.
             v, w, a, alpha = (ring_from_shield(pose.rotation, x) for x in (v, w, a, alpha))
+        elif pose.frame is not None:
+            # Given in the pose's ring frame: rotated with it into the current ring.
+            v, w, a, alpha = (pose.frame @ x for x in (v, w, a, alpha))
         if s.derive_twist_from_poses and self.derived_twist is not None:
             # Differences of ring-frame poses: already in {A}, whatever twist_frame says.
             v, w = self.derived_twist

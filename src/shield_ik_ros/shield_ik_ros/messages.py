@@ -4,8 +4,9 @@ import array
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 import numpy as np
+from shield_ik_core import quaternion_from_matrix
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -15,7 +16,7 @@ from .diagnostics import Level
 _LEVEL_BYTES = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
                 Level.ERROR: DiagnosticStatus.ERROR}
 
-__all__ = ['diagnostic_array', 'SetpointMessages']
+__all__ = ['diagnostic_array', 'ring_transform', 'SetpointMessages']
 
 
 class SetpointMessages:
@@ -90,4 +91,18 @@ def diagnostic_array(reports, stamp, name, fqn, hardware_id):
         level=_LEVEL_BYTES[r.level], name=f'{name}: {r.part}', message=r.message,
         hardware_id=hardware_id, values=[KeyValue(key='node', value=fqn)]
         + [KeyValue(key=k, value=v) for k, v in r.values]) for r in reports]
+    return msg
+
+
+def ring_transform(change, base_frame_id):
+    """The ring_transforms message of a :class:`~.controller.RingChange`: ring N's frame in
+    ring N-1's (header.frame_id ``<base>_<N-1>``, child_frame_id ``<base>_<N>``)."""
+    msg = TransformStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(change.stamp_ns, 1_000_000_000)
+    msg.header.frame_id = f'{base_frame_id}_{change.number - 1}'
+    msg.child_frame_id = f'{base_frame_id}_{change.number}'
+    t = msg.transform.translation
+    t.x, t.y, t.z = (float(x) for x in change.origin)
+    q = msg.transform.rotation
+    q.x, q.y, q.z, q.w = (float(x) for x in quaternion_from_matrix(change.rotation))
     return msg

@@ -11,12 +11,14 @@ joint_states. One node in the graph either way: in 'deadline' mode the guidance 
 belong to a callback group that no executor runs (:class:`TakenByTickThread`).
 """
 
+import functools
 import gc
 import sys
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Accel, PoseStamped, PoseWithCovarianceStamped, Twist
+from geometry_msgs.msg import Accel, PoseStamped, PoseWithCovarianceStamped, TransformStamped, Twist
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 import rclpy.logging
@@ -25,20 +27,24 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 from shield_ik_core import machine_from_parameters, NODE_NAME
 from shield_ik_core.schema import ParameterError, ParameterSpec
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from .changes import ParameterChanges
-from .controller import TickController
+from .controller import RING_COMMANDS, RingChange, TickController
 from .deadline import DeadlineLoop
 from .declare import current_values, declare_schema
 from .diagnostics import DiagnosticsReporter
-from .messages import diagnostic_array, SetpointMessages
+from .markers import machine_markers
+from .messages import diagnostic_array, ring_transform, SetpointMessages
 from .parameters import PARAMETERS
 from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns
-from .qos import INPUT_QOS, SETPOINT_QOS
+from .qos import INPUT_QOS, RING_QOS, SETPOINT_QOS
 from .realtime import lock_memory
+from .ring_build import build_config
 from .settings import NodeSettings
 from .throttle import LogThrottle, suppressed_text
 from .timing import InjectedPause, TickGrid, TickStats
@@ -161,8 +167,10 @@ class ShieldIkNode(LifecycleNode):
         self._changes.reset(settings, values)
         self._settings, s = settings, settings
         self._messages = SetpointMessages(machine.cylinder_names, s)
+        build = build_config(values, machine)
         resume = self._controller.decider.held if getattr(self, '_controller', None) else None
-        self._controller = TickController(machine, s, *self._messages.arrays)
+        self._controller = TickController(machine, s, *self._messages.arrays, build=build,
+                                          ring_number=values['ring.number'])
         if resume is not None and len(resume) == machine.cylinder_count:
             self._controller.decider.held = resume    # the cylinders stand there still
         self._reporter = DiagnosticsReporter()
@@ -173,7 +181,8 @@ class ShieldIkNode(LifecycleNode):
         if s.lock_memory:
             self._warn_if(lock_memory())
         self.grid = TickGrid(s.period_ns, self._clock.now().nanoseconds)
-        self.diagnostics_due_ns = self._diagnostics_last_ns = self.grid.origin_ns
+        self._diagnostics_last_ns = self._markers_last_ns = self.grid.origin_ns
+        self._report_due = {'diagnostics': self.grid.origin_ns, 'markers': self.grid.origin_ns}
         if s.gc_freeze:
             # Start-up objects (modules, machine, messages) are never garbage; freezing them keeps
             # each collection during ticks short (it only scans what ticks allocate).
@@ -216,6 +225,11 @@ class ShieldIkNode(LifecycleNode):
         # the latest Measurement, one atomic reference.
         self._sub_feedback = self.create_subscription(JointState, 'joint_states',
                                                       self.on_joint_states, INPUT_QOS)
+        self._pub_rings = self.create_publisher(TransformStamped, 'ring_transforms', RING_QOS)
+        self._pub_markers = self.create_publisher(MarkerArray, 'machine_markers', 10)
+        self._services = [self.create_service(
+            Trigger, f'~/ring_build/{step}', functools.partial(self.on_ring_step, step))
+            for step in RING_COMMANDS]
 
     def _teardown(self):
         """Destroy what configure created (idempotent)."""
@@ -233,8 +247,11 @@ class ShieldIkNode(LifecycleNode):
         for sub, _ in self._takes:
             self.destroy_subscription(sub)
         self.destroy_subscription(self._sub_feedback)
+        for service in self._services:
+            self.destroy_service(service)
         for pub in [p for p, _ in self._publishers_out] + [self._pub_diagnostics,
-                                                           self._pub_estimate]:
+                                                           self._pub_estimate, self._pub_rings,
+                                                           self._pub_markers]:
             self.destroy_publisher(pub)
 
     def _warn_if(self, problem):
@@ -254,8 +271,10 @@ class ShieldIkNode(LifecycleNode):
         """Validate a change on top of the last accepted one; a refusal names the value."""
         if not self._configured:
             return SetParametersResult(successful=True)     # read at configure
+        build = self._controller.build
         reason = self._changes.refusal([(p.name, p.value) for p in parameters],
-                                       self._controller.lifecycle)
+                                       self._controller.lifecycle,
+                                       build.number + 1 if build.building else None)
         return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def after_callback(self):
@@ -263,15 +282,15 @@ class ShieldIkNode(LifecycleNode):
         change = self._changes.take()
         if change is None or not self._configured:
             return
-        settings, machine, names = change
+        settings, machine, names, build = change
         self._logger.info(f'parameters changed: {", ".join(sorted(names))}')
         if self._loop is not None:
-            self._controller.request(settings, machine)
+            self._controller.request(settings, machine, build=build)
             self._loop.wake()
         else:
             before = self._controller.settings
             try:
-                self._controller.apply(settings, machine)
+                self._controller.apply(settings, machine, build)
                 self._settings_changed(before)
             except Exception as exc:  # noqa: BLE001 - the executor must go on
                 self.report_tick_error(exc)
@@ -287,8 +306,10 @@ class ShieldIkNode(LifecycleNode):
             self._logger.info(f'rate changed to {s.rate_hz:g} Hz')
         if s.diagnostics_period_s != before.diagnostics_period_s:
             # From the change: the next report one new period after the last one.
-            self.diagnostics_due_ns = self._diagnostics_last_ns + int(
+            self._report_due['diagnostics'] = self._diagnostics_last_ns + int(
                 s.diagnostics_period_s * 1e9)
+        if s.markers_period_s != before.markers_period_s:
+            self._report_due['markers'] = self._markers_last_ns + int(s.markers_period_s * 1e9)
         self._messages.set_frame_id(s.ring_frame_id)
 
     def apply_requested(self):
@@ -356,6 +377,47 @@ class ShieldIkNode(LifecycleNode):
         stamp = msg.header.stamp if c.feedback.latest.stamp_ns else self._clock.now().to_msg()
         self._pub_estimate.publish(self._messages.estimate(result, stamp))
 
+    # ------------------------------------------------------------------ the ring build
+    def on_ring_step(self, step, request, response):
+        """``~/ring_build/<step>``: success, or the refusal's reason (nothing changed)."""
+        c = self._controller
+        if self._loop is None:
+            ok, message = c.ring_command(step, self._clock.now().nanoseconds)
+            self._drain_events()
+        else:
+            # The tick thread owns the build: it answers at the start of its next tick.
+            answered = threading.Event()
+            answer = []
+
+            def reply(ok, message):
+                answer.append((ok, message))
+                answered.set()
+            c.request(command=(step, reply))
+            self._loop.wake()
+            wait_s = max(2.0, 3 * self._settings.period_ns * 1e-9)
+            if answered.wait(wait_s):
+                ok, message = answer[0]
+            else:
+                ok, message = False, f'no answer from the tick thread within {wait_s:g} s'
+        response.success, response.message = ok, message
+        return response
+
+    def _drain_events(self):
+        """Log the ring build's steps; publish each change of reference on ring_transforms."""
+        events = self._controller.events
+        while events:
+            event = events.popleft()
+            if isinstance(event, RingChange):
+                self._pub_rings.publish(ring_transform(event, self._settings.ring_frame_id))
+                self._logger.info(
+                    f'reference changed to ring {event.number}: target_pose in frame '
+                    f"{self._settings.ring_frame_id!r} now means ring {event.number} "
+                    f'(frame {self._settings.ring_frame_id}_{event.number})')
+            elif 'refused' in event:
+                self._logger.warning(event)
+            else:
+                self._logger.info(event)
+
     # ------------------------------------------------------------------ the tick
     def on_timer(self):
         """One tick of the 'timer' mode."""
@@ -376,6 +438,8 @@ class ShieldIkNode(LifecycleNode):
                 publisher.publish(msg)
             # Write time without a second clock read: now_ns was read just after start.
             self._stats.written(now_ns + time.perf_counter_ns() - start, for_ns)
+        if self._controller.events:
+            self._drain_events()
         for topic in self._controller.expired:
             if (n := self._throttle(('stale', topic))) is not None:
                 self._logger.warning(f'{topic} stale: using zero{suppressed_text(n)}')
@@ -410,10 +474,30 @@ class ShieldIkNode(LifecycleNode):
             self._loop = None
 
     # ------------------------------------------------------------------ diagnostics
+    @property
+    def diagnostics_due_ns(self):
+        """When the next report is due: diagnostics or the machine picture."""
+        due = self._report_due
+        return min(due['diagnostics'], due['markers']) if self._settings.markers_period_s \
+            else due['diagnostics']
+
     def publish_diagnostics(self, stamp_ns):
-        """Publish the four status reports: inputs, feasibility, timing, stroke sensors."""
+        """Publish the reports that are due: /diagnostics, machine_markers."""
+        s, due = self._settings, self._report_due
+        if s.markers_period_s and stamp_ns >= due['markers']:
+            self._markers_last_ns = stamp_ns
+            due['markers'] = stamp_ns + int(s.markers_period_s * 1e9)
+            c = self._controller
+            self._pub_markers.publish(machine_markers(
+                c.picture(), self._settings.ring_frame_id, self._clock.now().to_msg()))
+        if stamp_ns < due['diagnostics']:
+            return
         self._diagnostics_last_ns = stamp_ns
-        self.diagnostics_due_ns = stamp_ns + int(self._settings.diagnostics_period_s * 1e9)
+        due['diagnostics'] = stamp_ns + int(s.diagnostics_period_s * 1e9)
+        self._publish_reports()
+
+    def _publish_reports(self):
+        """The five status reports: inputs, feasibility, timing, stroke sensors, ring build."""
         now = self._clock.now()
         c, s, reporter = self._controller, self._settings, self._reporter
         reports = (reporter.inputs(c.inputs, c.decider.state, now.nanoseconds),
@@ -421,7 +505,8 @@ class ShieldIkNode(LifecycleNode):
                    reporter.timing(self._stats, s.rate_hz,
                                    s.trajectory_lead_s if s.output != 'commands' else None,
                                    c.in_force()),
-                   reporter.sensors(c.feedback, c.estimate, s, now.nanoseconds))
+                   reporter.sensors(c.feedback, c.estimate, s, now.nanoseconds),
+                   reporter.ring_build(c.picture()))
         msg = diagnostic_array(reports, now.to_msg(), self.get_name(),
                                self.get_fully_qualified_name(),
                                f'shield thrust mechanism ({c.machine.cylinder_count} cylinders)')

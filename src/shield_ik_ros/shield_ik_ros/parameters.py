@@ -9,16 +9,16 @@ No rclpy.
 from shield_ik_core import MACHINE_PARAMETERS
 from shield_ik_core.schema import frame_id_expectation, ParameterSpec
 
-__all__ = ['NODE_PARAMETERS', 'NODE_MACHINE_PARAMETERS', 'PARAMETERS',
+__all__ = ['NODE_PARAMETERS', 'NODE_MACHINE_PARAMETERS', 'PARAMETERS', 'BUILD_PARAMETER_PREFIXES',
            'RUNTIME_MACHINE_PARAMETERS', 'CLOCK_PARAMETERS', 'markdown_table', 'node_parameter']
 
 
 def node_parameter(default, description, low=None, high=None, choices=None, read_only=False,
-                  idle_only=False, check=None):
+                  idle_only=False, check=None, off=None):
     """A node parameter's :class:`~shield_ik_core.schema.ParameterSpec` (writable unless
     ``read_only``)."""
-    return ParameterSpec(default, description, low, high, choices=choices, read_only=read_only,
-                         idle_only=idle_only, check=check)
+    return ParameterSpec(default, description, low, high, off=off, choices=choices,
+                         read_only=read_only, idle_only=idle_only, check=check)
 
 
 NODE_PARAMETERS = {
@@ -48,6 +48,9 @@ NODE_PARAMETERS = {
         'while inactive', idle_only=True, check=frame_id_expectation),
     'diagnostics_period_s': node_parameter(
         1.0, 'period of the /diagnostics reports, s', 0.05, 60.0),
+    'markers_period_s': node_parameter(
+        1.0, 'period of the machine picture on machine_markers (MarkerArray: rings, shield, '
+        'cylinders by state and tail gap), s; 0 disables it', 0.05, 60.0, off=0.0),
     'quaternion_tolerance': node_parameter(
         1e-3, 'largest accepted | |q| - 1 | of target_pose orientations (nearly-unit ones are '
         'normalised)', 1e-9, 0.5),
@@ -163,6 +166,13 @@ for _name in ('limits.max_speed_m_s', 'limits.max_accel_m_s2', 'limits.max_condi
         description=MACHINE_PARAMETERS[_name].description.replace(' (0 disables)', ''))
 NODE_MACHINE_PARAMETERS['limits.max_sway_angle_deg'] = \
     MACHINE_PARAMETERS['limits.max_sway_angle_deg'].narrowed(read_only=False)
+#: The next ring and its build can be set at run time, except during a build (refused then:
+#: the build runs on what was in force at ring_build/start); the ring number only at configure.
+BUILD_PARAMETER_PREFIXES = ('ring.', 'ring_build.', 'thrust.')
+for _name, _spec in MACHINE_PARAMETERS.items():  # noqa: B007 - module-level loop
+    if (_name.startswith(BUILD_PARAMETER_PREFIXES) and _name != 'ring.number') \
+            or _name == 'limits.min_tail_gap_m':
+        NODE_MACHINE_PARAMETERS[_name] = _spec.narrowed(read_only=False)
 
 #: Every parameter of shield_ik_node (node and machine), in declaration order.
 PARAMETERS = {**NODE_PARAMETERS, **NODE_MACHINE_PARAMETERS}

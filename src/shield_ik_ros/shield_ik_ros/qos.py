@@ -2,7 +2,7 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['INPUT_QOS', 'SETPOINT_QOS']
+__all__ = ['INPUT_QOS', 'SETPOINT_QOS', 'RING_QOS']
 
 #: Inputs: best effort accepts publishers of either reliability; guidance is a stream where the
 #: newest sample matters, so a lost one is replaced by the next.
@@ -13,3 +13,7 @@ INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=Histor
 SETPOINT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST, depth=10,
                           durability=DurabilityPolicy.VOLATILE)
+#: ring_transforms: every change of reference, kept for late joiners (a steering node or a
+#: recorder started mid-drive must know every ring), reliable.
+RING_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -37,6 +37,8 @@ class TickState(enum.Enum):
     HOLD_FEEDBACK = 'controlled stop: joint_states stale'
     HOLD_FOLLOWING = 'controlled stop: following error beyond following_error_max_m'
     INACTIVE = 'deactivated: controlled stop, then silence'
+    RING_BUILD = ('ring build: the shield held by the engaged cylinders, the released ones '
+                  'moving on the stream rules (guidance does not move the shield)')
 
     @property
     def text(self):
@@ -220,6 +222,33 @@ class SetpointDecider:
         if s.scale_speed and not {v.limit for v in sol.violations} - {'speed', 'acceleration'}:
             return self._scaled(x, sol, dt, frozen)
         return self._stop(TickState.HOLD_UNREACHABLE, dt)
+
+    def hold_strokes(self, tick_ns, period_ns, targets, speeds, stop=None):
+        """A ring-build tick: the stream goes to ``targets`` (n,) at rest, each cylinder
+        within its ``speeds`` (n,) limit, on one common time scaling; cylinders already at
+        their target stay exactly there. ``stop`` as in :meth:`tick`. Returns True to publish.
+        """
+        try:
+            if not self.started:
+                if self.held is None or self.settings.require_feedback:
+                    return False
+                self.start(self.held)
+            dt = self._dt(tick_ns, period_ns)
+            gen = self.generator
+            if not np.array_equal(gen.new_limits.max_speed, speeds):
+                gen.set_limits(speeds, self.machine.limit_bounds.max_accel)
+            if stop is not None:
+                return self._stop(stop, dt)
+            return self._follow(targets, self._rest, self._rest, dt, TickState.RING_BUILD)
+        except Exception as exc:  # noqa: BLE001 - as tick(): the cylinders get a setpoint
+            self.fault = f'{type(exc).__name__}: {exc}'
+            self.state = TickState.HOLD_FAULT
+            return self._hold_last()
+
+    def end_build(self):
+        """Back to the machine's own speed limits (the stream is at rest after a build)."""
+        b = self.machine.limit_bounds
+        self.generator.set_limits(b.max_speed, b.max_accel)
 
     def _scaled(self, x, sol, dt, frozen):
         """scale_speed: time-scale v, omega by k and a, alpha by k^2 onto the limits.
