@@ -15,6 +15,7 @@ from shield_ik_core.stream import stream_violations
 from logic_harness import feasible_position, IDENTITY, MACHINE, N, SEC, T0
 from shield_ik_ros.changes import ParameterChanges
 from shield_ik_ros.controller import TickController
+from shield_ik_ros.ring_build import build_config
 from shield_ik_ros.parameters import PARAMETERS
 from shield_ik_ros.settings import NodeSettings
 
@@ -36,7 +37,9 @@ class Rig:
         self.changes = ParameterChanges()
         self.changes.reset(self.settings, values)
         self.out = tuple(np.zeros(N) for _ in range(3))
-        self.c = TickController(MACHINE, self.settings, *self.out)
+        self.c = TickController(MACHINE, self.settings, *self.out,
+                                build=build_config(values, MACHINE),
+                                ring_number=values['ring.number'])
         self.now_ns = T0
         self.stamp_ns = T0
         self.rows = []                          # (time s, strokes, velocities, accels, limits)
@@ -53,7 +56,9 @@ class Rig:
             if PARAMETERS[name].read_only:                # rclpy refuses these itself
                 refused[name] = f'{name} is read-only'
                 continue
-            reason = self.changes.refusal([(name, value)], self.c.lifecycle)
+            build = self.c.build
+            reason = self.changes.refusal([(name, value)], self.c.lifecycle,
+                                          build.number + 1 if build.building else None)
             if reason:
                 refused[name] = reason
                 continue
@@ -62,7 +67,7 @@ class Rig:
         change = self.changes.take()             # the request is complete
         queued = len(self.c._changes)
         if change is not None:
-            self.c.request(change[0], change[1])
+            self.c.request(change[0], change[1], build=change[3])
         # One request, one change (whatever number of parameters it set), or none.
         assert len(self.c._changes) - queued == (change is not None)
         assert change is None or set(change[2]) == set(values) - set(refused)
