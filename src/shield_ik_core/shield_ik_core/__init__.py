@@ -5,8 +5,9 @@ to "Kinematic Analysis and Virtual Prototype Simulation of the Thrust Mechanism 
 Machine" (Applied Sciences, 2022).
 """
 
-from .config import (default_config_path, default_machine, load_machine, load_parameters,
-                     machine_from_parameters, MACHINE_PARAMETERS, NODE_NAME)
+from .config import (default_config_path, default_machine, hold_settings_from_parameters,
+                     load_machine, load_parameters, machine_from_parameters, MACHINE_PARAMETERS,
+                     NODE_NAME)
 from .forward import (chi_square_quantile, chi_square_survival, DOF_NAMES, Fault, forward,
                       forward_batch, ForwardBatchResult, ForwardEstimator,
                       ForwardKinematicsError, ForwardResult, ForwardSettings)
@@ -15,6 +16,7 @@ from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ri
 from .machine import ConfigError, Machine
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
+from .statics import hold_check, HoldCheck, HoldSettings, shield_wrench
 from .stream import (consistency_tolerances, SetpointGenerator, StreamLimits, StreamMode,
                      StreamSample, stream_violations, time_scale, TIME_SCALE_MARGIN)
 from .trajectories import paper_trajectory, steering_manoeuvre, Trajectory, trajectory_from_samples
@@ -46,4 +48,5 @@ __all__ = [
     'ForwardResult', 'ForwardSettings',
     'consistency_tolerances', 'SetpointGenerator', 'StreamLimits', 'StreamMode', 'StreamSample',
     'stream_violations', 'time_scale', 'TIME_SCALE_MARGIN',
+    'hold_check', 'HoldCheck', 'HoldSettings', 'hold_settings_from_parameters', 'shield_wrench',
 ]

@@ -11,9 +11,11 @@ import math
 
 from .machine import ConfigError, Machine
 from .schema import ParameterSpec
+from .statics import HoldSettings
 
 __all__ = ['NODE_NAME', 'MACHINE_PARAMETERS', 'default_config_path', 'default_machine',
-           'load_parameters', 'load_machine', 'machine_from_parameters', 'flatten']
+           'load_parameters', 'load_machine', 'machine_from_parameters', 'flatten',
+           'hold_settings_from_parameters']
 
 NODE_NAME = 'shield_ik_node'
 
@@ -62,6 +64,24 @@ MACHINE_PARAMETERS = {
     'groups.names': ParameterSpec(
         ['A', 'B', 'C', 'D'], 'pressure zone names; with no member lists, the sectors centred '
         'on top, left, bottom, right'),
+    # --- Thrust forces and the ring build (statics.py, docs/statics.md). Read by
+    # hold_settings_from_parameters (the hold check) and by the node's ring build.
+    'thrust.max_cylinder_force_n': ParameterSpec(
+        1.330e6, 'largest axial force of one thrust cylinder (bore area x maximum working '
+        'pressure), N', 1e3, 1e9),
+    'ring_build.hold_force_n': ParameterSpec(
+        6.76e6, 'axial force the engaged cylinders must hold during a ring build (face '
+        'support), N', 0.0, 1e10),
+    'ring_build.min_engaged': ParameterSpec(
+        12, 'fewest cylinders that must stay engaged during a ring build', 0, 1000),
+    'ring_build.retract_speed_m_s': ParameterSpec(
+        0.05, 'stroke speed of released cylinders retracting from the ring, m/s', 1e-4, 10.0),
+    'ring_build.approach_speed_m_s': ParameterSpec(
+        0.01, 'stroke speed of released cylinders extending onto the new segment, m/s',
+        1e-4, 10.0),
+    'ring_build.clearance_m': ParameterSpec(
+        0.05, 'gap between a released shoe and the new segment\'s front face before it '
+        'approaches, m', 1e-3, 2.0),
 }
 
 
@@ -199,15 +219,16 @@ _EXPLICIT_ONLY = ('geometry.ring_points_m', 'geometry.shield_points_m',
 def _check_names(params, group_names):
     """Refuse unknown or misplaced machine parameters (a typo must not leave a default in force).
 
-    Only names under ``geometry.``, ``limits.`` and ``groups.`` are checked: the node's own
-    parameters (``rate_hz``, ...) share the file.
+    Only names under ``geometry.``, ``limits.``, ``thrust.``, ``ring_build.`` and ``groups.``
+    are checked: the node's own parameters (``rate_hz``, ...) share the file.
     """
-    for section in ('geometry', 'limits', 'groups'):
+    for section in ('geometry', 'limits', 'groups', 'thrust', 'ring_build'):
         if section in params:
             raise ConfigError(section, params[section], f'a mapping of {section}.* parameters')
     for name in params:
         section = name.split('.', 1)[0]
-        if section in ('geometry', 'limits') and name not in MACHINE_PARAMETERS:
+        if section in ('geometry', 'limits', 'thrust', 'ring_build') \
+                and name not in MACHINE_PARAMETERS:
             known = ', '.join(k.split('.', 1)[1] for k in MACHINE_PARAMETERS
                               if k.startswith(section + '.'))
             raise ConfigError(name, params[name], f'a known {section} parameter, one of {known}')
@@ -220,7 +241,7 @@ def _check_names(params, group_names):
 def machine_from_parameters(params):
     """Build a :class:`Machine` from flat ROS-style parameters.
 
-    Unknown names under ``geometry.`` and ``limits.``, groups not in ``groups.names`` and
+    Unknown names under ``geometry.``, ``limits.``, ``thrust.`` and ``ring_build.``, groups not in ``groups.names`` and
     explicit-layout point lists given with the uniform layout are refused.
 
     Parameters
@@ -311,3 +332,42 @@ def default_machine():
         27 cylinders on a 2.990 m circle; a new object at every call (read from the file).
     """
     return load_machine(None)
+
+
+def hold_settings_from_parameters(params, machine=None):
+    """The hold check's settings from flat ROS-style parameters, validated.
+
+    Parameters
+    ----------
+    params : dict
+        Dotted names -> values; ``thrust.max_cylinder_force_n``, ``ring_build.hold_force_n``
+        and ``ring_build.min_engaged`` are read, missing ones take their defaults
+        (:data:`MACHINE_PARAMETERS`).
+    machine : Machine, optional
+        When given, ``ring_build.min_engaged`` must not exceed its cylinder count, and
+        ``ring_build.hold_force_n`` not what all of its cylinders can push together.
+
+    Returns
+    -------
+    HoldSettings
+        ``hold_force_n`` (N), ``max_force_n`` (N) and ``min_engaged``: the keywords of
+        :func:`~shield_ik_core.statics.hold_check`.
+
+    Raises
+    ------
+    ConfigError
+        Naming the parameter, its value and what was expected.
+    """
+    f_max = _get(params, 'thrust.max_cylinder_force_n')
+    hold = _get(params, 'ring_build.hold_force_n')
+    least = _get(params, 'ring_build.min_engaged')
+    if machine is not None:
+        n = machine.cylinder_count
+        if least > n:
+            raise ConfigError('ring_build.min_engaged', least,
+                              f'at most the {n} cylinders of the machine')
+        if hold > n * f_max:
+            raise ConfigError('ring_build.hold_force_n', hold,
+                              f'at most {n} x thrust.max_cylinder_force_n = {n * f_max:g} N, '
+                              'what all cylinders can push together')
+    return HoldSettings(hold_force_n=hold, max_force_n=f_max, min_engaged=least)

@@ -31,3 +31,19 @@ shield_ik_node:
       # centred on top, left, bottom and right, in that order (the paper's Fig. 4). Explicit
       # zones list 1-based cylinder numbers under each name, for example `A: [1, 2, 3, 25]`.
       names: [A, B, C, D]
+    # Thrust forces and the ring build: the hold check before every release (docs/statics.md).
+    thrust:
+      # Bore 220 mm (Table 1) at 35 MPa: pi x 0.11^2 x 35e6 = 1.330 MN per cylinder. 35 MPa is
+      # a typical maximum working pressure of shield thrust cylinders (31.5-35 MPa systems).
+      max_cylinder_force_n: 1330000.0   # ASSUMPTION: 35 MPa at the 220 mm bore
+    ring_build:
+      # Face support pressure 0.2 MPa (earth and water pressure at a moderate cover for a 6.5 m
+      # machine) on the whole 6.56 m face: 0.2e6 x pi x 3.28^2 = 6.76 MN, held by the engaged
+      # cylinders alone (skin friction, which also resists, is left out: conservative).
+      hold_force_n: 6760000.0         # ASSUMPTION: 0.2 MPa face support on the 6.56 m face
+      # 12 of 27: with 6.76 MN the engaged cylinders then carry 0.56 MN each on average, 42 % of
+      # their force, and the load on the newly built ring stays spread over many shoes.
+      min_engaged: 12                 # ASSUMPTION: 12 of 27 cylinders stay engaged
+      retract_speed_m_s: 0.05         # ASSUMPTION: released cylinders retracting from the ring
+      approach_speed_m_s: 0.01        # ASSUMPTION: extending onto the new segment's face
+      clearance_m: 0.05               # ASSUMPTION: retract to 50 mm short of the new face
