@@ -241,8 +241,10 @@ def _check_names(params, group_names):
 def machine_from_parameters(params):
     """Build a :class:`Machine` from flat ROS-style parameters.
 
-    Unknown names under ``geometry.``, ``limits.``, ``thrust.`` and ``ring_build.``, groups not in ``groups.names`` and
-    explicit-layout point lists given with the uniform layout are refused.
+    Unknown names under ``geometry.``, ``limits.``, ``thrust.`` and ``ring_build.``, groups
+    not in ``groups.names`` and explicit-layout point lists given with the uniform layout are
+    refused. The ``thrust.*`` and ``ring_build.*`` values are checked against their ranges
+    too, though the machine does not carry them (:func:`hold_settings_from_parameters`).
 
     Parameters
     ----------
@@ -266,6 +268,10 @@ def machine_from_parameters(params):
     if len(set(names)) != len(names):
         raise ConfigError('groups.names', names, 'distinct group names')
     _check_names(params, names)
+    # The machine does not carry them, but a file with a bad one is refused here all the same.
+    for name in MACHINE_PARAMETERS:
+        if name.startswith(('thrust.', 'ring_build.')):
+            _get(params, name)
     limits = {
         'max_speed': _get(params, 'limits.max_speed_m_s'),
         'max_accel': _get(params, 'limits.max_accel_m_s2'),

@@ -1,4 +1,4 @@
-"""Statics of the thrust mechanism: the cylinders' wrench on the shield, and the ring-build hold check.
+"""Statics of the thrust mechanism: the cylinders' wrench on the shield and the hold check.
 
 Cylinder i pushes the shield at its shield point B_i (``P + R B_i`` in {A}) with the force
 ``f_i u_i``: ``u_i`` is the unit vector from the ring point toward the shield point, and
@@ -98,7 +98,9 @@ def shield_wrench(jacobian, forces):
 
 @dataclass(frozen=True)
 class HoldSettings:
-    """What a hold check requires, from the parameters (:func:`~shield_ik_core.config.hold_settings_from_parameters`).
+    """What a hold check requires, from the parameters.
+
+    Made by :func:`~shield_ik_core.config.hold_settings_from_parameters`.
 
     The field names are :func:`hold_check`'s keywords: ``hold_check(machine, p, q, released,
     **dataclasses.asdict(settings))``.

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 import shield_ik_core.statics
-from shield_ik_core import (ConfigError, default_machine, hold_check, hold_settings_from_parameters,
-                            HoldSettings, load_parameters, Machine, machine_from_parameters,
+from shield_ik_core import (ConfigError, default_machine, hold_check,
+                            hold_settings_from_parameters, HoldSettings, load_parameters, Machine, machine_from_parameters,
                             MACHINE_PARAMETERS, matrix_from_euler_zyx, shield_wrench, solve)
 from shield_ik_core.config import default_config_path
 
@@ -445,3 +445,14 @@ def test_unknown_thrust_or_ring_build_names_are_refused(name):
 def test_the_docstring_examples_run():
     result = doctest.testmod(shield_ik_core.statics)
     assert result.attempted >= 4 and result.failed == 0
+
+
+@pytest.mark.parametrize('name', sorted(n for n in MACHINE_PARAMETERS
+                                        if n.startswith(('thrust.', 'ring_build.'))))
+def test_a_machine_file_with_an_out_of_range_force_or_ring_build_value_is_refused(name):
+    spec = MACHINE_PARAMETERS[name]
+    beyond = spec.high + 1 if spec.is_integer else spec.high * 1.5 + 1.0
+    with pytest.raises(ConfigError) as info:
+        machine_from_parameters({name: beyond})
+    assert info.value.parameter == name
+    machine_from_parameters({name: spec.low})
