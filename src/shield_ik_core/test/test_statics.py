@@ -204,15 +204,15 @@ def test_top_release_largest_force_is_the_pitch_knapsack(released):
 
 
 def test_top_sector_release_numbers_by_hand():
-    # Engaged above the axis: 53.3, 66.7, 80.0 deg each side, arms cos() sum 2 x 1.1652 R.
-    # Below, shortest first: 93.3, 106.7, 120.0 deg (2 x 0.8449 R) in full, then the pair at
-    # 133.3 deg (2 x 0.6862 R) for the rest: (2.3304 - 1.6898) / 1.3725 = 0.4668 of it.
+    # Engaged above the axis: 53.3, 66.7, 80.0 deg each side, arms (cos) 2 x 1.1669 R0 in all.
+    # Below, shortest first: 93.3, 106.7, 120.0 deg (2 x 0.8449 R0) in full, then the pair at
+    # 133.3 deg (2 x 0.6862 R0) for the rest: (2.3338 - 1.6899) / 1.3725 = 0.4691 of it each.
     beta = np.radians(np.arange(27) * 360 / 27)
     up = np.cos(beta[[4, 5, 6]]).sum() * 2
     full = -np.cos(beta[[7, 8, 9]]).sum() * 2
     pair = -np.cos(beta[10]) * 2
     expected = (12 + (up - full) / pair * 2) * F_MAX
-    assert expected / F_MAX == pytest.approx(12.934, abs=5e-3)
+    assert expected / F_MAX == pytest.approx(12 + 2 * 0.4691, abs=1e-4)
     position, rotation = parallel_pose(MACHINE)
     check = hold_check(MACHINE, position, rotation, TOP_SECTOR, HOLD, F_MAX)
     assert check.largest_force_n == pytest.approx(expected, rel=1e-9)
