@@ -96,14 +96,6 @@ RING_BUILD_PARAMETERS = {
         None, 'erection order: one entry per segment, each the 1-based numbers of the '
         'cylinders behind it, e.g. ["13,14,15,16", "9,10,11,12"]; unset: from '
         'ring.segment_count', array='string_array'),
-    'ring_build.retract_speed_m_s': ParameterSpec(
-        0.05, 'stroke speed of released cylinders retracting from the ring, m/s', 1e-4, 10.0),
-    'ring_build.approach_speed_m_s': ParameterSpec(
-        0.01, 'stroke speed of cylinders extending onto a segment (or back onto the ring), m/s',
-        1e-4, 10.0),
-    'ring_build.clearance_m': ParameterSpec(
-        0.05, 'released cylinders retract to this far short of the new ring face, m',
-        0.0, 1.0),
 }
 MACHINE_PARAMETERS.update(RING_BUILD_PARAMETERS)
 

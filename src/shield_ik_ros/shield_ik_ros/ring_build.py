@@ -15,6 +15,7 @@ import enum
 
 import numpy as np
 from shield_ik_core import forward, MACHINE_PARAMETERS
+from shield_ik_core.config import hold_settings_from_parameters
 from shield_ik_core.rings import (attached_machine, contact_strokes, next_ring_pose,
                                   ring_from_parameters)
 from shield_ik_core.schema import ParameterError
@@ -183,7 +184,8 @@ def build_config(values, machine):
             default_segments(machine, get('ring.segment_count'))
     except ValueError as exc:
         raise ParameterError('ring.segment_cylinders', str(exc)) from None
-    min_engaged = get('ring_build.min_engaged')
+    hold = hold_settings_from_parameters(values, machine)
+    min_engaged = hold.min_engaged
     largest = max(segments, key=len)
     if n - len(largest) < min_engaged:
         raise ParameterError('ring.segment_cylinders', (
@@ -191,8 +193,7 @@ def build_config(values, machine):
             f'leaves {n - len(largest)} engaged, ring_build.min_engaged = {min_engaged}'))
     settings = BuildSettings(
         segments, get('ring_build.retract_speed_m_s'), get('ring_build.approach_speed_m_s'),
-        get('ring_build.clearance_m'), get('ring_build.hold_force_n'),
-        get('thrust.max_cylinder_force_n'), min_engaged)
+        get('ring_build.clearance_m'), hold.hold_force_n, hold.max_force_n, min_engaged)
     return ring, settings
 
 
