@@ -8,11 +8,12 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['config/*.yaml']},
+    package_data={package_name: ['config/*.yaml', 'data/*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('shield_ik_core/config/*.yaml')),
+        ('share/' + package_name + '/data', glob('shield_ik_core/data/*.xml')),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML', 'scipy'],
     zip_safe=True,
