@@ -65,13 +65,13 @@ class PlanDesign:
 
     def __init__(self, start_en, azimuth_deg, chainage=0.0):
         self.start = np.asarray(start_en, dtype=float)
-        self.heading = math.radians(90.0 - azimuth_deg)
+        self.heading0 = math.radians(90.0 - azimuth_deg)
         self.chainage0 = chainage
         self.elements = []
 
     def _next(self):
         if not self.elements:
-            return self.start, self.heading, self.chainage0
+            return self.start, self.heading0, self.chainage0
         e = self.elements[-1]
         return e.end(), e.heading_at(e.length), e.chainage + e.length
 

@@ -473,15 +473,17 @@ class Alignment:
         xy = self._plan.evaluate(cand_c).xy
         cand_d = np.hypot(*(q[cand_pid] - xy).T)
         cand_side = np.zeros(cand_pid.size, dtype=int)
-        # Feet on the extended end tangents: distance to the tangent line.
+        # Feet on the extended end tangents: distance to the tangent line. Within rounding
+        # (CHAINAGE_SLACK_M) of the end, the foot is the end itself.
         for side, column in ((-1, 0), (1, -1)):
             ids = np.flatnonzero(f[:, column] < 0 if side < 0 else f[:, column] > 0)
             d = q[ids] - gxy[column]
             cross = d[:, 0] * gt[column, 1] - d[:, 1] * gt[column, 0]
+            beyond = np.abs(f[ids, column]) > CHAINAGE_SLACK_M
             cand_pid = np.concatenate([cand_pid, ids])
-            cand_c = np.concatenate([cand_c, g[column] + f[ids, column]])
+            cand_c = np.concatenate([cand_c, g[column] + np.where(beyond, f[ids, column], 0.0)])
             cand_d = np.concatenate([cand_d, np.abs(cross)])
-            cand_side = np.concatenate([cand_side, np.full(ids.size, side)])
+            cand_side = np.concatenate([cand_side, np.where(beyond, side, 0)])
         order = np.lexsort((cand_c, cand_d, cand_pid))
         first = order[np.unique(cand_pid[order], return_index=True)[1]]
         return cand_c[first], cand_side[first]

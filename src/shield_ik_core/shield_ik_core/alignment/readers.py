@@ -4,8 +4,10 @@ The table lists points of the axis in ``tunnel`` (x east, y north, z up; m) at i
 chainages. It is interpolated by C2 cubic splines of x, y and z in chainage (scipy's
 ``CubicSpline``, not-a-knot ends): the axis passes through every row exactly, with continuous
 heading, grade and curvature. A table cannot be exact between its rows: where the designer's
-elements are known, read the LandXML file instead. On a 350 m curve sampled every 5 m the
-spline is within about 1e-6 m of the arc; its plan speed |dP/dc| differs from 1 by about
+elements are known, read the LandXML file instead. Measured on a 350 m curve with clothoid
+transitions: rows every 5 m give positions within 1.1e-6 m (10 m: 1.8e-5 m); where the
+curvature jumps (a line straight into an arc) the spline rounds the jump off by up to 1.8 mm
+(5 m rows; 7 mm with 10 m). The spline's plan speed |dP/dc| differs from 1 by about
 ``h^2 k^2 / 24``.
 """
 
