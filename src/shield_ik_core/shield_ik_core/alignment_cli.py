@@ -1,4 +1,6 @@
-"""``shield-ik alignment`` and ``shield-ik deviation``: the designed tunnel axis (docs/alignment.md).
+"""``shield-ik alignment`` and ``shield-ik deviation``: the designed tunnel axis.
+
+See docs/alignment.md.
 
 Registered by :mod:`shield_ik_core.cli` (``add_cli_commands``); the library is
 :mod:`shield_ik_core.alignment`. FILE is a LandXML 1.2 file or a ``chainage,x,y,z`` table.

@@ -48,7 +48,7 @@ def chainages(plan, count=301):
     return np.linspace(plan.chainage0, plan.end, count)
 
 
-# --- element formulas against independent computations -----------------------------------------
+# --- element formulas against independent computations -------------------------------------------
 
 def test_line_positions_are_start_plus_distance_along_the_start_end_direction(tmp_path):
     plan = PlanDesign((123.0, -456.0), 117.0).line(80.0)
@@ -194,7 +194,8 @@ def test_an_exporters_sample_reads_with_its_conventions(tmp_path):
 <Start>6697099.299000 3444138.672000 8.704000</Start>
 <End>6697104.029768 3444185.891109 7.756666</End>
 </Line>
-<Curve rot="ccw" chord="21.386317" dirEnd="66.201206" dirStart="93.643074" length="21.552792" radius="50.000000" staStart="47.455499">
+<Curve rot="ccw" chord="21.386317" dirEnd="66.201206" dirStart="93.643074" length="21.552792"
+       radius="50.000000" staStart="47.455499">
 <Start>6697104.029768 3444185.891109 7.756666</Start>
 <Center>6697153.780703 3444180.906683 7.541541</Center>
 <End>6697110.663374 3444206.222607 7.326416</End>
@@ -260,7 +261,7 @@ def test_the_demo_drive_is_the_documented_design():
     np.testing.assert_allclose(a.position(c)[:, 2], [profile.height(x) for x in c], atol=1e-4)
 
 
-# --- vectorisation, shapes and the chainage range --------------------------------------------------
+# --- vectorisation, shapes and the chainage range ------------------------------------------------
 
 def test_methods_follow_the_shape_of_the_chainages(base):
     _, _, a = base
@@ -319,7 +320,7 @@ def test_points_of_the_wrong_shape_are_refused(base):
         a.deviation([1000.0, 2000.0])
 
 
-# --- locate ------------------------------------------------------------------------------------
+# --- locate --------------------------------------------------------------------------------------
 
 def test_locate_finds_the_foot_of_the_perpendicular_on_every_element(base):
     plan, _, a = base
@@ -377,7 +378,7 @@ def test_locate_takes_the_nearest_of_several_feet(tmp_path):
     assert a.locate([50.0, 20.0]) == pytest.approx(50.0, abs=1e-9)
 
 
-# --- survey-size coordinates -------------------------------------------------------------------
+# --- survey-size coordinates ---------------------------------------------------------------------
 
 def _dyadic(design, offset):
     """The design's LandXML with coordinates rounded to 2^-16 m (exact at any offset)."""
@@ -422,7 +423,7 @@ def test_survey_size_coordinates_lose_no_precision(tmp_path):
         np.testing.assert_allclose(got[1], h, rtol=0, atol=1e-5)
 
 
-# --- reading: names, namespaces, points -------------------------------------------------------------
+# --- reading: names, namespaces, points ----------------------------------------------------------
 
 def test_alignments_are_selected_by_name_and_default_to_the_first(tmp_path):
     plan, profile = base_design()
@@ -434,7 +435,8 @@ def test_alignments_are_selected_by_name_and_default_to_the_first(tmp_path):
     assert read_landxml(path).name == 'A1'
     b = read_landxml(path, name='B2')
     assert (b.name, b.start, b.end) == ('B2', 500.0, 550.0)
-    with pytest.raises(AlignmentError, match=r"no Alignment named 'C3' \(the file has 'A1', 'B2'\)"):
+    with pytest.raises(AlignmentError,
+                       match=r"no Alignment named 'C3' \(the file has 'A1', 'B2'\)"):
         read_landxml(path, name='C3')
 
 
@@ -459,7 +461,7 @@ def test_points_by_cgpoint_reference_are_resolved(tmp_path):
         read_landxml(write(tmp_path, text.replace('pntRef="P2"', 'pntRef="P3"')))
 
 
-# --- refusals, each with its line ------------------------------------------------------------------
+# --- refusals, each with its line ----------------------------------------------------------------
 
 def line_of(text, fragment):
     return text[:text.index(fragment)].count('\n') + 1
@@ -525,7 +527,7 @@ def test_a_spiral_without_spiral_type_is_refused(tmp_path, base_text):
 def test_elements_that_do_not_meet_are_refused_with_both_lines(tmp_path, base_text):
     text = edit_points(base_text, 'C1', lambda e, n: (e + 0.03, n + 0.04))
     line, prev = line_of(base_text, 'name="C1"'), line_of(base_text, 'name="S1"')
-    _refused(tmp_path, text, rf":{line}: Curve 'C1': Start is 0\.05 m from the End of Spiral "
+    _refused(tmp_path, text, rf":{line}: Curve 'C1': Start is 0\.0500 m from the End of Spiral "
                              rf"'S1' \(line {prev}\): the elements do not meet \(tolerance "
                              r'0\.001 m\)')
     # Within the tolerance they are accepted.
@@ -547,20 +549,20 @@ def test_a_kink_between_elements_is_refused(tmp_path, base_text):
 
 
 @pytest.mark.parametrize('name, attribute, value, pattern', [
-    ('C1', 'length', '151.0', r"Curve 'C1': length 151 disagrees with radius\*angle 150 \(m\)"),
+    ('C1', 'length', '151.0', r"Curve 'C1': length 151\.0 disagrees with radius\*angle 150\.0 \(m\)"),
     ('L1', 'length', '100.5', r"Line 'L1': length 100\.5 disagrees with the distance Start-End "
-                              r'100 \(m\)'),
-    ('C1', 'radius', '201.0', r"Curve 'C1': radius 201 disagrees with the distance "
-                              r'Start-Center 200 \(m\)'),
-    ('S1', 'length', '40.5', r"Spiral 'S1': the distance Start-End 39\.\d+ disagrees with the "
+                              r'100\.0 \(m\)'),
+    ('C1', 'radius', '201.0', r"Curve 'C1': radius 201\.0 disagrees with the distance "
+                              r'Start-Center 200\.0 \(m\)'),
+    ('S1', 'length', '40.5', r"Spiral 'S1': the distance Start-End \d+\.\d+ disagrees with the "
                              r'chord 40\.\d+ \(m\) of a clothoid of length 40\.5 from radius INF '
                              r'to 200'),
     ('S2', 'radiusStart', '210.0', r"Spiral 'S2': the distance Start-End .* from radius 210"),
     ('C1', 'rot', 'left', r"Curve 'C1': rot = 'left': expected \"cw\""),
     ('S1', 'radiusEnd', 'big', r"Spiral 'S1': radiusEnd = 'big' is not a number"),
     ('S1', 'radiusEnd', 'NaN', r"Spiral 'S1': radiusEnd = 'NaN' is not finite"),
-    ('L2', 'staStart', '331.0', r"Line 'L2': staStart 331\.000000 disagrees with the chainage "
-                                r'330\.000000'),
+    ('L2', 'staStart', '331.0', r"Line 'L2': staStart 331\.0 disagrees with the chainage "
+                                r'330\.0 '),
 ])
 def test_attributes_that_disagree_with_the_geometry_are_refused(tmp_path, base_text, name,
                                                                 attribute, value, pattern):
@@ -582,8 +584,8 @@ def test_a_curve_end_off_its_circle_is_refused(tmp_path, base_text):
 def test_an_alignment_length_that_disagrees_with_its_elements_is_refused(tmp_path, base_text):
     text = re.sub(r'(<Alignment name="A1" staStart="0.0") length="[^"]*"', r'\1 length="431.0"',
                   base_text)
-    _refused(tmp_path, text, r"Alignment 'A1': length 431\.000000 disagrees with the summed "
-                             r'element lengths 430\.000000')
+    _refused(tmp_path, text, r"Alignment 'A1': length 431\.0 disagrees with the summed "
+                             r'element lengths 430\.0 ')
 
 
 _Z420 = repr(49.5 - 0.5 * 120.0 / 130.0)      # the last PVI moved along its grade line
@@ -592,17 +594,19 @@ _Z440 = repr(49.5 - 0.5 * 140.0 / 130.0)
 
 @pytest.mark.parametrize('edit, at, pattern', [
     (('<PVI>0.0 50.0</PVI>', '<PVI>-5.0 50.0</PVI>'), '<ProfAlign',
-     r"ProfAlign 'design': the profile starts at chainage -5, before the alignment start 0 by "
-     r'5 m .*: PVIs outside the alignment'),
+     r"ProfAlign 'design': the profile starts at chainage -5\.000, before the alignment start "
+     r'0\.000 by 5\.0000 m .*: PVIs outside the alignment'),
     (('<PVI>430.0 49.0</PVI>', f'<PVI>420.0 {_Z420}</PVI>'), '<ProfAlign',
-     r'the profile ends at chainage 420, before the alignment end 430 .*: no height defined'),
+     r'the profile ends at chainage 420\.000, before the alignment end 430\.000 .*: no height '
+     r'defined'),
     (('<PVI>430.0 49.0</PVI>', f'<PVI>440.0 {_Z440}</PVI>'), '<ProfAlign',
-     r'ends at chainage 440, after the alignment end 430 .*: PVIs outside the alignment'),
+     r'ends at chainage 440\.000, after the alignment end 430\.000 .*: PVIs outside the '
+     r'alignment'),
     (('<PVI>0.0 50.0</PVI>', '<PVI>0.0 50.0</PVI>\n<PVI>0.0 51.0</PVI>'), '<PVI>0.0 51.0',
-     r'PVI #2: chainage 0 does not increase \(previous PVI at 0\)'),
+     r'PVI #2: chainage 0\.000 does not increase \(previous PVI at 0\.000\)'),
     (('<ParaCurve length="60.0">', '<ParaCurve length="310.0">'), '<ParaCurve',
-     r'ParaCurve #2: the curve starts at chainage -5, before the previous PVI \(.*PVI #1\) at '
-     r'0: they overlap'),
+     r'ParaCurve #2: the curve starts at chainage -5\.000, before the previous PVI '
+     r'\(.*PVI #1\) at 0\.000: they overlap'),
     (('<ParaCurve length="60.0">', '<ParaCurve length="-1">'), '<ParaCurve',
      r'ParaCurve #2: length = -1.0: expected a length >= 0'),
     (('<PVI>0.0 50.0</PVI>', '<ParaCurve length="10">0.0 50.0</ParaCurve>'), '<ParaCurve',
@@ -672,7 +676,7 @@ def test_bad_tolerances_are_refused(tmp_path, base_text):
         read_landxml(path, angle_tolerance_deg=math.nan)
 
 
-# --- the CSV table ----------------------------------------------------------------------------
+# --- the CSV table -------------------------------------------------------------------------------
 
 def _table(tmp_path, plan, profile, step=5.0, name='axis.csv', rows=None):
     c = np.arange(plan.chainage0, plan.end + 1e-9, step)

@@ -1,4 +1,4 @@
-"""``shield-ik alignment`` and ``shield-ik deviation``: JSON equal to the library, one-line errors."""
+"""``shield-ik alignment`` and ``shield-ik deviation``: JSON as the library's, one-line errors."""
 
 import json
 

@@ -132,8 +132,8 @@ class Alignment:
                 what = ('PVIs outside the alignment' if (value < ref) == (side == 'start')
                         else 'no height defined there')
                 raise AlignmentError(
-                    f'{profile_where}: the profile {label} at chainage {value:.6g}, {where} the '
-                    f'alignment {side} {ref:.6g} by {abs(value - ref):.6g} m (tolerance '
+                    f'{profile_where}: the profile {label} at chainage {value:.3f}, {where} the '
+                    f'alignment {side} {ref:.3f} by {abs(value - ref):.4f} m (tolerance '
                     f'{tolerance_m:g} m): {what}')
         grid = np.clip(plan.grid, self.start, self.end)
         state = plan.evaluate(grid)

@@ -37,7 +37,7 @@ from xml.parsers import expat
 import numpy as np
 
 from .axis import Alignment
-from .errors import AlignmentError
+from .errors import AlignmentError, pair
 from .plan import ARC, CLOTHOID, element_end, ElementPlan, LINE, PlanElement
 from .profile import CIRCLE, ElementProfile, PARABOLA, VerticalPoint
 
@@ -233,12 +233,12 @@ def _line(doc, e, label, origin, tol):
     end = _point(doc, e, label, 'End') - origin
     length = float(np.hypot(*(end - s)))
     if length <= tol:
-        raise AlignmentError(f'{doc.where(e, label)}: Start and End are {length:.6g} m apart: '
+        raise AlignmentError(f'{doc.where(e, label)}: Start and End are {length:.4f} m apart: '
                              'a line needs a length')
     given = _number(doc, e, label, 'length', required=False)
     if given is not None and abs(given - length) > tol:
-        raise AlignmentError(f'{doc.where(e, label)}: length {given:.6g} disagrees with the '
-                             f'distance Start-End {length:.6g} (m)')
+        raise AlignmentError(f'{doc.where(e, label)}: length %s disagrees with the distance '
+                             'Start-End %s (m)' % pair(given, length))
     heading = _angle(end - s)
     return _Raw(kind=LINE, start=s, end=end, length=length if given is None else given,
                 heading=heading, k0=0.0, k1=0.0, end_heading=heading, baseline=length)
@@ -254,13 +254,13 @@ def _curve(doc, e, label, origin, tol, angle_tol):
     if radius <= tol:
         raise AlignmentError(f'{doc.where(e, label)}: Start and Center coincide: no radius')
     if abs(radius_end - radius) > tol:
-        raise AlignmentError(f'{doc.where(e, label)}: End is {abs(radius_end - radius):.6g} m '
-                             f'off the circle (radius {radius:.6g} from Start, {radius_end:.6g} '
-                             'from End to Center)')
+        raise AlignmentError(f'{doc.where(e, label)}: End is {abs(radius_end - radius):.4f} m '
+                             'off the circle (radius %s from Start, %s from End to Center)'
+                             % pair(radius, radius_end))
     given_radius = _number(doc, e, label, 'radius', required=False)
     if given_radius is not None and abs(abs(given_radius) - radius) > tol:
-        raise AlignmentError(f'{doc.where(e, label)}: radius {given_radius:.6g} disagrees with '
-                             f'the distance Start-Center {radius:.6g} (m)')
+        raise AlignmentError(f'{doc.where(e, label)}: radius %s disagrees with the distance '
+                             'Start-Center %s (m)' % pair(given_radius, radius))
     sweep = (sign * (_angle(end - centre) - _angle(s - centre))) % (2.0 * math.pi)
     if radius * min(sweep, 2.0 * math.pi - sweep) <= tol:
         raise AlignmentError(f'{doc.where(e, label)}: Start and End coincide: a zero or '
@@ -268,8 +268,8 @@ def _curve(doc, e, label, origin, tol, angle_tol):
     length = radius * sweep
     given = _number(doc, e, label, 'length', required=False)
     if given is not None and abs(given - length) > tol:
-        raise AlignmentError(f'{doc.where(e, label)}: length {given:.6g} disagrees with '
-                             f'radius*angle {length:.6g} (m)')
+        raise AlignmentError(f'{doc.where(e, label)}: length %s disagrees with radius*angle %s '
+                             '(m)' % pair(given, length))
     if given is not None:
         length = given          # the designer's number; the points' rounding is within tol
     heading = _angle(s - centre) + sign * 0.5 * math.pi
@@ -289,7 +289,7 @@ def _spiral(doc, e, label, origin, tol, angle_tol):
     sign = _rotation(doc, e, label)
     length = _number(doc, e, label, 'length')
     if not length > tol:
-        raise AlignmentError(f'{doc.where(e, label)}: length {length:.6g}: expected a positive '
+        raise AlignmentError(f'{doc.where(e, label)}: length {length!r}: expected a positive '
                              'length (m)')
     curvatures = []
     for attribute in ('radiusStart', 'radiusEnd'):
@@ -307,9 +307,10 @@ def _spiral(doc, e, label, origin, tol, angle_tol):
     offset, turn = element_end(CLOTHOID, 0.0, k0, k1, length)
     chord, given_chord = float(np.hypot(*offset)), float(np.hypot(*(end - s)))
     if abs(chord - given_chord) > tol:
-        raise AlignmentError(f'{doc.where(e, label)}: the distance Start-End {given_chord:.6g} '
-                             f'disagrees with the chord {chord:.6g} (m) of a clothoid of length '
-                             f'{length:.6g} from radius {_radius(k0)} to {_radius(k1)}: check '
+        shown = pair(given_chord, chord)
+        raise AlignmentError(f'{doc.where(e, label)}: the distance Start-End {shown[0]} '
+                             f'disagrees with the chord {shown[1]} (m) of a clothoid of length '
+                             f'{length:g} from radius {_radius(k0)} to {_radius(k1)}: check '
                              'length and radii')
     # The start direction: the chord's direction minus the chord's angle in the clothoid's own
     # frame (well conditioned; dirStart is not used, see the module docstring).
@@ -321,7 +322,7 @@ def _spiral(doc, e, label, origin, tol, angle_tol):
 
 
 def _radius(k):
-    return 'INF' if k == 0 else f'{1.0 / abs(k):.6g}'
+    return 'INF' if k == 0 else f'{1.0 / abs(k):g}'
 
 
 def _check_pi(doc, e, label, origin, raw, tol, angle_tol, well_defined):
@@ -497,7 +498,7 @@ def _read_plan(doc, alignment, title, geometry, tol, angle_tol):
             prev = raws[k - 1]
             gap = float(np.hypot(*(raw.start - prev.end)))
             if gap > tol:
-                raise AlignmentError(f'{here}: Start is {gap:.6g} m from the End of {prev.label} '
+                raise AlignmentError(f'{here}: Start is {gap:.4f} m from the End of {prev.label} '
                                      f'(line {doc.line(prev.element)}): the elements do not meet '
                                      f'(tolerance {tol:g} m)')
             kink = abs(_wrap(raw.heading - prev.end_heading))
@@ -510,9 +511,9 @@ def _read_plan(doc, alignment, title, geometry, tol, angle_tol):
         given = _number(doc, raw.element, raw.label, 'staStart', required=False)
         if given is not None:
             if abs(given - running) > tol:
-                raise AlignmentError(f'{here}: staStart {given:.6f} disagrees with the chainage '
-                                     f'{running:.6f} of the alignment start plus the lengths '
-                                     'before it (m)')
+                raise AlignmentError(f'{here}: staStart %s disagrees with the chainage %s of '
+                                     'the alignment start plus the lengths before it (m)'
+                                     % pair(given, running))
             running = given
         elements.append(PlanElement(raw.kind, raw.label, doc.line(raw.element), running,
                                     raw.length, (float(raw.start[0]), float(raw.start[1])),
@@ -520,8 +521,8 @@ def _read_plan(doc, alignment, title, geometry, tol, angle_tol):
         running += raw.length
     total = _number(doc, alignment, title, 'length', required=False)
     if total is not None and abs(total - (running - sta)) > tol:
-        raise AlignmentError(f'{doc.where(alignment, title)}: length {total:.6f} disagrees with '
-                             f'the summed element lengths {running - sta:.6f} (m)')
+        raise AlignmentError(f'{doc.where(alignment, title)}: length %s disagrees with the '
+                             'summed element lengths %s (m)' % pair(total, running - sta))
     return ElementPlan(elements), origin
 
 

@@ -235,9 +235,10 @@ class ElementPlan:
         for k, e in enumerate(self.elements):
             stop = (self.elements[k + 1].start_chainage if k + 1 < len(self.elements)
                     else self.end)
-            turn = (abs(e.start_curvature) + abs(e.end_curvature)) * 0.5 * (stop - e.start_chainage)
+            span = stop - e.start_chainage
+            turn = 0.5 * (abs(e.start_curvature) + abs(e.end_curvature)) * span
             count = max(1, int(math.ceil(turn / GRID_MAX_TURN_RAD)))
-            points.append(e.start_chainage + (stop - e.start_chainage) * np.arange(count) / count)
+            points.append(e.start_chainage + span * np.arange(count) / count)
         points.append([self.end])
         return np.concatenate(points)
 

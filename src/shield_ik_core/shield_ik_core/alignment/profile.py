@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .errors import AlignmentError
+from .errors import AlignmentError, pair
 
 __all__ = ['VerticalPoint', 'ElementProfile', 'SplineProfile', 'ProfileState', 'ProfileSegment',
            'TANGENT', 'PARABOLA', 'CIRCLE']
@@ -66,7 +66,7 @@ class VerticalPoint:
 
 @dataclass(frozen=True)
 class ProfileSegment:
-    """One piece of the profile: a grade line, a parabola or a circle, from ``start`` to ``end``."""
+    """One piece of the profile: a grade line, parabola or circle from ``start`` to ``end``."""
 
     kind: str
     start: float
@@ -105,8 +105,8 @@ class ElementProfile:
                                      'one side; expected a plain PVI there')
         for prev, cur in zip(points, points[1:]):
             if not cur.chainage > prev.chainage:
-                raise AlignmentError(f'{cur.where}: chainage {cur.chainage:.6g} does not '
-                                     f'increase (previous PVI at {prev.chainage:.6g})')
+                raise AlignmentError(f'{cur.where}: chainage {cur.chainage:.3f} does not '
+                                     f'increase (previous PVI at {prev.chainage:.3f})')
         grades = [(b.height - a.height) / (b.chainage - a.chainage)
                   for a, b in zip(points, points[1:])]
         starts, codes, params, segments = [], [], [], []
@@ -136,11 +136,11 @@ class ElementProfile:
             if bvc < cursor - tolerance_m:
                 before = (f'the curve of {cursor_where} ends' if after_curve
                           else f'the previous PVI ({cursor_where}) at')
-                raise AlignmentError(f'{p.where}: the curve starts at chainage {bvc:.6g}, '
-                                     f'before {before} {cursor:.6g}: they overlap')
+                raise AlignmentError(f'{p.where}: the curve starts at chainage {bvc:.3f}, '
+                                     f'before {before} {cursor:.3f}: they overlap')
             if evc > points[k + 1].chainage + tolerance_m:
-                raise AlignmentError(f'{p.where}: the curve ends at chainage {evc:.6g}, '
-                                     f'after the next PVI at {points[k + 1].chainage:.6g}')
+                raise AlignmentError(f'{p.where}: the curve ends at chainage {evc:.3f}, '
+                                     f'after the next PVI at {points[k + 1].chainage:.3f}')
             bvc = max(bvc, cursor)
             tangent(cursor, bvc, k - 1, cursor_where)
             starts.append(bvc)
@@ -181,10 +181,11 @@ class ElementProfile:
         if p.length is not None:
             arc, extent = r * abs(turn), evc - bvc[0]
             if min(abs(p.length - arc), abs(p.length - extent)) > tolerance_m:
-                raise AlignmentError(f'{p.where}: length {p.length:.6g} disagrees with '
-                                     f'radius*angle {arc:.6g} (m) of the circle tangent to '
+                shown = pair(p.length, arc)
+                raise AlignmentError(f'{p.where}: length {shown[0]} disagrees with '
+                                     f'radius*angle {shown[1]} (m) of the circle tangent to '
                                      f'grades {g1:.6g} and {g2:.6g} (chainage extent '
-                                     f'{extent:.6g} m)')
+                                     f'{extent:.4f} m)')
         return bvc[0], evc, 2, (centre[0], centre[1], r, sign)
 
     def evaluate(self, chainage):
