@@ -440,6 +440,20 @@ def test_alignments_are_selected_by_name_and_default_to_the_first(tmp_path):
         read_landxml(path, name='C3')
 
 
+def test_the_profile_is_selected_by_name_and_defaults_to_the_first(tmp_path):
+    plan, profile = base_design()
+    flat = ProfileDesign([(0.0, 10.0, None), (430.0, 10.0, None)])
+    text = landxml(plan, profile).replace(
+        '</ProfAlign></Profile>', '</ProfAlign>' + flat.xml(name='flat')[len('<Profile>'):], 1)
+    path = write(tmp_path, text)
+    assert read_landxml(path).position(200.0)[2] == pytest.approx(profile.height(200.0),
+                                                                  abs=1e-10)
+    assert read_landxml(path, profile='flat').position(200.0)[2] == 10.0
+    with pytest.raises(AlignmentError, match=r"no ProfAlign in Alignment 'A1' named 'x' \(the "
+                                             r"file has 'design', 'flat'\)"):
+        read_landxml(path, profile='x')
+
+
 def test_no_namespace_and_the_12_namespace_read_the_same(tmp_path, base):
     plan, profile, a = base
     b = read_landxml(write(tmp_path, landxml(plan, profile, namespace=None)))
