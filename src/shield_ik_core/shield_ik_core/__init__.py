@@ -6,15 +6,17 @@ Machine" (Applied Sciences, 2022).
 """
 
 from .config import (default_config_path, default_machine, load_machine, load_parameters,
-                     machine_from_parameters, MACHINE_PARAMETERS, NODE_NAME)
+                     machine_from_parameters, MACHINE_PARAMETERS, NODE_NAME,
+                     ring_from_parameters, tail_clearance_from_parameters)
 from .forward import (chi_square_quantile, chi_square_survival, DOF_NAMES, Fault, forward,
                       forward_batch, ForwardBatchResult, ForwardEstimator,
                       ForwardKinematicsError, ForwardResult, ForwardSettings)
 from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ring_from_shield,
-                         solve, strokes, Violation)
-from .machine import ConfigError, Machine
+                         solve, strokes, tail_gaps, Violation)
+from .machine import ConfigError, Machine, TailClearance
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
+from .rings import attached_machine, contact_strokes, next_ring_pose, Ring
 from .stream import (consistency_tolerances, SetpointGenerator, StreamLimits, StreamMode,
                      StreamSample, stream_violations, time_scale, TIME_SCALE_MARGIN)
 from .trajectories import paper_trajectory, steering_manoeuvre, Trajectory, trajectory_from_samples
@@ -46,4 +48,6 @@ __all__ = [
     'ForwardResult', 'ForwardSettings',
     'consistency_tolerances', 'SetpointGenerator', 'StreamLimits', 'StreamMode', 'StreamSample',
     'stream_violations', 'time_scale', 'TIME_SCALE_MARGIN',
+    'attached_machine', 'contact_strokes', 'next_ring_pose', 'Ring', 'ring_from_parameters',
+    'TailClearance', 'tail_clearance_from_parameters', 'tail_gaps',
 ]

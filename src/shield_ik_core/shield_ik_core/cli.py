@@ -3,8 +3,9 @@
 Subcommands:
 
 * ``solve``: one pose (+ optional twist and accel) -> JSON with strokes, velocities, accelerations,
-  feasibility and violations.
-* ``batch``: a trajectory CSV -> setpoints CSV (derives twist and accel when the file lacks them).
+  tail gaps, feasibility and violations.
+* ``batch``: a trajectory CSV -> setpoints CSV (strokes, velocities, accelerations and tail gaps
+  per cylinder; derives twist and accel when the file lacks them).
   ``--limited``: the limited stream a machine would execute instead (see stream_cli.py).
 * ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
 * ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (workspace.py).
@@ -182,11 +183,13 @@ def _plot(plot, path, *args):
 
 
 def _setpoint_table(machine, times, sol):
+    """Header and rows of the setpoints CSV: strokes, velocities, accelerations, tail gaps."""
     names = [n.replace('cylinder_', '') for n in machine.cylinder_names]
     header = (['t', 'feasible'] + [f'stroke_{n}' for n in names]
-              + [f'velocity_{n}' for n in names] + [f'acceleration_{n}' for n in names])
+              + [f'velocity_{n}' for n in names] + [f'acceleration_{n}' for n in names]
+              + [f'tail_gap_{n}' for n in names])
     data = np.hstack([np.asarray(times)[:, None], np.asarray(sol.feasible, float)[:, None],
-                      sol.strokes, sol.velocities, sol.accelerations])
+                      sol.strokes, sol.velocities, sol.accelerations, sol.tail_gaps])
     return header, data
 
 

@@ -1,6 +1,7 @@
 """Machine configuration from the ROS 2 parameters YAML shared with the node.
 
-The file has the node's layout, ``shield_ik_node: ros__parameters: {geometry, limits, groups}``
+The file has the node's layout,
+``shield_ik_node: ros__parameters: {geometry, limits, groups, ring}``
 (``/**`` is accepted as the node key too). Parameters are handled as the node sees them: flat,
 with dotted names such as ``geometry.ring_radius_m``; :func:`machine_from_parameters` is the one
 place where they become a :class:`~shield_ik_core.machine.Machine`.
@@ -9,11 +10,13 @@ place where they become a :class:`~shield_ik_core.machine.Machine`.
 import importlib.resources
 import math
 
-from .machine import ConfigError, Machine
+from .machine import check_ring_diameter, ConfigError, Machine, TailClearance
+from .rings import Ring
 from .schema import ParameterSpec
 
 __all__ = ['NODE_NAME', 'MACHINE_PARAMETERS', 'default_config_path', 'default_machine',
-           'load_parameters', 'load_machine', 'machine_from_parameters', 'flatten']
+           'load_parameters', 'load_machine', 'machine_from_parameters', 'flatten',
+           'tail_clearance_from_parameters', 'ring_from_parameters', 'RING_PARAMETER_NAMES']
 
 NODE_NAME = 'shield_ik_node'
 
@@ -46,6 +49,19 @@ MACHINE_PARAMETERS = {
         array='double_array'),
     'geometry.closed_lengths_m': ParameterSpec(
         None, 'explicit layout: one closed length per cylinder, m', array='double_array'),
+    # The shield as a straight cylinder (Table 1), for the tail gap (docs/rings.md).
+    # Diameters up to 300 m leave room for the largest ring_radius_m (100 m) inside them.
+    'geometry.shield_diameter_m': ParameterSpec(
+        6.560, 'outer diameter D of the shield, m (Table 1)', 0.2, 300.0),
+    'geometry.shell_thickness_m': ParameterSpec(
+        0.060, 'thickness of the shield skin, m; the inner radius is D/2 minus it (Table 1)',
+        0.0, 10.0),
+    'geometry.tail_length_m': ParameterSpec(
+        6.2, 'distance from the shield origin B back to the tail end along the shield axis, m '
+        '(Table 1: body 8.0 minus front 1.8)', 0.0, 100.0),
+    'geometry.front_length_m': ParameterSpec(
+        1.8, 'L_BC, distance from the cutterhead centre to the shield origin B, m (Table 1); '
+        'not used by the kinematics', 0.0, 100.0),
     # Ranges that leave room for the cross-check stroke_min < stroke_max at either end.
     'limits.stroke_min_m': ParameterSpec(0.0, 'smallest stroke, m', -50.0, 99.0),
     'limits.stroke_max_m': ParameterSpec(2.150, 'largest stroke, m', -49.0, 100.0),
@@ -59,10 +75,35 @@ MACHINE_PARAMETERS = {
     'limits.max_condition_number': ParameterSpec(
         1000.0, 'largest condition number of the steering Jacobian (0 disables)', 1.0, 1e12,
         off=0.0),
+    # Off by default: the reference runs' assumed attitudes break 0.02 m (docs/rings.md).
+    'limits.min_tail_gap_m': ParameterSpec(
+        0.0, 'smallest tail gap Delta r between the shield skin and the ring, m (0 disables)',
+        1e-4, 1.0, off=0.0),
     'groups.names': ParameterSpec(
         ['A', 'B', 'C', 'D'], 'pressure zone names; with no member lists, the sectors centred '
         'on top, left, bottom, right'),
+    # The segment rings (docs/rings.md): the next ring's width and taper, the rings' diameter.
+    'ring.width_m': ParameterSpec(
+        1.5, 'mean width w of the next segment ring along its axis, m', 0.05, 10.0),
+    'ring.taper_m': ParameterSpec(
+        0.04, 'taper t of the next ring: widest minus narrowest width at its outer diameter, '
+        'm (0: parallel)', 0.0, 1.0),
+    'ring.widest_angle_deg': ParameterSpec(
+        0.0, "clock angle of the next ring's widest side, from 12 o'clock toward the left "
+        '(+y), deg', -360.0, 360.0),
+    'ring.outer_diameter_m': ParameterSpec(
+        6.3, 'outer diameter D_r of the segment rings, m; larger than the circle of shoes, '
+        'smaller than the inner skin diameter', 0.1, 299.0),
 }
+
+#: The flat parameters a :class:`~shield_ik_core.rings.Ring` is read from, in field order.
+RING_PARAMETER_NAMES = ('ring.width_m', 'ring.taper_m', 'ring.widest_angle_deg',
+                        'ring.outer_diameter_m')
+#: Parameter sections the machine and ring configuration read (checked for unknown names).
+SECTIONS = ('geometry', 'limits', 'ring')
+#: Names in the ``ring.`` section that belong to the node's ring build (docs/node.md), not to
+#: the geometry: accepted here without a check.
+NODE_RING_PARAMETERS = ('ring.number', 'ring.segment_cylinders')
 
 
 def default_config_path():
@@ -199,16 +240,18 @@ _EXPLICIT_ONLY = ('geometry.ring_points_m', 'geometry.shield_points_m',
 def _check_names(params, group_names):
     """Refuse unknown or misplaced machine parameters (a typo must not leave a default in force).
 
-    Only names under ``geometry.``, ``limits.`` and ``groups.`` are checked: the node's own
-    parameters (``rate_hz``, ...) share the file.
+    Only names under ``geometry.``, ``limits.``, ``ring.`` and ``groups.`` are checked: the
+    node's own parameters (``rate_hz``, ..., and :data:`NODE_RING_PARAMETERS`) share the file.
     """
-    for section in ('geometry', 'limits', 'groups'):
+    for section in SECTIONS + ('groups',):
         if section in params:
             raise ConfigError(section, params[section], f'a mapping of {section}.* parameters')
     for name in params:
         section = name.split('.', 1)[0]
-        if section in ('geometry', 'limits') and name not in MACHINE_PARAMETERS:
-            known = ', '.join(k.split('.', 1)[1] for k in MACHINE_PARAMETERS
+        if section in SECTIONS and name not in MACHINE_PARAMETERS \
+                and name not in NODE_RING_PARAMETERS:
+            known = ', '.join(k.split('.', 1)[1] for k in (*MACHINE_PARAMETERS,
+                                                            *NODE_RING_PARAMETERS)
                               if k.startswith(section + '.'))
             raise ConfigError(name, params[name], f'a known {section} parameter, one of {known}')
         if section == 'groups' and name != 'groups.names' \
@@ -220,8 +263,10 @@ def _check_names(params, group_names):
 def machine_from_parameters(params):
     """Build a :class:`Machine` from flat ROS-style parameters.
 
-    Unknown names under ``geometry.`` and ``limits.``, groups not in ``groups.names`` and
-    explicit-layout point lists given with the uniform layout are refused.
+    Unknown names under ``geometry.``, ``limits.`` and ``ring.``, groups not in
+    ``groups.names`` and explicit-layout point lists given with the uniform layout are refused.
+    The machine carries the tail clearance (:func:`tail_clearance_from_parameters`); the next
+    ring's width and taper are read by :func:`ring_from_parameters` (and checked here).
 
     Parameters
     ----------
@@ -250,6 +295,7 @@ def machine_from_parameters(params):
         'max_accel': _get(params, 'limits.max_accel_m_s2'),
         'max_sway_angle_deg': _get(params, 'limits.max_sway_angle_deg'),
         'max_condition_number': _get(params, 'limits.max_condition_number'),
+        'tail_clearance': tail_clearance_from_parameters(params),
     }
     groups = {}
     for g in names:
@@ -257,6 +303,12 @@ def machine_from_parameters(params):
         groups[g] = [] if members is None else members
     common = dict(stroke_min=_get(params, 'limits.stroke_min_m'),
                   stroke_max=_get(params, 'limits.stroke_max_m'), groups=groups, **limits)
+    machine = _machine(params, common)
+    ring_from_parameters(params, machine)       # the next ring is checked with the machine
+    return machine
+
+
+def _machine(params, common):
     layout = _get(params, 'geometry.layout')
     closed = _get(params, 'geometry.closed_length_m')
     if layout == 'uniform':
@@ -280,6 +332,70 @@ def machine_from_parameters(params):
             closed = lengths
         return Machine(ring, shield, closed, **common)
     raise ConfigError('geometry.layout', layout, "'uniform' or 'explicit'")
+
+
+def tail_clearance_from_parameters(params):
+    """The :class:`~shield_ik_core.machine.TailClearance` of flat parameters.
+
+    Reads ``geometry.shield_diameter_m``, ``geometry.shell_thickness_m``,
+    ``geometry.tail_length_m``, ``geometry.front_length_m``, ``ring.outer_diameter_m`` and
+    ``limits.min_tail_gap_m`` (defaults for missing ones).
+
+    Parameters
+    ----------
+    params : dict
+        Dotted names -> values.
+
+    Returns
+    -------
+    TailClearance
+
+    Raises
+    ------
+    ConfigError
+        Naming the parameter (e.g. a ring that does not fit inside the shield skin).
+    """
+    return TailClearance(
+        _get(params, 'geometry.shield_diameter_m'), _get(params, 'geometry.shell_thickness_m'),
+        _get(params, 'geometry.tail_length_m'), _get(params, 'ring.outer_diameter_m'),
+        min_gap_m=_get(params, 'limits.min_tail_gap_m'),
+        front_length_m=_get(params, 'geometry.front_length_m'))
+
+
+def ring_from_parameters(params, machine=None):
+    """The next ring from flat parameters (``ring.width_m`` ...; defaults for missing ones).
+
+    Parameters
+    ----------
+    params : dict
+        Dotted names -> values, as for :func:`~shield_ik_core.machine_from_parameters`.
+    machine : Machine, optional
+        When given, the ring's outer diameter must be larger than its circle of shoes (twice
+        the largest distance of a ring point from the ring axis).
+
+    Returns
+    -------
+    Ring
+
+    Raises
+    ------
+    ConfigError
+        Naming the parameter: out of its range (:data:`~shield_ik_core.MACHINE_PARAMETERS`),
+        not physical (see :class:`Ring`), or a diameter within the circle of shoes.
+    """
+    values = []
+    for name in RING_PARAMETER_NAMES:
+        spec = MACHINE_PARAMETERS[name]
+        value = params.get(name)
+        value = spec.default if value is None else spec.coerce(value)
+        expected = spec.expectation(value)
+        if expected:
+            raise ConfigError(name, value, expected)
+        values.append(value)
+    ring = Ring(*values)
+    if machine is not None:
+        check_ring_diameter(ring.outer_diameter_m, machine.ring_points)
+    return ring
 
 
 def load_machine(path=None):

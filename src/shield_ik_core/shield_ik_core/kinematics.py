@@ -38,14 +38,15 @@ from .motion import Target
 from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
 
 __all__ = ['STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'ROTATION_TOLERANCE', 'IKSolution',
-           'Violation', 'solve', 'paper_stroke_accelerations', 'strokes', 'as_rotation',
-           'ring_from_shield', 'rotation_entries', 'LIMITS', 'INPUT_LIMIT',
+           'Violation', 'solve', 'paper_stroke_accelerations', 'strokes', 'tail_gaps',
+           'as_rotation', 'ring_from_shield', 'rotation_entries', 'LIMITS', 'INPUT_LIMIT',
            'MAX_INPUT_MAGNITUDE']
 
 
-#: Limit names used in :class:`Violation` (besides :data:`INPUT_LIMIT`).
+#: Limit names used in :class:`Violation` (besides :data:`INPUT_LIMIT`): the per-cylinder ones
+#: in the order they are reported for a cylinder, then the mechanism-wide 'condition'.
 LIMITS = ('stroke_min', 'stroke_max', 'speed', 'acceleration', 'ring_sway', 'shield_sway',
-          'condition')
+          'tail_gap', 'condition')
 #: Limit name of a :class:`Violation` for an input that is non-finite or out of range.
 INPUT_LIMIT = 'input'
 #: Largest magnitude of any input component (m, m/s, rad/s, m/s^2, rad/s^2) that ``solve``
@@ -58,9 +59,13 @@ _INPUT_NAMES = ('position', 'velocity', 'angular_velocity', 'acceleration',
                 'angular_acceleration')
 
 # Rows of the per-cylinder result block, shape (..., _ROWS, n): u (3), R B x u (3), cos of the
-# shield sway, q, stroke velocity, stroke acceleration. u_x is the cos of the ring sway.
-_ROWS = 10
+# shield sway, q, stroke velocity, stroke acceleration, and the squared distances (m^2) of the
+# cylinder's ring surface point from the shield axis at the ring's front face and at the tail
+# station (the tail gap is R_s minus the root of the larger). u_x is the cos of the ring sway
+# (when every shoe bears on a face normal to x; see Machine.ring_axes).
+_ROWS = 12
 _COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION = 0, 6, 7, 8, 9
+_GAP_FACE, _GAP_TAIL = 10, 11
 #: Poses per chunk in the batch path (temporaries of (n, chunk) floats stay in cache).
 _CHUNK = 512
 #: Largest accepted max |R^T R - I| of a rotation matrix given as input.
@@ -87,8 +92,8 @@ class Violation:
     value, bound : float
         The value and the limit it breaks, in the limit's unit (m, m/s, m/s^2, deg, or
         dimensionless for the condition number). Below ``-limit``, bound is ``-limit``. For
-        an input: its largest absolute component (NaN if any is NaN) and
-        :data:`MAX_INPUT_MAGNITUDE`.
+        'tail_gap': the gap Delta r_i (m) and ``min_tail_gap_m``. For an input: its largest
+        absolute component (NaN if any is NaN) and :data:`MAX_INPUT_MAGNITUDE`.
     sample : int or None
         Index of the pose in a batch (flattened); None for a single pose.
     quantity : str or None
@@ -121,7 +126,7 @@ class Violation:
                     else f'is out of range (|x| <= {self.bound:.6g})')
             return f'mechanism: input {self.quantity} {self.value:.6g} {what}{at}'
         unit = {'speed': 'm/s', 'acceleration': 'm/s^2', 'ring_sway': 'deg',
-                'shield_sway': 'deg', 'condition': ''}.get(self.limit, 'm')
+                'shield_sway': 'deg', 'tail_gap': 'm', 'condition': ''}.get(self.limit, 'm')
         who = 'mechanism' if self.cylinder is None else f'cylinder {self.cylinder}'
         return (f'{who}: {self.limit} {self.value:.6g} {unit} beyond {self.bound:.6g} {unit} '
                 f'by {self.excess:.3g}{at}').replace('  ', ' ')
@@ -328,45 +333,131 @@ def strokes(machine, position, orientation=None):
         return np.sqrt(_dot3(d, d) + _TINY_Q2) - machine.closed_lengths
 
 
+def _gap_distances2(tail, r00, r10, r20, px, py, pz):
+    """Squared distances (m^2) of the ring surface points from the shield axis.
+
+    At the ring's front face (x_s = 0) and at the tail station (x_s = x of P - L R x), with
+    ``w = Q - P`` and the axis ``a = R x``: ``|w|^2 - (w . a)^2``. Pose entries broadcast
+    against the surface points' (n, 1) columns: give them shape (chunk,) for (n, chunk).
+    """
+    qy, qz = tail['surface_T'][:, :, None]
+    wy, wz = qy - py, qz - pz
+    lateral2 = wy * wy + wz * wz
+    along = wy * r10 + wz * r20                   # (w . a) without its x term
+    face = along - px * r00                       # w_x = -p_x at the face
+    lr = tail['tail_length'] * r00
+    back = along - lr * r00                       # w_x = -L r00 at the tail station
+    return px * px + lateral2 - face * face, lr * lr + lateral2 - back * back
+
+
+def _gaps_from_distances2(tail, face2, tail2):
+    """Delta r = R_s - the larger distance (m); NaN in, NaN out."""
+    return tail['inner_radius'] - np.sqrt(np.maximum(np.maximum(face2, tail2), 0.0))
+
+
+def tail_gaps(machine, position, orientation=None):
+    """Tail gaps Delta r_i (the paper's Fig. 1) at one pose or many, in m.
+
+    The radial gap between the shield's inner skin (a straight cylinder of radius R_s about the
+    line through P along ``R x``) and the ring's outer surface (radius D_r/2 about the ring
+    axis), at cylinder i's clock angle: the smaller of the gaps at the ring's front face
+    (x = 0 in {A}) and at the station of the shield's tail end (the x in {A} of
+    ``P - tail_length R x``). See docs/rings.md.
+
+    Parameters
+    ----------
+    machine : Machine
+        With :attr:`~shield_ik_core.Machine.tail_clearance`; without it every gap is NaN.
+    position : array-like, shape (3,) or (..., 3), or Target
+        P, the shield origin in {A} (m); or a :class:`~shield_ik_core.Target` with
+        ``orientation`` omitted.
+    orientation : array-like, shape (4,), (3, 3), (..., 4) or (..., 3, 3)
+        ``ring_R_shield``, quaternion (x, y, z, w) or rotation matrix; batch shapes broadcast.
+
+    Returns
+    -------
+    ndarray, shape (n,) or (..., n)
+        Delta r_i (m): positive with clearance, negative where skin and ring would overlap;
+        the same numbers as :attr:`IKSolution.tail_gaps`.
+
+    Examples
+    --------
+    >>> from shield_ik_core import default_machine, tail_gaps
+    >>> m = default_machine()
+    >>> round(float(tail_gaps(m, m.retracted_position(), [0, 0, 0, 1])[0]), 6)   # centred
+    0.07
+    """
+    position, orientation, _ = _unpack(position, orientation, (), 'tail_gaps')
+    position, rotation = _prepare(position, orientation, ())
+    shape = np.broadcast_shapes(position.shape[:-1], rotation.shape[:-2])
+    tail = machine.derived['tail']
+    if tail is None:
+        return np.full(shape + (machine.cylinder_count,), np.nan)
+    count = math.prod(shape)
+    p = np.broadcast_to(position, shape + (3,)).reshape(count, 3).T
+    a = np.broadcast_to(rotation[..., :, 0], shape + (3,)).reshape(count, 3).T   # R x
+    with np.errstate(over='ignore', invalid='ignore'):      # non-finite in, non-finite out
+        face2, tail2 = _gap_distances2(tail, a[0], a[1], a[2], p[0], p[1], p[2])
+        gaps = _gaps_from_distances2(tail, face2, tail2)     # (n, count)
+    return np.ascontiguousarray(gaps.T).reshape(shape + (machine.cylinder_count,))
+
+
 # --------------------------------------------------------------------------- precomputed tables
 # Single-pose parameter vector p (Python floats, in this order): R row-major (0-8),
 # [omega]x R (9-17), ([alpha]x + [omega]x^2) R (18-26), P (27-29), v (30-32), a (33-35),
-# P . R x_B (36), -R x_B (37-39), then the constants 0, 1, -1 (40-42).
+# P . R x_B (36), -R x_B (37-39), the constants 0, 1, -1 (40-42), then for the tail gap
+# (a = R x_B, L the tail length, rho the ring's outer radius): -(P . a) (43),
+# -(p_y a_y + p_z a_z + L a_x^2) (44), |P|^2 + rho^2 (45), L^2 a_x^2 + p_y^2 + p_z^2 + rho^2
+# (46), -2 p_y (47), -2 p_z (48).
 _P_ZERO, _P_ONE, _P_NEG = 40, 41, 42
-# Rows of the base matrix Kb (14, 7) acting on the features [B; 1; A] (7, n).
-_D, _R, _B, _E, _ONE, _DX = 0, 3, 6, 9, 12, 13
+# Rows of the base matrix Kb (18, 9) acting on the features [B; 1; A; Q_yz] (9, n), Q_yz the
+# (y, z) of each cylinder's ring surface point (zero without tail data).
+_D, _R, _B, _E, _ONE, _DX, _S0, _ST, _L0, _LT = 0, 3, 6, 9, 12, 13, 14, 15, 16, 17
 
 
 def _base_matrix_index():
-    """Kb as indices into p: d, r = R B, b, e (3 rows each), the constant 1, d . R x_B."""
+    """Kb as indices into p: d, r = R B, b, e (3 rows each), the constant 1, d . R x_B, and
+    the tail-gap rows (w . a and |w|^2 with w = Q - P, at the face and at the tail station)."""
     z = _P_ZERO
     rows = []
     for i in range(3):      # d = R B + P - A
         rows.append([3 * i, 3 * i + 1, 3 * i + 2, 27 + i] + [_P_NEG if j == i else z
-                                                            for j in range(3)])
+                                                            for j in range(3)] + [z, z])
     for i in range(3):      # r = R B
-        rows.append([3 * i, 3 * i + 1, 3 * i + 2, z, z, z, z])
+        rows.append([3 * i, 3 * i + 1, 3 * i + 2, z, z, z, z, z, z])
     for i in range(3):      # b = [omega]x R B + v: velocity of B_i
-        rows.append([9 + 3 * i, 10 + 3 * i, 11 + 3 * i, 30 + i, z, z, z])
+        rows.append([9 + 3 * i, 10 + 3 * i, 11 + 3 * i, 30 + i, z, z, z, z, z])
     for i in range(3):      # e = ([alpha]x + [omega]x^2) R B + a: acceleration of B_i
-        rows.append([18 + 3 * i, 19 + 3 * i, 20 + 3 * i, 33 + i, z, z, z])
-    rows.append([z, z, z, _P_ONE, z, z, z])
+        rows.append([18 + 3 * i, 19 + 3 * i, 20 + 3 * i, 33 + i, z, z, z, z, z])
+    rows.append([z, z, z, _P_ONE, z, z, z, z, z])
     # d . R x_B = B_x + P . R x_B - A . R x_B, since (R B) . (R x_B) = B . x_B.
-    rows.append([_P_ONE, z, z, 36, 37, 38, 39])
+    rows.append([_P_ONE, z, z, 36, 37, 38, 39, z, z])
+    # w . a at the face (w_x = -p_x) and at the tail station (w_x = -L a_x): Q_yz . a_yz + c.
+    rows.append([z, z, z, 43, z, z, z, 3, 6])
+    rows.append([z, z, z, 44, z, z, z, 3, 6])
+    # |w|^2 = (w_x^2 + |P_yz|^2 + rho^2) - 2 P_yz . Q_yz, since |Q_yz| = rho.
+    rows.append([z, z, z, 45, z, z, z, 47, 48])
+    rows.append([z, z, z, 46, z, z, z, 47, 48])
     return np.array(rows)
 
 
 # Pairs of Kb rows whose elementwise products the summing matrix combines.
 _LEFT = [_R + 1, _R + 2, _R + 0, _R + 2, _R + 0, _R + 1,                 # r x d, two halves
          _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _B, _B + 1, _B + 2,     # d.d, d.b, b.b
-         _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _DX, _ONE]             # d.e, d, d . R x_B, 1
+         _D, _D + 1, _D + 2, _D, _D + 1, _D + 2, _DX, _ONE,             # d.e, d, d . R x_B, 1
+         _L0, _S0, _LT, _ST]                                            # |w|^2, (w . a)^2
 _RIGHT = [_D + 2, _D + 0, _D + 1, _D + 1, _D + 2, _D + 0,
           _D, _D + 1, _D + 2, _B, _B + 1, _B + 2, _B, _B + 1, _B + 2,
-          _E, _E + 1, _E + 2, _ONE, _ONE, _ONE, _ONE, _ONE]
+          _E, _E + 1, _E + 2, _ONE, _ONE, _ONE, _ONE, _ONE,
+          _ONE, _S0, _ONE, _ST]
 
 
 def _summing_matrix():
-    """(10, 23): products -> [d, r x d, d . R x_B, q^2, d . b, |b|^2 + d . e]."""
+    """(12, 27): products -> [d, r x d, d . R x_B, q^2, d . b, |b|^2 + d . e, gap rows].
+
+    The gap rows are the squared distances |w|^2 - (w . a)^2 of the ring surface point from
+    the shield axis, at the face and at the tail station (not divided by q).
+    """
     s = np.zeros((_ROWS, len(_LEFT)))
     s[0, 18], s[1, 19], s[2, 20] = 1, 1, 1
     for i in range(3):
@@ -376,7 +467,10 @@ def _summing_matrix():
     s[7, 22] = _TINY_Q2                 # q^2 + _TINY_Q2: no division by zero
     s[8, 9:12] = 1
     s[9, 12:18] = 1
+    s[_GAP_FACE, 23], s[_GAP_FACE, 24] = 1, -1
+    s[_GAP_TAIL, 25], s[_GAP_TAIL, 26] = 1, -1
     return s
+
 
 
 def _tables(machine):
@@ -401,12 +495,19 @@ def _build_tables(machine):
     vmax, amax = der['vmax'] * (1.0 + RATE_TOLERANCE), der['amax'] * (1.0 + RATE_TOLERANCE)
     lo[_VELOCITY], hi[_VELOCITY] = -vmax, vmax
     lo[_ACCELERATION], hi[_ACCELERATION] = -amax, amax
+    tail = der['tail'] or {'surface_T': np.zeros((2, n)), 'rho2': 0.0, 'tail_length': 0.0,
+                           'inner_radius': math.nan, 'min_gap': None,
+                           'max_distance2': math.inf}
+    hi[_GAP_FACE] = hi[_GAP_TAIL] = tail['max_distance2']
+    axes = der['ring_axes_T']
+    if axes is not None:
+        lo[_COS_RING] = -np.inf         # the ring sway is checked against each cylinder's axis
     kb = _base_matrix_index()
     group_t = der['group_matrix_T']
-    checked = (_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION)
+    checked = (_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION, _GAP_FACE, _GAP_TAIL)
     return {
         'features': np.ascontiguousarray(np.vstack([der['shield_T'], np.ones((1, n)),
-                                                    der['ring_T']])),
+                                                    der['ring_T'], tail['surface_T']])),
         'take': kb[_LEFT + _RIGHT],                 # (44, 7) indices into p
         'half': len(_LEFT),
         'steering_rows': np.array([_COS_RING, 4, 5]),     # u_x, (r x u)_y, (r x u)_z
@@ -420,6 +521,9 @@ def _build_tables(machine):
         'inv_length': 1.0 / der['steering_length'],
         'max_condition': machine.max_condition_number,
         'shield_T': der['shield_T'], 'ring_T': der['ring_T'],
+        'tail': tail, 'rho2': tail['rho2'], 'tail_length': tail['tail_length'],
+        # Per-cylinder ring axes (3, n) or None (all x), and the sway limit's cosine.
+        'ring_axes': axes, 'cos_sway': der['cos_sway'],
     }
 
 
@@ -440,8 +544,12 @@ class IKSolution:
     lengths : ndarray, shape (..., n)
         Hinge-to-hinge distance q_i = L_i + l_i (m).
     ring_sway_deg, shield_sway_deg : ndarray, shape (..., n)
-        Angle of u_i to the ring axis at A_i, and to the shield axis at B_i (deg); computed on
-        first access.
+        Angle of u_i to the ring axis at A_i (each cylinder's own ring axis, see
+        ``Machine.ring_axes``), and to the shield axis at B_i (deg); computed on first access.
+    tail_gaps : ndarray, shape (..., n)
+        Tail gap Delta r_i (m, see :func:`tail_gaps`); NaN without
+        ``Machine.tail_clearance``. Computed on first access; its limit is checked with the
+        solution.
     group_mean_strokes, group_mean_velocities : ndarray, shape (..., G)
         Means over each pressure zone, in ``group_names`` order.
     steering_condition : float or ndarray, shape (N,)
@@ -457,7 +565,7 @@ class IKSolution:
     accelerations: np.ndarray
     steering_condition: object
     feasible: object
-    _rows: np.ndarray = None        # the result block (..., 10, n)
+    _rows: np.ndarray = None        # the result block (..., 12, n)
     _shield_axis: object = None     # R x_B, shape (..., 3)
     _inputs: np.ndarray = None      # the batch path's inputs (24, N) when some are out of range
 
@@ -470,9 +578,30 @@ class IKSolution:
     # near 1 would lose half the digits. The limit itself is checked on the cosine.
     @functools.cached_property
     def ring_sway_deg(self):
-        """Angle between u_i and the ring axis x_A at A_i (deg), shape (..., n)."""
+        """Angle between u_i and the ring axis at A_i (deg), shape (..., n).
+
+        The ring axis is x_A, or cylinder i's row of ``Machine.ring_axes`` when the machine
+        has them (shoes on the next ring).
+        """
         u = self._rows
-        return np.degrees(np.arctan2(np.hypot(u[..., 1, :], u[..., 2, :]), u[..., 0, :]))
+        axes = self.machine.derived['ring_axes_T']
+        if axes is None:
+            return np.degrees(np.arctan2(np.hypot(u[..., 1, :], u[..., 2, :]), u[..., 0, :]))
+        u = u[..., 0:3, :]
+        cross = np.cross(u, axes, axis=-2)          # |u x a| and u . a: atan2 keeps the digits
+        with np.errstate(invalid='ignore'):         # NaN in, NaN out
+            return np.degrees(np.arctan2(np.sqrt(np.sum(cross * cross, axis=-2)),
+                                         np.sum(u * axes, axis=-2)))
+
+    @functools.cached_property
+    def tail_gaps(self):
+        """Tail gap Delta r_i (m), shape (..., n); NaN without tail clearance data."""
+        tail = self.machine.derived['tail']
+        if tail is None:
+            return np.full(np.shape(self.strokes), np.nan)
+        rows = self._rows
+        with np.errstate(invalid='ignore'):         # NaN in, NaN out
+            return _gaps_from_distances2(tail, rows[..., _GAP_FACE, :], rows[..., _GAP_TAIL, :])
 
     @functools.cached_property
     def shield_sway_deg(self):
@@ -531,6 +660,7 @@ class IKSolution:
             'lengths': self.lengths.tolist(),
             'ring_sway_deg': self.ring_sway_deg.tolist(),
             'shield_sway_deg': self.shield_sway_deg.tolist(),
+            'tail_gaps': self.tail_gaps.tolist(),
             'groups': {name: {'members': self.machine.groups[name],
                               'mean_stroke': float(self.group_mean_strokes[..., g]),
                               'mean_velocity': float(self.group_mean_velocities[..., g])}
@@ -625,6 +755,10 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
     m01, m10 = wxy - az, wxy + az
     m02, m20 = wxz + ay, wxz - ay
     m12, m21 = wyz - ax, wyz + ax
+    # Tail gap (a = R x_B, L the tail length): see the parameter vector p above.
+    pa = px * r00 + py * r10 + pz * r20
+    lat2 = py * py + pz * pz + tables['rho2']
+    lr = tables['tail_length'] * r00
     params = [
         r00, r01, r02, r10, r11, r12, r20, r21, r22,
         wy * r20 - wz * r10, wy * r21 - wz * r11, wy * r22 - wz * r12,     # [omega]x R
@@ -637,21 +771,28 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
         m20 * r00 + m21 * r10 + m22 * r20, m20 * r01 + m21 * r11 + m22 * r21,
         m20 * r02 + m21 * r12 + m22 * r22,
         px, py, pz, vx, vy, vz, bx, by, bz,
-        px * r00 + py * r10 + pz * r20, -r00, -r10, -r20,
-        0.0, 1.0, -1.0]
+        pa, -r00, -r10, -r20,
+        0.0, 1.0, -1.0,
+        -pa, -(pa - px * r00 + lr * r00), px * px + lat2, lr * lr + lat2, -2.0 * py, -2.0 * pz]
     k = np.fromiter(params, float, len(params)).take(tables['take'])
     # ndarray.dot: the same BLAS call as @ with less per-call overhead.
-    y = k.dot(tables['features'])                  # Eq. 5-7 and the hinge velocities, (44, n)
+    y = k.dot(tables['features'])                  # Eq. 5-7 and the hinge velocities, (54, n)
     half = tables['half']
-    o = tables['sum'].dot(y[:half] * y[half:])     # dot and cross products, (10, n)
-    q = np.sqrt(o[_LENGTH])                        # q_i = L + l_i (Eq. 8, 10), > 0
-    rows = o / q                                   # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
+    rows = tables['sum'].dot(y[:half] * y[half:])  # dot and cross products, (12, n)
+    q = np.sqrt(rows[_LENGTH])                     # q_i = L + l_i (Eq. 8, 10), > 0
+    rows[:_GAP_FACE] /= q                          # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
     # Exact acceleration (docs/conventions.md): l'' = (|b|^2 + d . e - l'^2) / q.
     ldot = rows[_VELOCITY]
     rows[_ACCELERATION] -= ldot * ldot / q
     # "lo <= rows <= hi" so that NaN is a violation; count_nonzero is the cheapest all().
+    # The gap rows are squared distances, within (R_s - min gap)^2 (docs/rings.md).
     within = (rows >= tables['lo']) & (rows <= tables['hi'])
     within = bool(np.count_nonzero(within) == within.size)
+    axes = tables['ring_axes']
+    if axes is not None:            # shoes on another ring (attached_machine): sway to its axis
+        cos_ring = rows[0] * axes[0] + rows[1] * axes[1] + rows[2] * axes[2]
+        within = within and bool(np.count_nonzero(cos_ring >= tables['cos_sway'])
+                                 == len(cos_ring))
     s = rows.take(tables['steering_rows'], axis=0)
     (g00, g01, g02), (_, g11, g12), (_, _, g22) = s.dot(s.T).tolist()
     il = tables['inv_length']
@@ -683,14 +824,16 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
         pose[9 + 3 * k:12 + 3 * k] = np.broadcast_to(x, shape + (3,)).reshape(count, 3).T
     bx, by, bz = (x[:, None] for x in tables['shield_T'])
     ax_, ay_, az_ = (x[:, None] for x in tables['ring_T'])
-    # Checked rows: the two sway cosines (lower bound), q, l', l'' (both bounds). The other
-    # rows are finite whenever these are. With bounds equal for all cylinders (the usual case)
-    # the check is on the min and max over the cylinders, which propagate NaN.
+    # Checked rows: the two sway cosines (lower bound), q, l', l'' (both bounds), the gap
+    # rows' squared distances (upper bound). The other rows are finite whenever these are. With
+    # bounds equal for all cylinders (the usual case) the check is on the min and max over the
+    # cylinders, which propagate NaN.
     lo_all, hi_all = tables['lo'], tables['hi']
     uniform = tables['uniform']
+    tail, axes = tables['tail'], tables['ring_axes']
     lo, hi = lo_all[_COS_SHIELD:, :, None], hi_all[_LENGTH:, :, None]
     cos_ring_lo = lo_all[_COS_RING][:, None]
-    # Result block laid out (10, n, count); `rows` below is a (count, 10, n) view of it.
+    # Result block laid out (12, n, count); `rows` below is a (count, 12, n) view of it.
     block_all = np.empty((_ROWS, n, count))
     cyl_ok = np.empty(count, dtype=bool)
     gram = np.empty((6, count))
@@ -726,9 +869,11 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
             ldot = np.multiply(d0 * b0 + d1 * b1 + d2 * b2, inv, out=block[_VELOCITY])
             np.multiply(b0 * b0 + b1 * b1 + b2 * b2 + (d0 * e0 + d1 * e1 + d2 * e2)
                         - ldot * ldot, inv, out=block[_ACCELERATION])
+            block[_GAP_FACE], block[_GAP_TAIL] = _gap_distances2(tail, r00, r10, r20, px, py,
+                                                                 pz)
             if uniform:
-                low = np.minimum.reduce(block[_COS_SHIELD:], axis=1)       # (4, chunk)
-                high = np.maximum.reduce(block[_LENGTH:], axis=1)          # (3, chunk)
+                low = np.minimum.reduce(block[_COS_SHIELD:], axis=1)       # (6, chunk)
+                high = np.maximum.reduce(block[_LENGTH:], axis=1)          # (5, chunk)
                 ok = np.minimum.reduce(block[_COS_RING], axis=0) >= lo_all[_COS_RING, 0]
                 ok &= (low >= lo[:, 0]).all(axis=0)
                 ok &= (high <= hi[:, 0]).all(axis=0)
@@ -738,6 +883,10 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
                 within[1:] &= block[_LENGTH:] <= hi
                 within[0] &= block[_COS_RING] >= cos_ring_lo
                 cyl_ok[sl] = within.all(axis=(0, 1))
+            if axes is not None:        # shoes on another ring: sway to each one's axis
+                cos_ring = (block[0] * axes[0][:, None] + block[1] * axes[1][:, None]
+                            + block[2] * axes[2][:, None])
+                cyl_ok[sl] &= (cos_ring >= tables['cos_sway']).all(axis=0)
             ux, sy, sz = block[0], block[4], block[5]
             for g, (x, y) in enumerate(((ux, ux), (sy, sy), (sz, sz), (ux, sy), (ux, sz),
                                         (sy, sz))):
@@ -995,18 +1144,26 @@ def _violations(sol):
     hi_ok = rows <= tables['hi']
     strokes = sol.strokes.reshape(count, n)
     der = m.derived
-    # Per limit (LIMITS order): broken (count, n), value (count, n), bound (n,) or scalar.
-    # Without a limit the bound is inf: only a NaN value is reported.
-    checks = [(~lo_ok[:, _LENGTH], strokes, m.stroke_min),
-              (~hi_ok[:, _LENGTH], strokes, m.stroke_max)]
-    for row, bound in ((_VELOCITY, der['vmax']), (_ACCELERATION, der['amax'])):
-        checks.append((~(lo_ok[:, row] & hi_ok[:, row]), rows[:, row], bound))
+    # Per limit: broken (count, n), value (count, n), bound (n,) or scalar. Without a limit
+    # the bound is inf: only a NaN value is reported.
+    checks = {'stroke_min': (~lo_ok[:, _LENGTH], strokes, m.stroke_min),
+              'stroke_max': (~hi_ok[:, _LENGTH], strokes, m.stroke_max)}
+    for row, bound, name in ((_VELOCITY, der['vmax'], 'speed'),
+                             (_ACCELERATION, der['amax'], 'acceleration')):
+        checks[name] = (~(lo_ok[:, row] & hi_ok[:, row]), rows[:, row], bound)
     if m.max_sway_angle_deg is not None:
-        for row, name in ((_COS_RING, 'ring_sway_deg'), (_COS_SHIELD, 'shield_sway_deg')):
-            broken = ~lo_ok[:, row]
+        axes = tables['ring_axes']
+        ring_ok = lo_ok[:, _COS_RING] if axes is None else (
+            _dot3(rows[:, 0:3], axes) >= tables['cos_sway'])
+        for ok, name in ((ring_ok, 'ring_sway'), (lo_ok[:, _COS_SHIELD], 'shield_sway')):
+            broken = ~ok
             # The angles are only computed when some sway limit is broken.
-            values = getattr(sol, name).reshape(count, n) if broken.any() else strokes
-            checks.append((broken, values, m.max_sway_angle_deg))
+            values = getattr(sol, name + '_deg').reshape(count, n) if broken.any() else strokes
+            checks[name] = (broken, values, m.max_sway_angle_deg)
+    if der['tail'] is not None:
+        broken = ~(hi_ok[:, _GAP_FACE] & hi_ok[:, _GAP_TAIL])
+        values = sol.tail_gaps.reshape(count, n) if broken.any() else strokes
+        checks['tail_gap'] = (broken, values, der['tail']['min_gap'] or -math.inf)
     conditions = np.atleast_1d(sol.steering_condition).ravel()
     limit_c = m.max_condition_number
     with np.errstate(invalid='ignore'):
@@ -1014,14 +1171,14 @@ def _violations(sol):
     # broken[k, i, j]: sample k, cylinder i (n = the mechanism), limit j; np.nonzero walks it
     # in exactly the order of the list.
     broken = np.zeros((count, n + 1, len(LIMITS)), dtype=bool)
-    for j, (mask, _, _) in enumerate(checks):
-        broken[:, :n, j] = mask
+    for name, (mask, _, _) in checks.items():
+        broken[:, :n, LIMITS.index(name)] = mask
     broken[:, n, len(LIMITS) - 1] = cond_broken
     ks, cs, js = np.nonzero(broken)
     values = np.empty(len(ks))
     bounds = np.empty(len(ks))
-    for j, (_, vals, bound) in enumerate(checks):
-        sel = js == j
+    for name, (_, vals, bound) in checks.items():
+        sel = js == LIMITS.index(name)
         if sel.any():
             k, c = ks[sel], cs[sel]
             values[sel] = vals[k, c]

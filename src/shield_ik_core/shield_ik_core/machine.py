@@ -11,8 +11,9 @@ import numpy as np
 
 from .schema import ParameterError
 
-__all__ = ['ConfigError', 'Machine', 'clock_angles_deg', 'uniform_points', 'DEFAULT_GROUP_NAMES',
-           'MIN_CYLINDERS', 'STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'LimitBounds']
+__all__ = ['ConfigError', 'Machine', 'TailClearance', 'clock_angles_deg', 'uniform_points',
+           'DEFAULT_GROUP_NAMES', 'MIN_CYLINDERS', 'STROKE_TOLERANCE_M', 'RATE_TOLERANCE',
+           'LimitBounds', 'check_ring_diameter']
 
 #: Fewest cylinders accepted: the steering Jacobian (advance, pitch, yaw) needs rank 3.
 MIN_CYLINDERS = 3
@@ -26,6 +27,8 @@ STROKE_TOLERANCE_M = 1e-9
 RATE_TOLERANCE = 1e-9
 #: Two hinge points closer than this (m) are the same point.
 DUPLICATE_POINT_TOLERANCE_M = 1e-6
+#: Largest accepted | |axis| - 1 | of a given ring axis (it is normalised within it).
+AXIS_NORM_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,6 +187,121 @@ def _optional_limit(name, value, unit, n):
     return np.where(arr == 0.0, np.inf, arr)
 
 
+def _shoe_radius(ring_points):
+    """Largest distance of a ring point from the ring axis (m): the radius of the shoe circle."""
+    points = np.asarray(ring_points, float)
+    return float(np.max(np.hypot(points[:, 1], points[:, 2])))
+
+
+def check_ring_diameter(diameter_m, ring_points):
+    """Refuse a ring outer diameter that does not enclose the circle of shoes.
+
+    Parameters
+    ----------
+    diameter_m : float
+        ``ring.outer_diameter_m`` (m).
+    ring_points : array-like, shape (n, 3)
+        A_i in the ring frame (m).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``ring.outer_diameter_m`` unless it is larger than twice the largest shoe radius.
+    """
+    circle = 2.0 * _shoe_radius(ring_points)
+    if not diameter_m > circle:
+        raise ConfigError('ring.outer_diameter_m', diameter_m, 'a diameter larger than the '
+                          f'circle of shoes (2 x the largest shoe radius = {circle:.6g} m)')
+
+
+@dataclass(frozen=True)
+class TailClearance:
+    """What the tail gap (the paper's Delta r_i, its Fig. 1) needs: shield skin and ring surface.
+
+    The shield is a straight cylinder of inner radius ``R_s = D/2 - shell thickness`` about its
+    axis (the line through P along ``R x``); the rings are a cylinder of radius ``D_r/2`` about
+    the ring axis x of {A}. The gap at clock angle beta is ``R_s`` minus the distance of the ring
+    surface point ``(x_s, D_r/2 sin beta, D_r/2 cos beta)`` from the shield axis, at the ring's
+    front face (x_s = 0) and at the station of the shield's tail end, the smaller of the two
+    (docs/rings.md).
+
+    Parameters
+    ----------
+    shield_diameter_m : float
+        D, outer diameter of the shield (``geometry.shield_diameter_m``, m).
+    shell_thickness_m : float
+        Thickness of the shield skin at the tail (``geometry.shell_thickness_m``, m).
+    tail_length_m : float
+        Distance from the shield origin B back to the tail end along the shield axis
+        (``geometry.tail_length_m``, m); 0 puts the tail end at B.
+    ring_outer_diameter_m : float
+        D_r, outer diameter of the segment rings (``ring.outer_diameter_m``, m).
+    min_gap_m : float or None
+        Smallest accepted gap (``limits.min_tail_gap_m``, m); None or 0 disables the limit
+        (the gaps are still computed).
+    front_length_m : float or None
+        L_BC, distance from the cutterhead centre forward of B (``geometry.front_length_m``,
+        m). Not used by the gap; kept so that the shield's length is described in one place.
+
+    Raises
+    ------
+    ConfigError
+        Naming the parameter, for a non-finite or non-physical value: the ring must fit inside
+        the skin, and ``min_gap_m`` must be below the nominal gap ``R_s - D_r/2``.
+    """
+
+    shield_diameter_m: float
+    shell_thickness_m: float
+    tail_length_m: float
+    ring_outer_diameter_m: float
+    min_gap_m: float = None
+    front_length_m: float = None
+
+    def __post_init__(self):
+        diameter = _finite_scalar('geometry.shield_diameter_m', self.shield_diameter_m,
+                                  lambda d: d > 0, 'a positive diameter in m')
+        shell = _finite_scalar('geometry.shell_thickness_m', self.shell_thickness_m,
+                               lambda t: 0 <= t < diameter / 2,
+                               f'a thickness in [0, D/2 = {diameter / 2:g}) m')
+        tail = _finite_scalar('geometry.tail_length_m', self.tail_length_m, lambda x: x >= 0,
+                              'a non-negative length in m')
+        ring = _finite_scalar('ring.outer_diameter_m', self.ring_outer_diameter_m,
+                              lambda d: d > 0, 'a positive diameter in m')
+        inner = diameter / 2 - shell
+        if not ring / 2 < inner:
+            raise ConfigError('ring.outer_diameter_m', ring, 'a ring that fits inside the '
+                              f'shield skin: less than 2 R_s = D - 2 x shell = {2 * inner:.6g} m')
+        gap = self.min_gap_m
+        if gap is not None:
+            nominal = inner - ring / 2
+            gap = _finite_scalar('limits.min_tail_gap_m', gap, lambda g: 0 <= g < nominal,
+                                 f'a gap in m in [0, {nominal:.6g}) (below the nominal gap '
+                                 'R_s - D_r/2; 0 disables the limit)') or None
+        front = self.front_length_m
+        if front is not None:
+            front = _finite_scalar('geometry.front_length_m', front, lambda x: x >= 0,
+                                   'a non-negative length in m')
+        for name, value in (('shield_diameter_m', diameter), ('shell_thickness_m', shell),
+                            ('tail_length_m', tail), ('ring_outer_diameter_m', ring),
+                            ('min_gap_m', gap), ('front_length_m', front)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def shield_inner_radius_m(self):
+        """R_s = D/2 - shell thickness (m)."""
+        return self.shield_diameter_m / 2 - self.shell_thickness_m
+
+    @property
+    def ring_outer_radius_m(self):
+        """D_r / 2 (m)."""
+        return self.ring_outer_diameter_m / 2
+
+    @property
+    def nominal_gap_m(self):
+        """The gap with the shield axis on the ring axis, R_s - D_r/2 (m)."""
+        return self.shield_inner_radius_m - self.ring_outer_radius_m
+
+
 @dataclass(frozen=True, eq=False)
 class Machine:
     """Geometry and limits of an n-cylinder thrust mechanism.
@@ -209,13 +327,21 @@ class Machine:
         Largest condition number of the steering Jacobian (see :mod:`.kinematics`).
     groups : dict of str to sequence of int, optional
         Pressure zones as 1-based cylinder numbers. Default: four 90-degree sectors.
+    tail_clearance : TailClearance, optional
+        Shield skin and ring surface for the tail gaps (``IKSolution.tail_gaps``) and their
+        limit. Without it the gaps are NaN and never a violation.
+    ring_axes : array-like, shape (n, 3), optional
+        Unit normal of the ring face each shoe bears on, in {A}: the axis the ring sway at A_i
+        is measured from. Default (None): the ring axis x for every cylinder. Set by
+        :func:`~shield_ik_core.rings.attached_machine` for shoes on the next ring.
 
     Attributes
     ----------
     derived : dict
         What the hot paths of the kinematics read, computed once from the parameters: ring
         and shield points as (3, n) (``ring_T``, ``shield_T``), the stroke, speed and accel
-        bounds, the sway limit's cosine, the group matrix and ``steering_length`` (m). Not
+        bounds, the sway limit's cosine, the group matrix, ``steering_length`` (m), the ring
+        axes (3, n) or None (``ring_axes_T``) and the tail-gap data or None (``tail``). Not
         to be modified: the machine is immutable.
     """
 
@@ -229,6 +355,8 @@ class Machine:
     max_sway_angle_deg: float = None
     max_condition_number: float = None
     groups: dict = None
+    tail_clearance: TailClearance = None
+    ring_axes: np.ndarray = None
     # Derived, hot-path layouts (components in rows, cylinders in columns).
     derived: dict = field(init=False, repr=False, compare=False)
 
@@ -276,13 +404,27 @@ class Machine:
             cond = _finite_scalar('limits.max_condition_number', cond, lambda c: c == 0 or c >= 1,
                                   'a condition number >= 1 (0 disables the check)') or None
         groups = _build_groups(self.groups, ring)
+        tail = self.tail_clearance
+        if tail is not None:
+            if not isinstance(tail, TailClearance):
+                raise ConfigError('tail_clearance', tail, 'a TailClearance or None')
+            check_ring_diameter(tail.ring_outer_diameter_m, ring)
+        axes = self.ring_axes
+        if axes is not None:
+            axes = _finite_array('ring_axes', axes, f'shape ({n}, 3), one unit axis per '
+                                 'cylinder', (n, 3))
+            norms = np.linalg.norm(axes, axis=1)
+            if np.any(np.abs(norms - 1.0) > AXIS_NORM_TOLERANCE) or np.any(axes[:, 0] <= 0):
+                raise ConfigError('ring_axes', axes, 'unit vectors (within '
+                                  f'{AXIS_NORM_TOLERANCE:g}) with a positive x component')
+            axes = axes / norms[:, None]
 
         set_ = object.__setattr__
         for name, value in (('ring_points', ring), ('shield_points', shield),
                             ('closed_lengths', closed), ('stroke_min', smin),
                             ('stroke_max', smax), ('max_speed', vmax), ('max_accel', amax),
                             ('max_sway_angle_deg', sway), ('max_condition_number', cond),
-                            ('groups', groups)):
+                            ('groups', groups), ('ring_axes', axes)):
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
             set_(self, name, value)
@@ -302,6 +444,8 @@ class Machine:
             'group_matrix_T': np.ascontiguousarray(group_matrix.T),
             # Characteristic length that makes the pitch/yaw Jacobian columns dimensionless.
             'steering_length': float(np.mean(np.linalg.norm(shield[:, 1:], axis=1))) or 1.0,
+            'ring_axes_T': None if axes is None else np.ascontiguousarray(axes.T),
+            'tail': None if tail is None else _tail_tables(tail, ring),
         })
 
     # ------------------------------------------------------------------ constructors
@@ -389,19 +533,68 @@ class Machine:
         inverse[order] = np.arange(len(order))
         groups = {g: sorted(int(inverse[m - 1]) + 1 for m in members)
                   for g, members in self.groups.items()}
+        args = self.constructor_arguments()
+        for name in ('ring_points', 'shield_points', 'closed_lengths', 'stroke_min',
+                     'stroke_max', 'max_speed', 'max_accel', 'ring_axes'):
+            if args[name] is not None:
+                args[name] = args[name][order]
+        args['groups'] = groups
+        return Machine(**args)
 
-        def pick(arr):
-            # Limits are stored as (1,) or (n,) with +inf for "no limit"; give them back as the
-            # constructor takes them (0 disables).
+    def constructor_arguments(self):
+        """Keyword arguments that rebuild this machine: ``Machine(**m.constructor_arguments())``.
+
+        Per-cylinder limits come back as arrays (n,) with 0 for "no limit", as the constructor
+        takes them; change some and build a variant (e.g. other ring points).
+
+        Returns
+        -------
+        dict
+            Every constructor parameter by name (copies, writable).
+        """
+        n = len(self.ring_points)
+
+        def limit(arr):
+            # Stored as (1,) or (n,) with +inf for "no limit"; the constructor takes 0.
             if arr is None:
                 return None
-            arr = np.broadcast_to(arr, (len(self.ring_points),))[order]
+            arr = np.broadcast_to(arr, (n,))
             return np.where(np.isinf(arr), 0.0, arr)
-        return Machine(self.ring_points[order], self.shield_points[order],
-                       self.closed_lengths[order], self.stroke_min[order], self.stroke_max[order],
-                       max_speed=pick(self.max_speed), max_accel=pick(self.max_accel),
-                       max_sway_angle_deg=self.max_sway_angle_deg,
-                       max_condition_number=self.max_condition_number, groups=groups)
+        return dict(ring_points=self.ring_points.copy(), shield_points=self.shield_points.copy(),
+                    closed_lengths=self.closed_lengths.copy(), stroke_min=self.stroke_min.copy(),
+                    stroke_max=self.stroke_max.copy(), max_speed=limit(self.max_speed),
+                    max_accel=limit(self.max_accel), max_sway_angle_deg=self.max_sway_angle_deg,
+                    max_condition_number=self.max_condition_number,
+                    groups={g: list(m) for g, m in self.groups.items()},
+                    tail_clearance=self.tail_clearance,
+                    ring_axes=None if self.ring_axes is None else self.ring_axes.copy())
+
+
+def _tail_tables(tail, ring):
+    """What the kinematics read for the tail gaps, from a TailClearance and the ring points.
+
+    The surface point of cylinder i is on the ring's outer circle at the clock angle of its
+    ring point A_i: ``(D_r/2) (sin beta_i, cos beta_i)`` as (y, z), shape (2, n).
+    """
+    lateral = ring[:, 1:]
+    radius = np.hypot(lateral[:, 0], lateral[:, 1])
+    if np.any(radius < DUPLICATE_POINT_TOLERANCE_M):
+        i = int(np.argmin(radius))
+        raise ConfigError('geometry.ring_points_m', ring[i], 'ring points off the ring axis '
+                          f'(cylinder {i + 1} has no clock angle for its tail gap)')
+    rho = tail.ring_outer_radius_m
+    inner = tail.shield_inner_radius_m
+    gap = tail.min_gap_m
+    return {
+        'surface_T': np.ascontiguousarray((rho * lateral / radius[:, None]).T),
+        'rho2': rho * rho,
+        'tail_length': tail.tail_length_m,
+        'inner_radius': inner,
+        'min_gap': gap,
+        # gap >= min_gap - tolerance  <=>  distance^2 <= (R_s - min_gap + tolerance)^2
+        'max_distance2': (math.inf if gap is None
+                          else (inner - gap + STROKE_TOLERANCE_M) ** 2),
+    }
 
 
 def _members(name, members, n):

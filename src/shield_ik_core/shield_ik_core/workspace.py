@@ -24,11 +24,13 @@ the same direction (Euler rates ``(0, cos phi, sin phi) * rate``, mapped by Eq. 
 are zero, so the acceleration limit only sees the velocity-product terms.
 
 Limits are those of :func:`shield_ik_core.solve` (strokes with their 1 nm tolerance, speed and
-acceleration with their relative 1e-9, ring and shield sway, steering condition number). Each
-has a *normalised slack* (positive inside, zero on the limit, negative beyond, dimensionless):
-the distance to the limit divided by the stroke range (strokes), the limit value (speed,
-acceleration, sway angle, condition number). A NaN value has slack -inf (infeasible, as in
-``solve``); only a disabled limit has +inf.
+acceleration with their relative 1e-9, ring and shield sway, tail gap with 1 nm, steering
+condition number). Each has a *normalised slack* (positive inside, zero on the limit, negative
+beyond, dimensionless): the distance to the limit divided by the stroke range (strokes), the
+limit value (speed, acceleration, sway angle, minimum tail gap, condition number). A NaN value
+has slack -inf (infeasible, as in ``solve``); only a disabled limit has +inf. The tail gap
+binds early when the shield turns about its origin: the tail end, ``tail_length`` behind,
+swings sideways by about ``tail_length`` x the angle (docs/rings.md).
 
 Search: along each ray, a scan of ``scan_steps`` magnitudes up to ``max_angle_rad`` finds the
 first change of feasibility, and bisection narrows it to ``tolerance_rad``. A feasible region
@@ -41,7 +43,7 @@ import math
 import numpy as np
 
 from .kinematics import as_rotation, LIMITS, solve, strokes
-from .machine import RATE_TOLERANCE
+from .machine import RATE_TOLERANCE, STROKE_TOLERANCE_M
 from .rotations import (angular_velocity_from_euler_rates, euler_zyx_from_matrix,
                         matrix_from_euler_zyx)
 
@@ -74,6 +76,15 @@ def _slack(gap, scale):
     return np.where(np.isnan(gap), -np.inf, ratio)
 
 
+def _tail_slack(machine, solution):
+    """Tail-gap slack: (gap - min gap) / min gap, the 1 nm tolerance included; +inf when off."""
+    tail = machine.tail_clearance
+    if tail is None or tail.min_gap_m is None:
+        return np.full(np.shape(solution.strokes), np.inf)
+    gap = tail.min_gap_m
+    return _slack(solution.tail_gaps - (gap - STROKE_TOLERANCE_M), gap)
+
+
 def limit_slacks(solution):
     """Normalised slack of every limit, the minimum over cylinders, and the cylinder it is at.
 
@@ -84,9 +95,9 @@ def limit_slacks(solution):
 
     Returns
     -------
-    slacks : ndarray, shape (..., 7)
+    slacks : ndarray, shape (..., 8)
         Columns in :data:`LIMIT_NAMES` order; +inf for a disabled limit. Dimensionless.
-    cylinders : ndarray of int, shape (..., 7)
+    cylinders : ndarray of int, shape (..., 8)
         1-based cylinder of each minimum (0 for the mechanism-wide condition number).
     """
     m = solution.machine
@@ -102,8 +113,9 @@ def limit_slacks(solution):
         _slack(der['amax'] * _RATE_FACTOR - np.abs(solution.accelerations), der['amax']),
         _slack(sway_bound - solution.ring_sway_deg, sway_bound),
         _slack(sway_bound - solution.shield_sway_deg, sway_bound),
+        _tail_slack(m, solution),
     ]
-    stacked = np.stack(per_cylinder, axis=-2)                     # (..., 6, n)
+    stacked = np.stack(per_cylinder, axis=-2)                     # (..., 7, n)
     slacks = stacked.min(axis=-1)
     cylinders = stacked.argmin(axis=-1) + 1
     cond = np.asarray(solution.steering_condition, float)
@@ -525,7 +537,7 @@ def plot_envelope(envelopes, path, title=None):
     if isinstance(envelopes, Envelope):
         envelopes = [envelopes]
     fig, ax = plt.subplots(figsize=(6.5, 6), constrained_layout=True)
-    markers = dict(zip(LIMIT_NAMES + (SEARCH_BOUND,), 'v^sDoPx*'))
+    markers = dict(zip(LIMIT_NAMES + (SEARCH_BOUND,), 'v^sDoPhx*'))
     seen = set()
     for env in envelopes:
         left = np.degrees(np.append(env.yaw_rad, env.yaw_rad[0]))

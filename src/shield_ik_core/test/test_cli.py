@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -9,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from shield_ik_core import default_machine, matrix_from_euler_zyx, paper_trajectory, solve
+from shield_ik_core import (default_machine, matrix_from_euler_zyx, paper_trajectory, solve,
+                            tail_gaps)
 from core_reference import run_cli as run
 from shield_ik_core.trajectory_csv import write_trajectory_csv
 
@@ -33,6 +35,8 @@ def test_solve_prints_json_equal_to_library_result():
     np.testing.assert_allclose(result['strokes'], expected.strokes, atol=1e-12)
     np.testing.assert_allclose(result['velocities'], expected.velocities, atol=1e-12)
     np.testing.assert_allclose(result['accelerations'], expected.accelerations, atol=1e-12)
+    np.testing.assert_allclose(result['tail_gaps'], tail_gaps(m, pose[:3], rot), atol=1e-12)
+    assert len(result['tail_gaps']) == 27
     assert result['feasible'] is True and result['violations'] == []
     assert len(result['paper_accelerations']) == 27
     assert set(result['groups']) == {'A', 'B', 'C', 'D'}
@@ -113,6 +117,13 @@ def _read_setpoints(path):
     return data[:, 0], data[:, 1], data[:, 2:29], data[:, 29:56], data[:, 56:83]
 
 
+def _tail_gap_columns(path):
+    with open(path, encoding='utf-8') as f:
+        header = f.readline().strip().split(',')
+    assert header[83:] == [f'tail_gap_{i:02d}' for i in range(1, 28)]
+    return np.loadtxt(path, delimiter=',', skiprows=1)[:, 83:]
+
+
 def test_batch_with_twist_and_accel_equals_library(tmp_path):
     m = default_machine()
     times = np.linspace(0.0, 50.0, 101)
@@ -130,6 +141,26 @@ def test_batch_with_twist_and_accel_equals_library(tmp_path):
     np.testing.assert_allclose(l, expected.strokes, atol=1e-12)
     np.testing.assert_allclose(ldot, expected.velocities, atol=1e-12)
     np.testing.assert_allclose(lddot, expected.accelerations, atol=1e-12)
+    np.testing.assert_allclose(_tail_gap_columns(dst), expected.tail_gaps, atol=1e-12)
+    # The run's attitude swings the tail through the gap (docs/rings.md): negative at 50 s.
+    assert _tail_gap_columns(dst)[-1].min() < -0.03
+
+
+def test_tail_gap_limit_in_a_config_file_makes_poses_infeasible(tmp_path):
+    cfg = tmp_path / 'gap.yaml'
+    cfg.write_text('shield_ik_node:\n  ros__parameters:\n    limits:\n'
+                   '      min_tail_gap_m: 0.02\n')
+    # Nose up 10 mrad: the tail end 6.2 m behind drops 62 mm into the 70 mm gap at the top.
+    q = [0.0, -math.sin(0.005), 0.0, math.cos(0.005)]
+    code, out, err = run(['solve', '--config', str(cfg), '--pose', '4.0', '0', '0',
+                          *map(repr, q)])
+    assert code == 0, err
+    result = json.loads(out)
+    assert result['feasible'] is False
+    (first, *_) = result['violations']
+    assert (first['cylinder'], first['limit'], first['bound']) == (1, 'tail_gap', 0.02)
+    assert first['value'] == pytest.approx(result['tail_gaps'][0]) and first['value'] < 0.01
+    assert first['text'].startswith('cylinder 1: tail_gap ') and ' m beyond 0.02 m' in first['text']
 
 
 def test_batch_without_twist_derives_it_from_poses_and_says_so(tmp_path):

@@ -8,7 +8,7 @@ import pytest
 
 from core_reference import rot_x, rot_y, rot_z
 from shield_ik_core import (default_machine, Machine, paper_stroke_accelerations, QuaternionError,
-                            solve, strokes, Target)
+                            solve, strokes, TailClearance, Target)
 from shield_ik_core.kinematics import LIMITS
 
 N = 10
@@ -291,8 +291,10 @@ def test_disabled_limits_never_trip():
 
 
 def test_every_violation_names_a_known_limit_and_to_dict_is_json():
+    # A 4.4 m ring in a 4.5 m skin: the yawed tail end, 4 m behind, is 0.1 m off centre.
+    tail = TailClearance(4.6, 0.05, 4.0, 4.4, min_gap_m=0.02)
     m = machine(max_sway_angle_deg=1.0, max_condition_number=1.2, stroke_min={1: 1.6},
-                stroke_max={1: 2.0})
+                stroke_max={1: 2.0}, tail_clearance=tail)
     sol = solve(m, [3.5, 0.1, 0], rot_z(0.05), velocity=[0.2, 0, 0], acceleration=[0.1, 0, 0])
     limits = {v.limit for v in sol.violations}
     assert limits == set(LIMITS)

@@ -13,7 +13,7 @@ import pytest
 
 from core_reference import motion, rot_y, rot_z
 from shield_ik_core import (default_machine, Machine, matrix_from_quaternion,
-                            quaternion_from_matrix, rotation_exp, solve, strokes,
+                            quaternion_from_matrix, rotation_exp, solve, strokes, TailClearance,
                             twist_from_poses)
 from shield_ik_core.kinematics import _ROWS, LIMITS, RATE_TOLERANCE, Violation
 
@@ -54,6 +54,9 @@ ONE_LIMIT = {
     'ring_sway': (dict(max_sway_angle_deg=1.84), ([2.5, 0.08, 0.0], rot_z(np.radians(2.0)))),
     # Only the shield joints swing beyond 2 deg.
     'shield_sway': (dict(max_sway_angle_deg=2.0), ([2.5, 0.03, 0.0], rot_z(np.radians(3.0)))),
+    # A 4.4 m ring in a 4.5 m skin (nominal gap 0.05 m): lifted 0.04 m, 0.01 m at the bottom.
+    'tail_gap': (dict(tail_clearance=TailClearance(4.6, 0.05, 4.0, 4.4, min_gap_m=0.02)),
+                 ([2.5, 0.0, 0.04], np.eye(3))),
 }
 
 
@@ -243,6 +246,13 @@ def _reference_violations(sol, inputs=None):
                     m.max_sway_angle_deg),
                    ('shield_sway', 6, lo_ok, np.reshape(sol.shield_sway_deg, strokes_.shape),
                     m.max_sway_angle_deg)]
+    if m.tail_clearance is not None:
+        # The gap itself against the minimum less 1 nm (solve compares squared distances).
+        gap = np.reshape(sol.tail_gaps, strokes_.shape)
+        bound = m.tail_clearance.min_gap_m
+        within = np.ones(rows.shape, bool)
+        within[:, 10] = gap >= (bound or -math.inf) - 1e-9
+        checks.append(('tail_gap', 10, within, gap, bound or -math.inf))
     conditions = np.atleast_1d(sol.steering_condition).ravel()
     out = []
     for k in range(rows.shape[0]):
@@ -271,10 +281,13 @@ def _as_tuples(violations):
 
 
 @pytest.mark.parametrize('per_cylinder', [False, True], ids=['uniform', 'per_cylinder'])
-@pytest.mark.parametrize('sway, condition', [(1.0, 1.2), (None, None)])
-def test_violations_keep_order_and_content_of_the_plain_loop(per_cylinder, sway, condition):
+@pytest.mark.parametrize('sway, condition, gap', [(1.0, 1.2, 0.02), (None, None, None)])
+def test_violations_keep_order_and_content_of_the_plain_loop(per_cylinder, sway, condition,
+                                                             gap):
+    tail = None if gap is None else TailClearance(4.6, 0.05, 4.0, 4.4, min_gap_m=gap)
     m = machine(per_cylinder, max_sway_angle_deg=sway, max_condition_number=condition,
-                max_accel=np.linspace(0.01, 0.03, N) if per_cylinder else 0.02)
+                max_accel=np.linspace(0.01, 0.03, N) if per_cylinder else 0.02,
+                tail_clearance=tail)
     rng = np.random.default_rng(11)
     count = 40
     p = np.column_stack([rng.uniform(1.9, 3.1, count), rng.normal(0, 0.05, (count, 2))])

@@ -215,6 +215,41 @@ def test_workspace_command_prints_summary_and_writes_csv(tmp_path, capsys):
     assert {row['limit'] for row in rows} == {'shield_sway'}
 
 
+def test_workspace_command_with_the_tail_gap_limit_reports_it_binding(tmp_path, capsys):
+    # 0.02 m of the 70 mm gap left: the tail end, 6.2 m behind the origin, may swing 50 mm.
+    cfg = tmp_path / 'gap.yaml'
+    cfg.write_text('shield_ik_node:\n  ros__parameters:\n    limits:\n'
+                   '      min_tail_gap_m: 0.02\n')
+    path = tmp_path / 'envelope.csv'
+    code = main(['workspace', '--config', str(cfg), '--advance', '1.0', '--directions', '8',
+                 '--csv', str(path)])
+    out = capsys.readouterr().out
+    assert code == 0 and 'tail_gap' in out and 'limiting constraints: tail_gap 8/8' in out
+    with open(path, newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    assert {row['limit'] for row in rows} == {'tail_gap'}
+    for row in rows:
+        assert float(row['radius_deg']) == pytest.approx(math.degrees(0.05 / 6.2), rel=0.02)
+
+
+def test_tail_gap_slack_is_infinite_when_the_limit_is_off_and_zero_on_it():
+    off = default_machine()
+    # Lifted 0.05 m: 0.07 - 0.05 cos(6.7 deg) = 20.3 mm at cylinders 14 and 15 (next to 6
+    # o'clock); 0.06 m: 10.4 mm, about half the limit short.
+    p = off.retracted_position() + [1.0, 0.0, 0.05]
+    k = LIMIT_NAMES.index('tail_gap')
+    assert limit_slacks(solve(off, p, np.eye(3)))[0][k] == math.inf
+    on = _paper_machine(**{'limits.min_tail_gap_m': 0.02})
+    for lift, sign in ((0.0, 1), (0.01, -1)):
+        sol = solve(on, p + [0, 0, lift], np.eye(3))
+        slacks, cylinders = limit_slacks(sol)
+        delta = math.radians(360 / 27 / 2)            # 6.7 deg from 6 o'clock
+        gap = 3.22 - math.hypot(3.15 * math.sin(delta), 3.15 * math.cos(delta) + 0.05 + lift)
+        assert slacks[k] == pytest.approx((gap - 0.02 + 1e-9) / 0.02, abs=1e-9)
+        assert np.sign(slacks[k]) == sign and cylinders[k] in (14, 15)
+        assert bool(sol.feasible) is (sign > 0)
+
+
 def test_workspace_command_writes_plot(tmp_path):
     pytest.importorskip('matplotlib', reason='plotting needs matplotlib')
     path = tmp_path / 'envelope.png'

@@ -224,8 +224,8 @@ class SetpointDecider:
     def _scaled(self, x, sol, dt, frozen):
         """scale_speed: time-scale v, omega by k and a, alpha by k^2 onto the limits.
 
-        Only when the strokes, sway and condition limits hold at the pose (scaling cannot fix
-        those). The generator then moves the strokes toward the scaled target's within the
+        Only when the strokes, sway, tail gap and condition limits hold at the pose (scaling
+        cannot fix those). The generator then moves the strokes toward the scaled target's within the
         limits; they catch up with the target once it slows down.
         """
         bounds = self.machine.limit_bounds                    # the new limits, if pending

@@ -213,7 +213,16 @@ _PARTNERS = {('limits.stroke_min_m', 99.0): {'limits.stroke_max_m': 100.0},
              ('limits.stroke_min_m', -50.0): {'geometry.closed_length_m': 60.0},
              ('limits.stroke_max_m', -49.0): {'limits.stroke_min_m': -50.0,
                                               'geometry.closed_length_m': 60.0},
-             ('geometry.cylinder_count', 3): {'groups.names': ['A'], 'groups.A': [1, 2, 3]}}
+             ('geometry.cylinder_count', 3): {'groups.names': ['A'], 'groups.A': [1, 2, 3]},
+             # The ring must enclose the shoes and fit inside the shield skin.
+             ('geometry.ring_radius_m', 100.0): {'ring.outer_diameter_m': 201.0,
+                                                 'geometry.shield_diameter_m': 210.0},
+             ('geometry.shield_diameter_m', 0.2): {'geometry.shell_thickness_m': 0.0,
+                                                   'ring.outer_diameter_m': 0.1,
+                                                   'geometry.ring_radius_m': 0.01},
+             ('geometry.shell_thickness_m', 10.0): {'geometry.shield_diameter_m': 30.0},
+             ('ring.outer_diameter_m', 0.1): {'geometry.ring_radius_m': 0.01},
+             ('ring.outer_diameter_m', 299.0): {'geometry.shield_diameter_m': 300.0}}
 
 
 @pytest.mark.parametrize('name', MACHINE_RANGED)

@@ -17,6 +17,11 @@ shield_ik_node:
       #   ring_points_m: [...]        # A_i in the ring frame
       #   shield_points_m: [...]      # B_i in the shield frame
       #   closed_lengths_m: [...]     # optional, one per cylinder; default closed_length_m for all
+      # The shield as a straight cylinder, for the tail gap (docs/rings.md).
+      shield_diameter_m: 6.560        # D, Table 1
+      shell_thickness_m: 0.060        # Table 1; inner radius R_s = D/2 - 0.060 = 3.220 m
+      tail_length_m: 6.2              # B to the tail end: Table 1 body 8.0 - front 1.8
+      front_length_m: 1.8             # L_BC, Table 1 (cutterhead centre to B; not used by the IK)
     limits:
       stroke_min_m: 0.0               # fully retracted
       stroke_max_m: 2.150             # Table 1: 220/180 x 2150 mm cylinders
@@ -26,8 +31,22 @@ shield_ik_node:
       max_accel_m_s2: 0.02            # ASSUMPTION: |stroke acceleration| limit
       max_sway_angle_deg: 5.0         # ASSUMPTION: cone half-angle of both joints; 0 disables
       max_condition_number: 1000.0    # steering Jacobian (advance, pitch, yaw columns); 0 disables
+      # Tail gap Delta r between shield skin and ring, at the ring's face and the tail end
+      # (always computed). A limit of 0.02 m (ASSUMPTION: room for the tail seal brushes) is
+      # what a real machine needs, but the reference runs' assumed attitudes (0.95 deg for
+      # Eq. 37, 1.5 deg steering) swing the 6.2 m tail through the 70 mm gap: with it, Eq. 37
+      # is infeasible after 15 s (docs/rings.md). Off (0) until they are made tail-feasible.
+      min_tail_gap_m: 0.0             # 0 disables; 0.02 recommended for a real machine
     groups:
       # Pressure zones. Four names and no member lists mean the default 90-degree sectors
       # centred on top, left, bottom and right, in that order (the paper's Fig. 4). Explicit
       # zones list 1-based cylinder numbers under each name, for example `A: [1, 2, 3, 25]`.
       names: [A, B, C, D]
+    ring:
+      # Segment rings (docs/rings.md). The paper gives no ring; every value is an ASSUMPTION.
+      # width and taper are the next ring's, set before its build.
+      width_m: 1.5                    # ASSUMPTION: within the 2.150 m stroke with room to retract
+      taper_m: 0.04                   # ASSUMPTION: widest - narrowest width, typical universal ring
+      widest_angle_deg: 0.0           # ASSUMPTION: widest side at 12 o'clock (clock angle, deg)
+      outer_diameter_m: 6.3           # ASSUMPTION: 70 mm nominal gap in the 6.44 m skin, as tail
+                                      # seals are designed for
