@@ -12,7 +12,8 @@ from geometry_msgs.msg import TransformStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shield_ik_core import (default_machine, machine_from_parameters, matrix_from_quaternion,
                             quaternion_from_matrix, strokes as stroke_equation)
-from shield_ik_core.rings import contact_strokes, ring_from_parameters
+from shield_ik_core import ring_from_parameters
+from shield_ik_core.rings import contact_strokes
 from std_srvs.srv import Trigger
 
 from node_harness import (arrays, INSTALL, pose_msg, Process, stamp_ns, stream_faults,

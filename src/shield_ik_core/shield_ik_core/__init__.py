@@ -7,15 +7,16 @@ Machine" (Applied Sciences, 2022).
 
 from .config import (default_config_path, default_machine, hold_settings_from_parameters,
                      load_machine, load_parameters, machine_from_parameters, MACHINE_PARAMETERS,
-                     NODE_NAME)
+                     NODE_NAME, ring_from_parameters, tail_clearance_from_parameters)
 from .forward import (chi_square_quantile, chi_square_survival, DOF_NAMES, Fault, forward,
                       forward_batch, ForwardBatchResult, ForwardEstimator,
                       ForwardKinematicsError, ForwardResult, ForwardSettings)
 from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ring_from_shield,
-                         solve, strokes, Violation)
-from .machine import ConfigError, Machine
+                         solve, strokes, tail_gaps, Violation)
+from .machine import ConfigError, Machine, TailClearance
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
+from .rings import attached_machine, contact_strokes, next_ring_pose, Ring
 from .statics import hold_check, HoldCheck, HoldSettings, shield_wrench
 from .stream import (consistency_tolerances, SetpointGenerator, StreamLimits, StreamMode,
                      StreamSample, stream_violations, time_scale, TIME_SCALE_MARGIN)
@@ -49,4 +50,6 @@ __all__ = [
     'consistency_tolerances', 'SetpointGenerator', 'StreamLimits', 'StreamMode', 'StreamSample',
     'stream_violations', 'time_scale', 'TIME_SCALE_MARGIN',
     'hold_check', 'HoldCheck', 'HoldSettings', 'hold_settings_from_parameters', 'shield_wrench',
+    'attached_machine', 'contact_strokes', 'next_ring_pose', 'Ring', 'ring_from_parameters',
+    'TailClearance', 'tail_clearance_from_parameters', 'tail_gaps',
 ]

@@ -14,8 +14,7 @@ import collections
 from dataclasses import dataclass
 
 import numpy as np
-from shield_ik_core import DOF_NAMES
-from shield_ik_core.rings import tail_gaps
+from shield_ik_core import DOF_NAMES, tail_gaps
 
 from .feedback import FollowingError, PoseFromStrokes, SetpointHistory, StrokeFeedback
 from .inputs import GuidanceInputs, RingFrames
@@ -313,7 +312,8 @@ class TickController:
                     + (f'; from the prior: {", ".join(prior)}' if prior else '')
                     + '; sd ' + ', '.join(f'{d} {sd:.3g}' for d, sd in
                                           zip(DOF_NAMES, result.standard_deviations)))
-        limit = self.machine.min_tail_gap
+        tail = self.machine.tail_clearance
+        limit = tail.min_gap_m if tail is not None else None
         return MachinePicture(machine, b.number, b.phase, tuple(b.state_names()), b.segment,
                               len(self.build_config[1].segments), pose, source, gaps,
                               tuple(faces), text, limit)

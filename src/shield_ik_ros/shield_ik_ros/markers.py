@@ -86,11 +86,12 @@ def machine_markers(picture, frame_id, stamp):
         ring.points = _points(_circle(0.5 * diameter, rotation, origin))
         out.markers.append(ring)
     ring_points = np.asarray(m.ring_points)
-    if p.pose is not None:
+    if p.pose is not None and m.tail_clearance is not None:
         position, rotation = (np.asarray(x, dtype=float) for x in p.pose)
         shield = _marker(frame_id, stamp, 'shield', 0, Marker.LINE_LIST, 0.02, _SHIELD)
-        radius = 0.5 * m.shield_diameter
-        front, tail = m.front_length, -m.tail_length
+        clearance = m.tail_clearance
+        radius = 0.5 * clearance.shield_diameter_m
+        front, tail = clearance.front_length_m or 0.0, -clearance.tail_length_m
         ends = [_circle(radius, rotation, position, x) for x in (front, tail)]
         segments = []
         for circle in ends:                       # each circle as segments

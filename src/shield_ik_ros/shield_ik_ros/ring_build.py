@@ -15,9 +15,8 @@ import enum
 
 import numpy as np
 from shield_ik_core import forward, MACHINE_PARAMETERS
-from shield_ik_core.config import hold_settings_from_parameters
-from shield_ik_core.rings import (attached_machine, contact_strokes, next_ring_pose,
-                                  ring_from_parameters)
+from shield_ik_core.config import hold_settings_from_parameters, ring_from_parameters
+from shield_ik_core.rings import attached_machine, contact_strokes, next_ring_pose
 from shield_ik_core.schema import ParameterError
 from shield_ik_core.statics import hold_check
 

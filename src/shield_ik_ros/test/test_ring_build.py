@@ -9,7 +9,8 @@ pair of setpoints is checked against the stream rules.
 import numpy as np
 import pytest
 from shield_ik_core import matrix_from_quaternion, solve, strokes as stroke_equation
-from shield_ik_core.rings import contact_strokes, ring_from_parameters
+from shield_ik_core import ring_from_parameters
+from shield_ik_core.rings import contact_strokes
 
 from controller_rig import machine_values, Rig
 from logic_harness import IDENTITY, MACHINE, N, SEC, yaw_quaternion
