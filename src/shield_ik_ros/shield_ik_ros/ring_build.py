@@ -228,6 +228,7 @@ class RingBuild:
         self.pose = None              # (P, R) of {B} in {A_k} during the build
         self.speeds = None            # (n,) speed limits of the stream during the build
         self.hold = None              # the last HoldCheck
+        self.aborting = False         # an abort with nothing seated: ends when all are back
         self.last_event = ''
 
     # ------------------------------------------------------------------ queries
@@ -389,6 +390,7 @@ class RingBuild:
                            f'{_numbers(i + 1 for i in self.released)} back onto ring {self.number}')
         self.segment -= 1
         self.released = ()
+        self.aborting = not self.on_next.any()      # nothing seated: the build ends once back
         return None
 
     def _not_building(self, step):
@@ -426,7 +428,7 @@ class RingBuild:
             return None
         if self.on_next.all():
             return 'changed'
-        if not self.on_next.any() and self.segment == 0:
+        if self.aborting and not self.on_next.any():
             self._end()
             return 'ended'
         return None
@@ -443,7 +445,7 @@ class RingBuild:
 
     def _end(self):
         n = self.machine.cylinder_count
-        self.building = False
+        self.building = self.aborting = False
         self.states = [CylinderState.ENGAGED] * n
         self.on_next[:] = False
         self.released = ()

@@ -146,7 +146,7 @@ def test_guidance_does_not_move_the_shield_during_a_build():
 
 def test_release_retracts_only_its_segment_within_the_retract_speed():
     rig = pushed_rig(**{})
-    rig.set(**{'ring_build.retract_speed_m_s': 0.03})
+    assert rig.set(**{'ring_build.retract_speed_m_s': 0.03}) == {}
     follow(rig, 1)
     ok(rig, 'start')
     ok(rig, 'release_next')
@@ -205,7 +205,7 @@ def test_steps_out_of_order_are_refused():
 
 def test_hold_check_refusal_names_the_largest_force():
     rig = pushed_rig()
-    rig.set(**{'ring_build.hold_force_n': 1e9})
+    assert rig.set(**{'ring_build.hold_force_n': 3.0e7}) == {}
     follow(rig, 1)
     ok(rig, 'start')
     reason = refused(rig, 'release_next')
@@ -315,7 +315,7 @@ def test_default_segments_cover_every_cylinder_once_invert_first_key_last():
 
 @pytest.mark.parametrize('entries, expected', [
     (['1,2', '2,3'], 'named twice'),
-    (['1,2', '4'], 'behind no segment'),
+    (['1,2'], 'behind no segment'),
     (['1,x'], 'comma-separated'),
     (['1,99'], 'does not exist'),
     (['', '1,2,3'], 'at least one'),
