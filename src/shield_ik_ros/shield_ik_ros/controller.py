@@ -182,7 +182,10 @@ class TickController:
         values.update({'limits.max_speed_m_s': float(m.max_speed[0]),
                        'limits.max_accel_m_s2': float(m.max_accel[0]),
                        'limits.max_sway_angle_deg': m.max_sway_angle_deg or 0.0,   # 0: off
-                       'limits.max_condition_number': m.max_condition_number})
+                       'limits.max_condition_number': m.max_condition_number,
+                       'limits.min_tail_gap_m': (m.tail_clearance.min_gap_m or 0.0)
+                       if m.tail_clearance is not None else 0.0})
+        values.update(self.build_config.values)
         return values
 
     # ------------------------------------------------------------------ the ring build
@@ -233,7 +236,7 @@ class TickController:
     def _ring_step(self, step):
         b = self.build
         if step == 'start':
-            ring, settings = self.build_config
+            ring, settings, _ = self.build_config
             pose = self.inputs.pose
             result = self.estimate.result if self.estimate is not None else None
             prior = pose or result

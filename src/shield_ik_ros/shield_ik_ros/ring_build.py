@@ -12,6 +12,7 @@ The cycle and its rules: docs/ring_build.md. No rclpy.
 
 from dataclasses import dataclass
 import enum
+from typing import NamedTuple
 
 import numpy as np
 from shield_ik_core import forward, MACHINE_PARAMETERS
@@ -21,7 +22,7 @@ from shield_ik_core.schema import ParameterError
 from shield_ik_core.statics import hold_check
 
 __all__ = ['CylinderState', 'RingBuild', 'BuildSettings', 'build_config', 'default_segments',
-           'parse_segments', 'MachinePicture', 'REACHED_TOLERANCE_M']
+           'parse_segments', 'MachinePicture', 'REACHED_TOLERANCE_M', 'BuildConfig']
 
 #: A moving cylinder has reached its target when the stream is this close to it, at rest (the
 #: generator rejoins its target exactly; this only absorbs rounding).
@@ -38,6 +39,8 @@ class CylinderState(enum.Enum):
     SEATED = 'seated'            # bears on the new ring k+1
 
 
+#: Parameter sections of the next ring and its build.
+BUILD_PREFIXES = ('ring.', 'ring_build.', 'thrust.')
 #: States of a cylinder that bears on a ring (holds the shield, enters the pose estimate).
 BEARING = (CylinderState.ENGAGED, CylinderState.SEATED)
 
@@ -165,11 +168,19 @@ def parse_segments(entries, n, name='ring.segment_cylinders'):
     return tuple(segments)
 
 
+class BuildConfig(NamedTuple):
+    """The next ring, the build settings, and the parameter values they come from."""
+
+    ring: object
+    settings: BuildSettings
+    values: dict
+
+
 def build_config(values, machine):
     """The next ring and the build settings from flat parameters (missing: defaults).
 
-    Returns ``(Ring, BuildSettings)``; raises ParameterError (or the core's ConfigError)
-    naming the parameter.
+    Returns a :class:`BuildConfig`; raises ParameterError (or the core's ConfigError) naming
+    the parameter.
     """
     def get(name):
         value = values.get(name)
@@ -193,7 +204,9 @@ def build_config(values, machine):
     settings = BuildSettings(
         segments, get('ring_build.retract_speed_m_s'), get('ring_build.approach_speed_m_s'),
         get('ring_build.clearance_m'), hold.hold_force_n, hold.max_force_n, min_engaged)
-    return ring, settings
+    used = {name: get(name) for name in MACHINE_PARAMETERS
+            if name.startswith(BUILD_PREFIXES) and name != 'ring.number'}
+    return BuildConfig(ring, settings, used)
 
 
 def _numbers(indices):

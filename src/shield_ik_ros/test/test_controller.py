@@ -11,6 +11,7 @@ from logic_harness import feasible_position, IDENTITY, MACHINE, MS, N, yaw_quate
 from shield_ik_ros.diagnostics import DiagnosticsReporter, Level
 from shield_ik_core import matrix_from_quaternion, solve
 from shield_ik_ros.parameters import CLOCK_PARAMETERS, PARAMETERS
+from shield_ik_ros.ring_build import RingBuild
 from shield_ik_ros.setpoints import TickState
 
 RETRACTED = np.full(N, MACHINE.stroke_min[0])
@@ -269,6 +270,38 @@ def _pitch(deg):
     return (0.0, math.sin(h), 0.0, math.cos(h))
 
 
+def _at_end_of_push(rig):
+    """The rig at rest 1.75 m ahead of the retracted pose: far enough for a ring build."""
+    p = feasible_position(1.75)
+    rig.c.decider.start(_strokes_at(p))
+    for _ in range(3):
+        rig.pose(p)
+        rig.tick()
+    return rig
+
+
+def _build(rig, *steps):
+    """Start a ring build and take ``steps``; returns the build (or the first refusal)."""
+    _at_end_of_push(rig)
+    for step in ('start',) + steps:
+        success, message = rig.c.ring_command(step, rig.now_ns)
+        assert 'internal error' not in message, message
+        if not success:
+            return message
+    return rig.c.build
+
+
+def _released(rig, attribute, *steps):
+    """A rounded summary of ``attribute`` of the build over the first released segment."""
+    b = _build(rig, 'release_next', *steps)
+    first = [m - 1 for m in rig.c.build_config[1].segments[0]]
+    return round(float(np.mean(getattr(b, attribute)[first])), 9)
+
+
+def _release_allowed(rig):
+    return isinstance(_build(rig, 'release_next'), RingBuild)
+
+
 #: name: (rig settings, new value(s) as one request, observable(rig), before, after).
 EFFECTS = {
     'input_timeout_s': ({'warm': False}, {'input_timeout_s': 0.2},
@@ -335,6 +368,38 @@ EFFECTS = {
                                     lambda r: _probe_state(r), TickState.TRACKING,
                                     TickState.HOLD_UNREACHABLE),
     'rate_hz': ({}, {'rate_hz': 250.0}, lambda r: r.c.settings.period_ns, 10 * MS, 4 * MS),
+    # The next ring and its build: numbers that must change, or a step allowed then refused.
+    'ring.width_m': ({}, {'ring.width_m': 1.4}, lambda r: round(float(np.mean(
+        _build(r).contact)), 9), None, None),
+    'ring.taper_m': ({}, {'ring.taper_m': 0.01}, lambda r: round(float(np.ptp(
+        _build(r).contact)), 9), None, None),
+    'ring.widest_angle_deg': ({}, {'ring.widest_angle_deg': 90.0}, lambda r: int(np.argmin(
+        _build(r).contact)), None, None),
+    'ring.outer_diameter_m': ({}, {'ring.outer_diameter_m': 6.36}, lambda r: round(
+        r.c.picture().smallest_gap()[0], 9), None, None),
+    'ring.segment_count': ({}, {'ring.segment_count': 3}, lambda r: len(
+        _build(r, 'release_next').released), None, None),
+    'ring.segment_cylinders': ({}, {'ring.segment_cylinders': ['1,2,3', ','.join(
+        str(i) for i in range(4, 16)), ','.join(str(i) for i in range(16, 28))]},
+        lambda r: _build(r, 'release_next').released[:4], None, None),
+    'ring_build.retract_speed_m_s': ({}, {'ring_build.retract_speed_m_s': 0.02},
+                                     lambda r: _released(r, 'speeds'), None, None),
+    'ring_build.approach_speed_m_s': ({}, {'ring_build.approach_speed_m_s': 0.005},
+                                      lambda r: _released(r, 'speeds', 'abort'), None, None),
+    'ring_build.clearance_m': ({}, {'ring_build.clearance_m': 0.1},
+                               lambda r: _released(r, 'targets'), None, None),
+    'ring_build.hold_force_n': ({}, {'ring_build.hold_force_n': 3.0e7}, _release_allowed,
+                                True, False),
+    'thrust.max_cylinder_force_n': ({}, {'thrust.max_cylinder_force_n': 3.0e5},
+                                    _release_allowed, True, False),
+    # A larger minimum leaves no room for an eleven-cylinder segment: the erection order of a
+    # later change is checked against it (the default's five-cylinder segments leave 22).
+    'ring_build.min_engaged': ({}, {'ring_build.min_engaged': 22}, lambda r: bool(r.set(**{
+        'ring.segment_cylinders': [','.join(str(i) for i in range(a, b))
+                                   for a, b in ((1, 7), (7, 18), (18, 28))]})), False, True),
+    'limits.min_tail_gap_m': ({}, {'limits.min_tail_gap_m': 0.02},
+                              lambda r: _probe_state(r, feasible_position(0.5, 0.06)),
+                              TickState.TRACKING, TickState.HOLD_UNREACHABLE),
     'ring_frame_id': ({'active': False}, {'ring_frame_id': 'ring_2'},
                       lambda r: _reason(r.pose(frame_id='ring_2')), 'wrong_frame_id', None),
 }
@@ -345,6 +410,7 @@ NODE_EFFECTS = {
                'run_time, test_node_changes.py::test_a_rate_change_takes_effect_from_the_change',
     'diagnostics_period_s': 'test/test_node_changes.py::test_a_shorter_diagnostics_period_'
                             'takes_effect_from_the_change',
+    'markers_period_s': 'test/test_node_ring_build.py::test_markers_period_takes_effect',
 }
 
 

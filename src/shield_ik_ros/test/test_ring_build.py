@@ -102,7 +102,7 @@ def run_build(rig, check_each_tick=None):
 def test_whole_build_holds_engaged_seats_on_contact_and_changes_reference():
     rig = pushed_rig()
     c = rig.c
-    ring, settings = c.build_config
+    ring, settings, _ = c.build_config
     start_pose = (np.array(rig.position), matrix_from_quaternion(rig.quaternion))
     contact = contact_strokes(MACHINE, ring, *start_pose)
     published = []
