@@ -324,7 +324,7 @@ def machine_from_parameters(params):
     _check_names(params, names)
     # The machine does not carry them, but a file with a bad one is refused here all the same.
     for name in MACHINE_PARAMETERS:
-        if name.startswith(('thrust.', 'ring_build.')):
+        if name.startswith(('thrust.', 'ring_build.', 'ring.')):
             _get(params, name)
     limits = {
         'max_speed': _get(params, 'limits.max_speed_m_s'),

@@ -136,7 +136,7 @@ class DiagnosticsReporter:
                                           + decider.violation_text(limit=4))
         elif state in (TickState.WAITING, TickState.WAITING_FEEDBACK):
             level, message = Level.WARN, state.text
-        elif state is TickState.INACTIVE:
+        elif state in (TickState.INACTIVE, TickState.RING_BUILD):
             level, message = Level.OK, state.text
         elif following is not None and following.warning:
             level, message = Level.WARN, f'following error beyond warn: {following.warning}'

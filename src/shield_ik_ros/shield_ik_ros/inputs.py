@@ -76,6 +76,8 @@ class RingFrames:
 
     def lookup(self, frame_id, stamp_ns):
         """``(R, p)`` of ``frame_id`` in the current ring, None for the current ring."""
+        if not isinstance(frame_id, str):
+            raise TypeError(f'frame_id must be a str, got {type(frame_id).__name__}')
         if frame_id == self.base:
             if self.change_ns is not None and stamp_ns < self.change_ns:
                 return self._in_current[self.number - 1]

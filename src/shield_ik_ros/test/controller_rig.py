@@ -109,13 +109,16 @@ class Rig:
 
     def violations(self):
         """Broken stream rules over every consecutive published pair, each pair judged by the
-        limits the stream was on for its second setpoint (a lowered limit is met by braking,
-        on the old limits until the stream is within the new ones)."""
+        limits the stream was on for its setpoints (a lowered limit is met by braking, on the
+        old limits until the stream is within the new ones: the looser of the two)."""
         out = []
         for k in range(1, len(self.rows)):
             a, b = self.rows[k - 1], self.rows[k]
+            # The first of a pair may still be on the old limits (braking onto new ones): the
+            # pair is judged by the looser of the two.
+            speed, accel = np.maximum(a[4][0], b[4][0]), np.maximum(a[4][1], b[4][1])
             out += stream_violations([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], [a[3], b[3]],
-                                     b[4][0], b[4][1], MACHINE.stroke_min, MACHINE.stroke_max)
+                                     speed, accel, MACHINE.stroke_min, MACHINE.stroke_max)
         return out
 
 

@@ -76,6 +76,16 @@ class StreamRecord:
                               d.accelerations.copy(), d.state))
         return published
 
+    def build_tick(self, tick_ns, period_ns, targets, speeds, stop=None):
+        """A ring-build tick (:meth:`SetpointDecider.hold_strokes`), recorded as :meth:`tick`."""
+        d = self.decider
+        published = d.hold_strokes(tick_ns, period_ns, targets, speeds, stop)
+        self.states.append(d.state)
+        if published:
+            self.rows.append((tick_ns, d.strokes.copy(), d.velocities.copy(),
+                              d.accelerations.copy(), d.state))
+        return published
+
     def arrays(self, start=0, stop=None):
         """(times s, strokes, velocities, accelerations) of rows[start:stop]: (N,), (N, n)."""
         rows = self.rows[start:stop]

@@ -166,6 +166,14 @@ def _moved(d, tgt=None, stop=None):
     return d
 
 
+def _ring_build(d):
+    """``d`` one ring-build tick on: cylinder 1 retracting 10 mm, the others held."""
+    targets = d.held.copy()
+    targets[0] -= 0.01
+    d.hold_strokes(T0 + 2 * PERIOD, PERIOD, targets, np.full(len(targets), 0.05))
+    return d
+
+
 def _stale(d):
     """``d`` a second on with no newer target than the one it had at T0."""
     d.tick(T0 + SEC, target(), T0, PERIOD)
@@ -216,7 +224,17 @@ IN_STATE = {
     TickState.HOLD_FAULT: _tick_raises,
     **{stop: _stopped_from_outside(stop, reason) for stop, reason in EXTERNAL_STOPS.items()},
     TickState.INACTIVE: lambda patch: _moved(tracking(), stop=TickState.INACTIVE),
+    TickState.RING_BUILD: lambda patch: _ring_build(tracking()),
 }
+
+
+def test_feasibility_during_a_ring_build_is_ok_saying_so():
+    d = IN_STATE[TickState.RING_BUILD](None)
+    assert d.state is TickState.RING_BUILD
+    r, v = feasibility(d)
+    assert r.level is Level.OK and 'ring build' in r.message
+    assert v['state'] == TickState.RING_BUILD.text
+    assert d.velocities[0] < 0.0 and not d.velocities[1:].any()    # only cylinder 1 moves
 
 
 def test_feasibility_waiting_for_feedback_is_warn():

@@ -530,7 +530,10 @@ def test_no_input_makes_the_logic_publish_a_bad_value_or_raise():
     assert not missing, missing
     # The stream exercised every state the logic can reach without a bug.
     reached = {state for state in TickState if states[state]}
-    assert reached == set(TickState) - {TickState.HOLD_GUARD, TickState.HOLD_FAULT}, states
+    # (The ring build's state comes from the controller's build, not from guidance: its
+    # stream is checked pair by pair in test_ring_build.py.)
+    assert reached == set(TickState) - {TickState.HOLD_GUARD, TickState.HOLD_FAULT,
+                                        TickState.RING_BUILD}, states
     assert checked_values > 100
     # Enough of each to mean something (seeded: the counts are the same on every run).
     assert min(reasons.values()) >= 100 and states[TickState.TRACKING] > 1000

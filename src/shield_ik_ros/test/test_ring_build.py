@@ -339,7 +339,7 @@ def test_ring_build_update_moves_states_only_at_rest_on_target():
     ring = ring_from_parameters(machine_values(), MACHINE)
     b = RingBuild(MACHINE, 1)
     from shield_ik_ros.ring_build import build_config
-    _, settings = build_config(machine_values(), MACHINE)
+    settings = build_config(machine_values(), MACHINE).settings
     position = MACHINE.retracted_position() + [ADVANCE, 0, 0]
     held = stroke_equation(MACHINE, position, IDENTITY)
     assert b.start(held, position, np.eye(3), ring, settings) is None

@@ -163,6 +163,20 @@ def test_every_state_is_reached_in_one_walk_and_the_stream_stays_safe(monkeypatc
     assert step(None) is TickState.WAITING
     assert step(at_rest(), n=2) is TickState.TRANSITION
     assert step(at_rest(), n=400) is TickState.TRACKING
+    # A ring build: cylinder 1 retracts 20 mm within 0.05 m/s, the others stay exactly; then
+    # back, and tracking again.
+    held = d.held.copy()
+    for back in (False, True):
+        targets = held.copy()
+        targets[0] -= 0.0 if back else 0.02
+        for _ in range(300):
+            tick[0] += PERIOD
+            record.build_tick(tick[0], PERIOD, targets, np.full(N, 0.05))
+        assert d.state is TickState.RING_BUILD
+        np.testing.assert_array_equal(d.strokes, targets)
+        assert not d.velocities.any()
+    d.end_build()
+    assert step(at_rest(), n=2) is TickState.TRACKING
     assert step(at_rest(), stamp=tick[0] - SEC) is TickState.HOLD_STALE
     assert step(at_rest(advance=3.0)) is TickState.HOLD_UNREACHABLE
     assert step(target(v=(0.3, 0.0, 0.0), w=ZERO, a=ZERO, alpha=ZERO)) is TickState.SCALED
