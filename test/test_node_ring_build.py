@@ -7,6 +7,8 @@ strokes, the reference changes (ring_transforms, the 'ring build' status), and t
 rules hold on every consecutive pair of setpoints.
 """
 
+import time
+
 import numpy as np
 from geometry_msgs.msg import TransformStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -28,7 +30,7 @@ PARAMS = {'require_feedback': True, 'rate_hz': 50.0, 'diagnostics_period_s': 0.2
           'limits.max_speed_m_s': 1.0, 'limits.max_accel_m_s2': 2.0,
           'ring_build.retract_speed_m_s': 0.5, 'ring_build.approach_speed_m_s': 0.2,
           'ring.segment_count': 3, 'following_error_max_m': 0.2,
-          'following_error_warn_m': 0.1}
+          'following_error_warn_m': 0.1, 'feedback_timeout_s': 3.0}
 
 
 def call(probe, client, timeout=TIMEOUT_S):
@@ -56,7 +58,8 @@ def test_whole_ring_build_on_fake_hydraulics(launch, tmp_path):
             assert client.wait_for_service(timeout_sec=TIMEOUT_S)
 
         def guidance():
-            probe.pose_pub.publish(pose_msg(POSITION, QUATERNION, probe.now_ns()))
+            # In ring 1's own frame: never ambiguous across the change of reference.
+            probe.pose_pub.publish(pose_msg(POSITION, QUATERNION, probe.now_ns(), 'ring_1'))
         # At rest on the held strokes, tracking the still target.
         assert probe.wait_for_tracking(every=guidance), proc.output()
         assert probe.spin_until(lambda: call(probe, clients['start']).success, every=guidance)
@@ -117,3 +120,34 @@ def test_whole_ring_build_on_fake_hydraulics(launch, tmp_path):
         assert stamp_ns(change) > 0
     finally:
         hydraulics.close()
+
+
+def test_markers_period_takes_effect(launch):
+    """machine_markers every markers_period_s; a run-time change takes effect, 0 stops them."""
+    from rclpy.parameter import Parameter
+    from visualization_msgs.msg import MarkerArray
+    from test_node_parameters import set_parameters
+    proc, probe = launch({'markers_period_s': 1.0})
+    arrivals = []
+    probe.node.create_subscription(MarkerArray, 'machine_markers',
+                                   lambda msg: arrivals.append((time.monotonic(), msg)), 10)
+
+    def guidance():
+        probe.pose_pub.publish(pose_msg(POSITION, QUATERNION, probe.now_ns()))
+    assert probe.spin_until(lambda: len(arrivals) >= 3, every=guidance), proc.output()
+    slow = np.diff([t for t, _ in arrivals[-3:]])
+    assert np.all(slow > 0.6), slow
+    namespaces = {m.ns for m in arrivals[-1][1].markers}
+    assert {'rings', 'shield', 'cylinders', 'tail_gap', 'label'} <= namespaces
+    assert all(r.successful for r in set_parameters(
+        probe, [Parameter('markers_period_s', value=0.2)]))
+    start = len(arrivals)
+    assert probe.spin_until(lambda: len(arrivals) >= start + 6, every=guidance)
+    fast = np.diff([t for t, _ in arrivals[start + 1:]])
+    assert np.median(fast) < 0.5, fast
+    assert all(r.successful for r in set_parameters(
+        probe, [Parameter('markers_period_s', value=0.0)]))
+    probe.spin_until(lambda: False, timeout=0.5, every=guidance)
+    stopped = len(arrivals)
+    probe.spin_until(lambda: False, timeout=2.0, every=guidance)
+    assert len(arrivals) == stopped

@@ -227,7 +227,7 @@ class ShieldIkNode(LifecycleNode):
                                                       self.on_joint_states, INPUT_QOS)
         self._pub_rings = self.create_publisher(TransformStamped, 'ring_transforms', RING_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, 'machine_markers', 10)
-        self._services = [self.create_service(
+        self._ring_services = [self.create_service(
             Trigger, f'~/ring_build/{step}', functools.partial(self.on_ring_step, step))
             for step in RING_COMMANDS]
 
@@ -247,7 +247,7 @@ class ShieldIkNode(LifecycleNode):
         for sub, _ in self._takes:
             self.destroy_subscription(sub)
         self.destroy_subscription(self._sub_feedback)
-        for service in self._services:
+        for service in self._ring_services:
             self.destroy_service(service)
         for pub in [p for p, _ in self._publishers_out] + [self._pub_diagnostics,
                                                            self._pub_estimate, self._pub_rings,

@@ -129,11 +129,11 @@ def default_segments(machine, count):
     for step in range(1, count):
         k = (step + 1) // 2
         centres.append(180.0 + (-k if step % 2 else k) * span)
-    segments = []
-    for centre in centres[:count]:
-        offset = (angles - centre + 180.0) % 360.0 - 180.0
-        members = np.flatnonzero((offset >= -span / 2) & (offset < span / 2))
-        segments.append(tuple(int(i) + 1 for i in members))
+    # Each cylinder behind the segment whose centre is nearest (one on a joint between two
+    # goes to the earlier): every cylinder in exactly one segment, whatever the rounding.
+    offsets = np.abs((angles[None, :] - np.array(centres)[:, None] + 180.0) % 360.0 - 180.0)
+    nearest = np.argmin(np.round(offsets, 9), axis=0)
+    segments = [tuple(int(i) + 1 for i in np.flatnonzero(nearest == j)) for j in range(count)]
     return tuple(s for s in segments if s)
 
 

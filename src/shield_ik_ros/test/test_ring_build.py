@@ -302,10 +302,16 @@ def test_ring_pose_stamped_before_the_change_means_the_old_ring():
 
 
 # --------------------------------------------------------------------------- pieces
-def test_default_segments_cover_every_cylinder_once_invert_first_key_last():
-    segments = default_segments(MACHINE, 6)
+@pytest.mark.parametrize('count', range(1, 13))
+def test_default_segments_cover_every_cylinder_once(count):
+    segments = default_segments(MACHINE, count)
     flat = [m for s in segments for m in s]
     assert sorted(flat) == list(range(1, N + 1))
+    assert len(segments) == count
+
+
+def test_default_segments_invert_first_key_last():
+    segments = default_segments(MACHINE, 6)
     angles = MACHINE.clock_angles_deg
     first = np.array([angles[m - 1] for m in segments[0]])
     last = np.array([angles[m - 1] for m in segments[-1]])
