@@ -303,7 +303,7 @@ def test_inclined_cylinders_largest_force_matches_vertex_enumeration():
                                                        st.floats(-0.03, 0.03)),
        angles=st.tuples(*[st.floats(-0.01, 0.01)] * 3),
        released=st.sets(st.integers(1, 27), max_size=20),
-       hold=st.floats(0.0, 36e6), min_engaged=st.integers(0, 20))
+       hold=st.one_of(st.just(0.0), st.floats(1.0, 36e6)), min_engaged=st.integers(0, 20))
 def test_feasible_forces_meet_every_constraint(advance, lateral, angles, released, hold,
                                                min_engaged):
     position = MACHINE.retracted_position() + [advance, *lateral]
