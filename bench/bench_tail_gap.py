@@ -8,6 +8,9 @@ interleaved rounds so that noise on the shared machine hits both versions alike:
 * ``solve(machine, P, R, velocity=..., ...)`` at one pose (rotation matrix);
 * ``solve(machine, target)``, the node's per-tick form;
 * ``solve`` of a 10,000-pose batch (the Eq. 37 run);
+* the same on this tree's machine with the gap limit on (``limits.min_tail_gap_m: 0.02``; the
+  default file leaves it off): the single-pose path does the same work either way, the batch
+  path computes the gap rows only when a limit needs them;
 * ``tail_gaps`` alone at one pose and over the batch (after only; what reading the gaps
   without the rest costs).
 
@@ -37,8 +40,8 @@ sys.path.insert(0, HERE)
 
 from bench_core import (interleaved, load_other_version, machine_info, motion,  # noqa: E402
                         quantile)
-from shield_ik_core import (default_machine, paper_trajectory, solve, tail_gaps,  # noqa: E402
-                            Target)
+from shield_ik_core import (default_machine, machine_from_parameters,  # noqa: E402
+                            paper_trajectory, solve, tail_gaps, Target)
 
 COUNT = 10_000
 SINGLE = ('solve, rotation matrix', 'solve(machine, target)')
@@ -60,6 +63,13 @@ def default_baseline():
 
 
 def batch_times(fn, runs):
+    """Per-call times (ns) of ``runs`` calls after one untimed call.
+
+    The untimed call lets the allocator settle: glibc serves a block larger than any freed one
+    with fresh pages (its mmap threshold follows the largest block freed), so the first call
+    after the other version's smaller blocks would pay for page faults, not for the kinematics.
+    """
+    fn()
     times = []
     for _ in range(runs):
         t0 = time.perf_counter_ns()
@@ -68,9 +78,11 @@ def batch_times(fn, runs):
     return times
 
 
-def measure(before, rounds, calls, batch_runs):
+def measure(before, before_config, rounds, calls, batch_runs):
     """Per-call times (ns) of every candidate, before and after, interleaved."""
-    after_m, before_m = default_machine(), before.default_machine()
+    # The baseline's own default file (its default_config_path finds this tree's package).
+    after_m, before_m = default_machine(), before.load_machine(before_config)
+    limited = machine_from_parameters({'limits.min_tail_gap_m': 0.02})
     traj = paper_trajectory(np.array([25.0]), after_m.retracted_position())
     pose = (traj.positions[0], traj.rotations[0], traj.velocities[0],
             traj.angular_velocities[0], traj.accelerations[0], traj.angular_accelerations[0])
@@ -89,11 +101,14 @@ def measure(before, rounds, calls, batch_runs):
         ('before', SINGLE[0]): lambda: before.solve(before_m, pose[0], pose[1], **kw),
         ('after', SINGLE[1]): lambda: solve(after_m, after_target),
         ('before', SINGLE[1]): lambda: before.solve(before_m, before_target),
+        ('limit on', SINGLE[0]): lambda: solve(limited, pose[0], pose[1], **kw),
+        ('limit on', SINGLE[1]): lambda: solve(limited, after_target),
         ('after', 'tail_gaps, one pose'): lambda: tail_gaps(after_m, pose[0], pose[1]),
     }
     times = interleaved(candidates, rounds, calls)
     for _ in range(2):                  # interleave the batch runs as well
-        for who, m, fn in (('after', after_m, solve), ('before', before_m, before.solve)):
+        for who, m, fn in (('after', after_m, solve), ('before', before_m, before.solve),
+                           ('limit on', limited, solve)):
             times.setdefault((who, BATCH), []).extend(
                 batch_times(lambda: fn(m, *batch, **bkw), batch_runs))
         times.setdefault(('after', 'tail_gaps, 10,000 poses'), []).extend(
@@ -102,17 +117,19 @@ def measure(before, rounds, calls, batch_runs):
 
 
 def table(medians, p90):
-    lines = ['| measurement | before | after | after / before | after p90 |',
-             '|---|---|---|---|---|']
+    lines = ['| measurement | before | after | after / before | after p90 | limit on | '
+             'limit on / before |', '|---|---|---|---|---|---|---|']
     for name in SINGLE + (BATCH,):
         unit, scale = ('ms', 1e6) if name == BATCH else ('us', 1e3)
         b, a = medians[('before', name)] / scale, medians[('after', name)] / scale
+        on = medians[('limit on', name)] / scale
         lines.append(f'| {name} | {b:.2f} {unit} | {a:.2f} {unit} | {a / b:.3f}x | '
-                     f'{p90[("after", name)] / scale:.2f} {unit} |')
+                     f'{p90[("after", name)] / scale:.2f} {unit} | {on:.2f} {unit} | '
+                     f'{on / b:.3f}x |')
     for name, unit, scale in (('tail_gaps, one pose', 'us', 1e3),
                               ('tail_gaps, 10,000 poses', 'ms', 1e6)):
         lines.append(f'| {name} (alone) | | {medians[("after", name)] / scale:.2f} {unit} | | '
-                     f'{p90[("after", name)] / scale:.2f} {unit} |')
+                     f'{p90[("after", name)] / scale:.2f} {unit} | | |')
     return '\n'.join(lines)
 
 
@@ -136,12 +153,13 @@ def main(argv=None):
             revision = args.baseline or default_baseline()
             path = extract(revision, tmp)
         before = load_other_version(path)
+        config = os.path.join(path, 'shield_ik_core', 'config', 'paper_machine.yaml')
         rounds, calls, batch_runs = (5, 200, 2) if args.quick else (30, 1000, 5)
-        runs = [measure(before, rounds, calls, batch_runs) for _ in range(args.runs)]
+        runs = [measure(before, config, rounds, calls, batch_runs) for _ in range(args.runs)]
     medians = {k: statistics.median(statistics.median(r[k]) for r in runs) for k in runs[0]}
     p90 = {k: statistics.median(quantile(r[k], 0.9) for r in runs) for k in runs[0]}
-    ratios = [[statistics.median(r[('after', n)]) / statistics.median(r[('before', n)])
-               for n in SINGLE + (BATCH,)] for r in runs]
+    ratios = [[statistics.median(r[(who, n)]) / statistics.median(r[('before', n)])
+               for who in ('after', 'limit on') for n in SINGLE + (BATCH,)] for r in runs]
     text = table(medians, p90)
     print(text)
     if args.out:
@@ -161,11 +179,11 @@ def main(argv=None):
             '',
             text,
             '',
-            'Ratio after / before of the medians, per run (single matrix, single target, '
-            'batch):',
+            'Ratios to before of the medians, per run:',
             '',
-            '| run | solve, matrix | solve(target) | batch |',
-            '|---|---|---|---|',
+            '| run | after: solve, matrix | solve(target) | batch | limit on: solve, matrix | '
+            'solve(target) | batch |',
+            '|---|---|---|---|---|---|---|',
             per_run,
             '',
             'What the single-pose path does more: six Python float products for the parameter '
@@ -174,7 +192,13 @@ def main(argv=None):
             'one view for the division by q that now skips the gap rows. The gaps themselves '
             '(a maximum and a square root) are computed on first access of '
             '`IKSolution.tail_gaps`, like the sway angles. The batch path computes the two '
-            'squared distances per cylinder and pose in its chunk loop.',
+            'squared distances per cylinder and pose in its chunk loop only with the gap '
+            'limit on (one 27 x 2 by 2 x 1024 matrix product and eight elementwise '
+            'operations per chunk of 512 poses); without it, `tail_gaps` computes them on '
+            'first access. Its result block has 12 rows instead of 10 either way. Each batch '
+            'measurement follows one untimed call of the same version, so that the allocator '
+            'has settled on the larger block (a first call after the smaller blocks of the '
+            'other version pays for fresh pages; measured up to 2x on this machine).',
             '',
             '## Machine',
             '',

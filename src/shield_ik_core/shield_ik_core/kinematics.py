@@ -334,20 +334,39 @@ def strokes(machine, position, orientation=None):
 
 
 def _gap_distances2(tail, r00, r10, r20, px, py, pz):
-    """Squared distances (m^2) of the ring surface points from the shield axis.
+    """Squared distances (m^2) of the ring surface points from the shield axis, shape (n, N).
 
     At the ring's front face (x_s = 0) and at the tail station (x_s = x of P - L R x), with
-    ``w = Q - P`` and the axis ``a = R x``: ``|w|^2 - (w . a)^2``. Pose entries broadcast
-    against the surface points' (n, 1) columns: give them shape (chunk,) for (n, chunk).
+    ``w = Q - P`` and the axis ``a = R x``: ``|w|^2 - (w . a)^2``, where (as in the single-pose
+    path) ``|w|^2 = w_x^2 + |P_yz|^2 + rho^2 - 2 P_yz . Q_yz`` and
+    ``w . a = Q_yz . a_yz - P_yz . a_yz + w_x a_x``. The two products with Q_yz are one
+    matrix product. Pose entries have shape (N,).
     """
-    qy, qz = tail['surface_T'][:, :, None]
-    wy, wz = qy - py, qz - pz
-    lateral2 = wy * wy + wz * wz
-    along = wy * r10 + wz * r20                   # (w . a) without its x term
-    face = along - px * r00                       # w_x = -p_x at the face
+    n = tail['surface_T'].shape[1]
+    count = len(px)
+    pose = np.empty((2, 2 * count))
+    pose[0, :count], pose[1, :count] = -2.0 * py, -2.0 * pz
+    pose[0, count:], pose[1, count:] = r10, r20
+    products = tail['surface'].dot(pose)           # (n, 2N): -2 P_yz . Q_yz, Q_yz . a_yz
+    lateral = py * py + pz * pz + tail['rho2']
+    pa = py * r10 + pz * r20
     lr = tail['tail_length'] * r00
-    back = along - lr * r00                       # w_x = -L r00 at the tail station
-    return px * px + lateral2 - face * face, lr * lr + lateral2 - back * back
+    face = products[:, count:] - (pa + px * r00)
+    back = products[:, count:] - (pa + lr * r00)
+    base = products[:, :count]
+    return (base + (px * px + lateral)) - face * face, (base + (lr * lr + lateral)) - back * back
+
+
+def _gaps_of_poses(tail, axes, positions):
+    """Tail gaps (n, N) of N poses from their axes R x and positions (3, N), in chunks."""
+    count = axes.shape[1]
+    out = np.empty((tail['surface'].shape[0], count))
+    with np.errstate(all='ignore'):                 # non-finite in, non-finite out
+        for k0 in range(0, count, _CHUNK):
+            sl = slice(k0, k0 + _CHUNK)
+            out[:, sl] = _gaps_from_distances2(tail, *_gap_distances2(tail, *axes[:, sl],
+                                                                      *positions[:, sl]))
+    return out
 
 
 def _gaps_from_distances2(tail, face2, tail2):
@@ -394,11 +413,10 @@ def tail_gaps(machine, position, orientation=None):
     if tail is None:
         return np.full(shape + (machine.cylinder_count,), np.nan)
     count = math.prod(shape)
-    p = np.broadcast_to(position, shape + (3,)).reshape(count, 3).T
-    a = np.broadcast_to(rotation[..., :, 0], shape + (3,)).reshape(count, 3).T   # R x
-    with np.errstate(over='ignore', invalid='ignore'):      # non-finite in, non-finite out
-        face2, tail2 = _gap_distances2(tail, a[0], a[1], a[2], p[0], p[1], p[2])
-        gaps = _gaps_from_distances2(tail, face2, tail2)     # (n, count)
+    p = np.ascontiguousarray(np.broadcast_to(position, shape + (3,)).reshape(count, 3).T)
+    a = np.ascontiguousarray(np.broadcast_to(rotation[..., :, 0], shape + (3,))
+                             .reshape(count, 3).T)                             # R x
+    gaps = _gaps_of_poses(tail, a, p)                                          # (n, count)
     return np.ascontiguousarray(gaps.T).reshape(shape + (machine.cylinder_count,))
 
 
@@ -495,24 +513,36 @@ def _build_tables(machine):
     vmax, amax = der['vmax'] * (1.0 + RATE_TOLERANCE), der['amax'] * (1.0 + RATE_TOLERANCE)
     lo[_VELOCITY], hi[_VELOCITY] = -vmax, vmax
     lo[_ACCELERATION], hi[_ACCELERATION] = -amax, amax
-    tail = der['tail'] or {'surface_T': np.zeros((2, n)), 'rho2': 0.0, 'tail_length': 0.0,
-                           'inner_radius': math.nan, 'min_gap': None,
-                           'max_distance2': math.inf}
+    tail = der['tail'] or {'surface_T': np.zeros((2, n)), 'surface': np.zeros((n, 2)),
+                           'rho2': 0.0, 'tail_length': 0.0, 'inner_radius': math.nan,
+                           'min_gap': None, 'max_distance2': math.inf}
     hi[_GAP_FACE] = hi[_GAP_TAIL] = tail['max_distance2']
     axes = der['ring_axes_T']
     if axes is not None:
         lo[_COS_RING] = -np.inf         # the ring sway is checked against each cylinder's axis
+    # The gap rows are in the result block only when a gap limit needs them; otherwise
+    # IKSolution.tail_gaps computes the gaps from the pose on first access.
+    gap_limit = tail['min_gap'] is not None
+    rows = _ROWS if gap_limit else _GAP_FACE
+    products = len(_LEFT) if gap_limit else len(_LEFT) - 4
+    features = [der['shield_T'], np.ones((1, n)), der['ring_T']]
     kb = _base_matrix_index()
+    if gap_limit:
+        features.append(tail['surface_T'])
+    else:
+        kb = kb[:, :7]
+    left, right = _LEFT[:products], _RIGHT[:products]
     group_t = der['group_matrix_T']
-    checked = (_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION, _GAP_FACE, _GAP_TAIL)
+    checked = (_COS_RING, _COS_SHIELD, _LENGTH, _VELOCITY, _ACCELERATION, _GAP_FACE,
+               _GAP_TAIL)[:5 + 2 * gap_limit]
     return {
-        'features': np.ascontiguousarray(np.vstack([der['shield_T'], np.ones((1, n)),
-                                                    der['ring_T'], tail['surface_T']])),
-        'take': kb[_LEFT + _RIGHT],                 # (44, 7) indices into p
-        'half': len(_LEFT),
+        'features': np.ascontiguousarray(np.vstack(features)),     # (9 or 7, n)
+        'take': kb[left + right],                   # (54, 9) or (46, 7) indices into p
+        'half': products,
+        'rows': rows,                               # 12 or 10
         'steering_rows': np.array([_COS_RING, 4, 5]),     # u_x, (r x u)_y, (r x u)_z
-        'sum': _summing_matrix(),
-        'lo': lo, 'hi': hi,
+        'sum': _summing_matrix()[:rows, :products],
+        'lo': lo[:rows], 'hi': hi[:rows],
         # Bounds equal for all cylinders: the batch path checks min and max over cylinders.
         'uniform': all(np.all(lo[j] == lo[j, 0]) and np.all(hi[j] == hi[j, 0]) for j in checked),
         'closed': closed,
@@ -522,6 +552,7 @@ def _build_tables(machine):
         'max_condition': machine.max_condition_number,
         'shield_T': der['shield_T'], 'ring_T': der['ring_T'],
         'tail': tail, 'rho2': tail['rho2'], 'tail_length': tail['tail_length'],
+        'gap_limit': gap_limit,
         # Per-cylinder ring axes (3, n) or None (all x), and the sway limit's cosine.
         'ring_axes': axes, 'cos_sway': der['cos_sway'],
     }
@@ -565,9 +596,11 @@ class IKSolution:
     accelerations: np.ndarray
     steering_condition: object
     feasible: object
-    _rows: np.ndarray = None        # the result block (..., 12, n)
+    _rows: np.ndarray = None        # the result block (..., 12 or 10, n)
     _shield_axis: object = None     # R x_B, shape (..., 3)
     _inputs: np.ndarray = None      # the batch path's inputs (24, N) when some are out of range
+    _position: object = None        # P, shape (..., 3): for the tail gaps when not in _rows
+    _gap_rows: bool = True          # the gap rows of _rows hold the squared distances
 
     @property
     def group_names(self):
@@ -599,6 +632,10 @@ class IKSolution:
         tail = self.machine.derived['tail']
         if tail is None:
             return np.full(np.shape(self.strokes), np.nan)
+        if not self._gap_rows:      # a batch without the gap limit: computed now, from the poses
+            gaps = _gaps_of_poses(tail, np.reshape(self._shield_axis, (-1, 3)).T,
+                                  np.reshape(self._position, (-1, 3)).T)
+            return np.ascontiguousarray(gaps.T).reshape(np.shape(self.strokes))
         rows = self._rows
         with np.errstate(invalid='ignore'):         # NaN in, NaN out
             return _gaps_from_distances2(tail, rows[..., _GAP_FACE, :], rows[..., _GAP_TAIL, :])
@@ -673,11 +710,13 @@ class IKSolution:
         }
 
 
-def _result(machine, tables, rows, condition, feasible, shield_axis, inputs=None):
-    """Wrap a result block (..., 10, n) in an :class:`IKSolution` (views, no copies)."""
+def _result(machine, tables, rows, condition, feasible, shield_axis, inputs, position,
+            gap_rows):
+    """Wrap a result block (..., 12 or 10, n) in an :class:`IKSolution` (views, no copies)."""
     return IKSolution(
         machine, rows[..., _LENGTH, :] - tables['closed'], rows[..., _VELOCITY, :],
-        rows[..., _ACCELERATION, :], condition, feasible, rows, shield_axis, inputs)
+        rows[..., _ACCELERATION, :], condition, feasible, rows, shield_axis, inputs, position,
+        gap_rows)
 
 
 # --------------------------------------------------------------------------- condition number
@@ -755,10 +794,7 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
     m01, m10 = wxy - az, wxy + az
     m02, m20 = wxz + ay, wxz - ay
     m12, m21 = wyz - ax, wyz + ax
-    # Tail gap (a = R x_B, L the tail length): see the parameter vector p above.
     pa = px * r00 + py * r10 + pz * r20
-    lat2 = py * py + pz * pz + tables['rho2']
-    lr = tables['tail_length'] * r00
     params = [
         r00, r01, r02, r10, r11, r12, r20, r21, r22,
         wy * r20 - wz * r10, wy * r21 - wz * r11, wy * r22 - wz * r12,     # [omega]x R
@@ -772,15 +808,23 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
         m20 * r02 + m21 * r12 + m22 * r22,
         px, py, pz, vx, vy, vz, bx, by, bz,
         pa, -r00, -r10, -r20,
-        0.0, 1.0, -1.0,
-        -pa, -(pa - px * r00 + lr * r00), px * px + lat2, lr * lr + lat2, -2.0 * py, -2.0 * pz]
+        0.0, 1.0, -1.0]
+    gap_limit = tables['gap_limit']
+    if gap_limit:       # the tail gap's entries of p (a = R x_B, L the tail length), see above
+        lat2 = py * py + pz * pz + tables['rho2']
+        lr = tables['tail_length'] * r00
+        params += (-pa, -(pa - px * r00 + lr * r00), px * px + lat2, lr * lr + lat2, -2.0 * py,
+                   -2.0 * pz)
     k = np.fromiter(params, float, len(params)).take(tables['take'])
     # ndarray.dot: the same BLAS call as @ with less per-call overhead.
     y = k.dot(tables['features'])                  # Eq. 5-7 and the hinge velocities, (54, n)
     half = tables['half']
-    rows = tables['sum'].dot(y[:half] * y[half:])  # dot and cross products, (12, n)
+    rows = tables['sum'].dot(y[:half] * y[half:])  # dot and cross products, (12 or 10, n)
     q = np.sqrt(rows[_LENGTH])                     # q_i = L + l_i (Eq. 8, 10), > 0
-    rows[:_GAP_FACE] /= q                          # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
+    if gap_limit:                                  # u, r x u (Eq. 19), cos, q, l' (Eq. 20)
+        rows[:_GAP_FACE] /= q                      # (not the gaps' squared distances)
+    else:
+        rows /= q
     # Exact acceleration (docs/conventions.md): l'' = (|b|^2 + d . e - l'^2) / q.
     ldot = rows[_VELOCITY]
     rows[_ACCELERATION] -= ldot * ldot / q
@@ -802,7 +846,8 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
     feasible = within and (condition <= max_condition if max_condition
                            else condition < math.inf)
     return IKSolution(machine, rows[_LENGTH] - tables['closed'], ldot, rows[_ACCELERATION],
-                      condition, feasible, rows, (r00, r10, r20))
+                      condition, feasible, rows, (r00, r10, r20), None, (px, py, pz),
+                      gap_limit)
 
 
 def _batch(machine, tables, position, rotation, v, w, a, alpha):
@@ -830,11 +875,13 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
     # cylinders, which propagate NaN.
     lo_all, hi_all = tables['lo'], tables['hi']
     uniform = tables['uniform']
-    tail, axes = tables['tail'], tables['ring_axes']
+    # The gap rows only with an active gap limit; otherwise tail_gaps computes them on access.
+    tail = tables['tail'] if tables['gap_limit'] else None
+    axes = tables['ring_axes']
     lo, hi = lo_all[_COS_SHIELD:, :, None], hi_all[_LENGTH:, :, None]
     cos_ring_lo = lo_all[_COS_RING][:, None]
-    # Result block laid out (12, n, count); `rows` below is a (count, 12, n) view of it.
-    block_all = np.empty((_ROWS, n, count))
+    # Result block laid out (rows, n, count); `rows` below is a (count, rows, n) view of it.
+    block_all = np.empty((tables['rows'], n, count))
     cyl_ok = np.empty(count, dtype=bool)
     gram = np.empty((6, count))
     with np.errstate(all='ignore'):     # NaN inputs give NaN results, reported as infeasible
@@ -869,11 +916,12 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
             ldot = np.multiply(d0 * b0 + d1 * b1 + d2 * b2, inv, out=block[_VELOCITY])
             np.multiply(b0 * b0 + b1 * b1 + b2 * b2 + (d0 * e0 + d1 * e1 + d2 * e2)
                         - ldot * ldot, inv, out=block[_ACCELERATION])
-            block[_GAP_FACE], block[_GAP_TAIL] = _gap_distances2(tail, r00, r10, r20, px, py,
-                                                                 pz)
+            if tail is not None:        # only with a gap limit (see _build_tables)
+                block[_GAP_FACE], block[_GAP_TAIL] = _gap_distances2(tail, r00, r10, r20, px,
+                                                                     py, pz)
             if uniform:
-                low = np.minimum.reduce(block[_COS_SHIELD:], axis=1)       # (6, chunk)
-                high = np.maximum.reduce(block[_LENGTH:], axis=1)          # (5, chunk)
+                low = np.minimum.reduce(block[_COS_SHIELD:], axis=1)       # (6 or 4, chunk)
+                high = np.maximum.reduce(block[_LENGTH:], axis=1)          # (5 or 3, chunk)
                 ok = np.minimum.reduce(block[_COS_RING], axis=0) >= lo_all[_COS_RING, 0]
                 ok &= (low >= lo[:, 0]).all(axis=0)
                 ok &= (high <= hi[:, 0]).all(axis=0)
@@ -902,12 +950,13 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
     if not in_range.all():
         feasible &= in_range
         inputs = pose
-    rows = block_all.transpose(2, 0, 1).reshape(shape + (_ROWS, n))
+    rows = block_all.transpose(2, 0, 1).reshape(shape + (tables['rows'], n))
     condition, feasible = condition.reshape(shape), feasible.reshape(shape)
     if feasible.ndim == 0:
         condition, feasible = float(condition), bool(feasible)
     return _result(machine, tables, rows, condition, feasible,
-                   pose[[0, 3, 6]].T.reshape(shape + (3,)), inputs)
+                   pose[[0, 3, 6]].T.reshape(shape + (3,)), inputs,
+                   pose[9:12].T.reshape(shape + (3,)), tables['gap_limit'])
 
 
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -1138,7 +1187,7 @@ def _violations(sol):
     tables = _tables(m)
     n = m.cylinder_count
     single = np.ndim(sol.strokes) == 1
-    rows = sol._rows.reshape((-1, _ROWS, n))
+    rows = sol._rows.reshape((-1, tables['rows'], n))
     count = rows.shape[0]
     lo_ok = rows >= tables['lo']          # the comparisons behind `feasible`
     hi_ok = rows <= tables['hi']
@@ -1160,10 +1209,13 @@ def _violations(sol):
             # The angles are only computed when some sway limit is broken.
             values = getattr(sol, name + '_deg').reshape(count, n) if broken.any() else strokes
             checks[name] = (broken, values, m.max_sway_angle_deg)
-    if der['tail'] is not None:
+    if tables['gap_limit']:
         broken = ~(hi_ok[:, _GAP_FACE] & hi_ok[:, _GAP_TAIL])
         values = sol.tail_gaps.reshape(count, n) if broken.any() else strokes
-        checks['tail_gap'] = (broken, values, der['tail']['min_gap'] or -math.inf)
+        checks['tail_gap'] = (broken, values, der['tail']['min_gap'])
+    elif der['tail'] is not None:       # no limit: only an undefined (NaN) gap is reported
+        values = sol.tail_gaps.reshape(count, n)
+        checks['tail_gap'] = (np.isnan(values), values, -math.inf)
     conditions = np.atleast_1d(sol.steering_condition).ravel()
     limit_c = m.max_condition_number
     with np.errstate(invalid='ignore'):

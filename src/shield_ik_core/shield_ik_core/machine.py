@@ -587,6 +587,7 @@ def _tail_tables(tail, ring):
     gap = tail.min_gap_m
     return {
         'surface_T': np.ascontiguousarray((rho * lateral / radius[:, None]).T),
+        'surface': np.ascontiguousarray(rho * lateral / radius[:, None]),     # (n, 2)
         'rho2': rho * rho,
         'tail_length': tail.tail_length_m,
         'inner_radius': inner,

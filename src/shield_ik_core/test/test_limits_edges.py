@@ -15,7 +15,7 @@ from core_reference import motion, rot_y, rot_z
 from shield_ik_core import (default_machine, Machine, matrix_from_quaternion,
                             quaternion_from_matrix, rotation_exp, solve, strokes, TailClearance,
                             twist_from_poses)
-from shield_ik_core.kinematics import _ROWS, LIMITS, RATE_TOLERANCE, Violation
+from shield_ik_core.kinematics import LIMITS, RATE_TOLERANCE, Violation
 
 N = 10
 
@@ -230,7 +230,7 @@ def _reference_violations(sol, inputs=None):
     inputs = inputs or {}
     m = sol.machine
     n = m.cylinder_count
-    rows = sol._rows.reshape((-1, _ROWS, n))
+    rows = sol._rows.reshape((-1, sol._rows.shape[-2], n))   # 12 rows with a gap limit, or 10
     from shield_ik_core.kinematics import _tables
     tables = _tables(m)
     lo_ok, hi_ok = rows >= tables['lo'], rows <= tables['hi']
@@ -249,10 +249,9 @@ def _reference_violations(sol, inputs=None):
     if m.tail_clearance is not None:
         # The gap itself against the minimum less 1 nm (solve compares squared distances).
         gap = np.reshape(sol.tail_gaps, strokes_.shape)
-        bound = m.tail_clearance.min_gap_m
-        within = np.ones(rows.shape, bool)
-        within[:, 10] = gap >= (bound or -math.inf) - 1e-9
-        checks.append(('tail_gap', 10, within, gap, bound or -math.inf))
+        bound = m.tail_clearance.min_gap_m or -math.inf
+        within = (gap >= bound - 1e-9)[:, None, :]
+        checks.append(('tail_gap', 0, within, gap, bound))
     conditions = np.atleast_1d(sol.steering_condition).ravel()
     out = []
     for k in range(rows.shape[0]):

@@ -145,6 +145,25 @@ def test_disabled_limit_still_computes_the_gaps_and_no_data_gives_nan():
     assert not [v for v in sol.violations if v.limit == 'tail_gap']
 
 
+def test_without_the_limit_a_batch_computes_the_gaps_on_access_the_same():
+    # The batch path leaves the gap rows out when no limit needs them (docs/rings.md).
+    off = default_machine()
+    rng = np.random.default_rng(4)
+    position = P0 + np.column_stack([rng.uniform(0, 2, 6), rng.normal(0, 0.02, (6, 2))])
+    rotation = np.stack([rot_z(a) @ rot_y(b) for a, b in rng.normal(0, 0.004, (6, 2))])
+    batch = solve(off, position.reshape(2, 3, 3), rotation.reshape(2, 3, 3, 3))
+    assert batch.tail_gaps.shape == (2, 3, 27)
+    for k in range(6):
+        want = reference_gaps(position[k], rotation[k])
+        np.testing.assert_allclose(batch.tail_gaps.reshape(6, 27)[k], want, atol=1e-12)
+        np.testing.assert_allclose(solve(off, position[k], rotation[k]).tail_gaps, want,
+                                   atol=1e-12)
+    nan = solve(off, np.stack([P0, [math.nan, 0, 0]]), np.eye(3))
+    assert np.isnan(nan.tail_gaps[1]).all() and np.isfinite(nan.tail_gaps[0]).all()
+    assert {v.limit for v in nan.violations if v.sample == 1} >= {'tail_gap', 'input'}
+    assert not [v for v in nan.violations if v.sample == 0]
+
+
 def test_tail_gaps_take_any_batch_shape_and_quaternions():
     rng = np.random.default_rng(8)
     position = P0 + np.stack([rng.uniform(0, 2, (4, 5)), rng.normal(0, 0.01, (4, 5)),
