@@ -186,19 +186,20 @@ def main(argv=None):
             '|---|---|---|---|---|---|---|',
             per_run,
             '',
-            'What the single-pose path does more: six Python float products for the parameter '
-            'vector, four more rows in the gathered matrix K and the product block (54 x 9 '
-            'instead of 44 x 7), two more rows in the result and its limit comparison, and '
-            'one view for the division by q that now skips the gap rows. The gaps themselves '
-            '(a maximum and a square root) are computed on first access of '
-            '`IKSolution.tail_gaps`, like the sway angles. The batch path computes the two '
-            'squared distances per cylinder and pose in its chunk loop only with the gap '
-            'limit on (one 27 x 2 by 2 x 1024 matrix product and eight elementwise '
-            'operations per chunk of 512 poses); without it, `tail_gaps` computes them on '
-            'first access. Its result block has 12 rows instead of 10 either way. Each batch '
-            'measurement follows one untimed call of the same version, so that the allocator '
-            'has settled on the larger block (a first call after the smaller blocks of the '
-            'other version pays for fresh pages; measured up to 2x on this machine).',
+            'What the single-pose path does more. Without a gap limit (the default file): the '
+            'same matrices as before, one branch on the ring axes and one on the gap limit, '
+            'and three more fields in the result; the gaps are computed on first access of '
+            '`IKSolution.tail_gaps` (from the pose, like the sway angles from the result). '
+            'With the limit: six more Python float products for the parameter vector, four '
+            'more rows in the gathered matrix K and the product block (54 x 9 instead of 46 x '
+            '7), two more result rows (the squared distances, checked against (R_s - min gap)^2 '
+            'with the rest) and a slice for the division by q that skips them. The batch '
+            'path, with the limit, computes the squared distances per chunk of 512 poses (one '
+            '27 x 2 by 2 x 1024 matrix product and eight elementwise operations) into a result '
+            'block of 12 rows instead of 10; without it nothing more. Each batch measurement '
+            'follows one untimed call of the same version, so that the allocator has settled '
+            'on the block size (a first call after the smaller blocks of the other version '
+            'pays for fresh pages; measured up to 2x on this machine).',
             '',
             '## Machine',
             '',

@@ -98,8 +98,7 @@ def build_ring_mjcf(machine, ring, position, rotation, tail_x=0.0, probes=None):
         f'axisangle="{_fmt(axis)} {angle:.17g}">',
         f'      <geom name="next_ring" type="cylinder" fromto="{-ring.width_m:.17g} 0 0 0 0 0" '
         f'size="{rho:.17g}"/>',
-        # Its front face as a plane (normal forward): MuJoCo's plane-sphere distance is exact,
-        # its cylinder-cap distance of a tilted cylinder is not (1e-3 m at a 3 deg tilt).
+        # Its front face as a plane (normal forward) for the shoes' signed distances.
         f'      <geom name="next_face" type="plane" zaxis="1 0 0" size="{rho:.17g} '
         f'{rho:.17g} 0.1"/>',
     ]
