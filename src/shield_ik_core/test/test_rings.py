@@ -13,8 +13,8 @@ import pytest
 
 from core_reference import rot_x, rot_y, rot_z
 from shield_ik_core import (attached_machine, ConfigError, contact_strokes, default_machine,
-                            machine_from_parameters, next_ring_pose, Ring, ring_from_parameters,
-                            solve)
+                            Machine, machine_from_parameters, next_ring_pose, Ring,
+                            ring_from_parameters, solve)
 
 MACHINE = default_machine()
 RING = Ring(1.5, 0.04, 90.0, 6.3)
@@ -328,3 +328,31 @@ def test_property_face_widths_frame_round_trip_and_contact(ring, pose):
     strokes = contact_strokes(MACHINE, ring, position + [ring.width_m, 0, 0], turn)
     shoes = shoe_points(MACHINE, ring, position + [ring.width_m, 0, 0], turn, strokes)
     np.testing.assert_allclose(shoes[:, 0], 0.0, atol=1e-11)
+
+
+def test_constructor_arguments_rebuild_the_machine_with_its_limits_off_and_on():
+    machine = machine_from_parameters({'limits.max_speed_m_s': 0.0, 'limits.min_tail_gap_m': 0.03})
+    again = Machine(**machine.constructor_arguments())
+    for name in ('ring_points', 'shield_points', 'closed_lengths', 'stroke_min', 'stroke_max'):
+        np.testing.assert_array_equal(getattr(again, name), getattr(machine, name))
+    assert np.isinf(again.limit_bounds.max_speed).all()                # still off
+    np.testing.assert_array_equal(again.limit_bounds.max_accel, machine.limit_bounds.max_accel)
+    assert again.tail_clearance == machine.tail_clearance
+    assert again.groups == machine.groups and again.ring_axes is None
+    attached = attached_machine(MACHINE, RING, mixed())
+    np.testing.assert_array_equal(Machine(**attached.constructor_arguments()).ring_axes,
+                                  attached.ring_axes)
+
+
+@pytest.mark.parametrize('axes, message', [
+    (np.tile([1.1, 0.0, 0.0], (27, 1)), 'unit vectors'),
+    (np.tile([-1.0, 0.0, 0.0], (27, 1)), 'positive x'),
+    (np.ones((26, 3)), 'shape'),
+    (np.full((27, 3), math.nan), 'finite'),
+])
+def test_ring_axes_must_be_unit_and_forward(axes, message):
+    args = MACHINE.constructor_arguments()
+    args['ring_axes'] = axes
+    with pytest.raises(ConfigError, match=message) as info:
+        Machine(**args)
+    assert info.value.parameter == 'ring_axes'
