@@ -342,7 +342,6 @@ def _gap_distances2(tail, r00, r10, r20, px, py, pz):
     ``w . a = Q_yz . a_yz - P_yz . a_yz + w_x a_x``. The two products with Q_yz are one
     matrix product. Pose entries have shape (N,).
     """
-    n = tail['surface_T'].shape[1]
     count = len(px)
     pose = np.empty((2, 2 * count))
     pose[0, :count], pose[1, :count] = -2.0 * py, -2.0 * pz
@@ -429,7 +428,8 @@ def tail_gaps(machine, position, orientation=None):
 # (46), -2 p_y (47), -2 p_z (48).
 _P_ZERO, _P_ONE, _P_NEG = 40, 41, 42
 # Rows of the base matrix Kb (18, 9) acting on the features [B; 1; A; Q_yz] (9, n), Q_yz the
-# (y, z) of each cylinder's ring surface point (zero without tail data).
+# (y, z) of each cylinder's ring surface point. Without a gap limit the tables leave out the
+# gap rows, the Q_yz features and the entries 43-48 (then not computed).
 _D, _R, _B, _E, _ONE, _DX, _S0, _ST, _L0, _LT = 0, 3, 6, 9, 12, 13, 14, 15, 16, 17
 
 
@@ -488,7 +488,6 @@ def _summing_matrix():
     s[_GAP_FACE, 23], s[_GAP_FACE, 24] = 1, -1
     s[_GAP_TAIL, 25], s[_GAP_TAIL, 26] = 1, -1
     return s
-
 
 
 def _tables(machine):
