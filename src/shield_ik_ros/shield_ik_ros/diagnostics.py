@@ -271,7 +271,7 @@ class DiagnosticsReporter:
         """The 'ring build' report of a :class:`~shield_ik_ros.ring_build.MachinePicture`.
 
         OK while pushing or building; WARN when the smallest tail gap is within half the limit
-        of it, ERROR below the limit (the tail touches the ring soon or now).
+        of it, ERROR below the limit, or at or below 0 with the limit off (the tail touches).
         """
         p = picture
         values = [('ring', p.number), ('phase', p.phase),
@@ -293,7 +293,11 @@ class DiagnosticsReporter:
                        ('min_tail_gap_clock_deg', f'{angle:.1f}')]
             limit = p.min_tail_gap_m
             where = f'tail gap {gap * 1e3:.1f} mm at cylinder {cylinder} ({angle:.0f} deg)'
-            if limit and gap < limit:
+            if not limit and gap <= 0.0:
+                # With the limit off nothing stops the machine: a touching tail is still ERROR.
+                level, message = Level.ERROR, f'{where}: the tail touches the ring ' \
+                    f'(limits.min_tail_gap_m is off); {message}'
+            elif limit and gap < limit:
                 level, message = Level.ERROR, f'{where} below limits.min_tail_gap_m ' \
                     f'{limit * 1e3:g} mm; {message}'
             elif limit and gap < 1.5 * limit:

@@ -358,3 +358,22 @@ def test_ring_build_update_moves_states_only_at_rest_on_target():
     assert b.states[i] is CylinderState.RETRACTING
     b.update(x, np.zeros(N))
     assert b.states[i] is CylinderState.RETRACTED
+
+
+def test_ring_build_report_levels_follow_the_tail_gap():
+    from dataclasses import replace
+    from shield_ik_ros.diagnostics import DiagnosticsReporter, Level
+    rig = pushed_rig()
+    picture = rig.c.picture()
+    gaps = np.full(N, 0.07)
+    levels = {}
+    for name, limit, smallest in (('room', 0.02, 0.05), ('near', 0.02, 0.025),
+                                  ('below', 0.02, 0.01), ('off', None, 0.01),
+                                  ('off, touching', None, -0.001)):
+        gaps[13] = smallest
+        report = DiagnosticsReporter.ring_build(replace(picture, tail_gaps=gaps.copy(),
+                                                        min_tail_gap_m=limit))
+        levels[name] = report.level
+        assert dict(report.values)['min_tail_gap_cylinder'] == '14'
+    assert levels == {'room': Level.OK, 'near': Level.WARN, 'below': Level.ERROR,
+                      'off': Level.OK, 'off, touching': Level.ERROR}
