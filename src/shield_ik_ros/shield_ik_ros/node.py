@@ -28,7 +28,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from shield_ik_core import machine_from_parameters, NODE_NAME
+from shield_ik_core import hold_check, machine_from_parameters, NODE_NAME
 from shield_ik_core.schema import ParameterError, ParameterSpec
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -168,6 +168,10 @@ class ShieldIkNode(LifecycleNode):
         self._settings, s = settings, settings
         self._messages = SetpointMessages(machine.cylinder_names, s)
         build = build_config(values, machine)
+        # The hold check's first call imports scipy's LP solver (about 0.5 s): here, not in a
+        # tick at the first release.
+        hold_check(machine, machine.retracted_position(), (0.0, 0.0, 0.0, 1.0), [], 0.0,
+                   build.settings.max_cylinder_force_n)
         resume = self._controller.decider.held if getattr(self, '_controller', None) else None
         self._controller = TickController(machine, s, *self._messages.arrays, build=build,
                                           ring_number=values['ring.number'])
