@@ -12,6 +12,7 @@ a synthetic clock (src/shield_ik_ros/test/test_controller.py). No rclpy.
 
 import collections
 from dataclasses import dataclass
+import threading
 
 import numpy as np
 from shield_ik_core import DOF_NAMES, tail_gaps
@@ -22,7 +23,7 @@ from .parameters import NODE_PARAMETERS
 from .ring_build import MachinePicture, RingBuild
 from .setpoints import SetpointDecider, TickState
 
-__all__ = ['Status', 'StepResult', 'TickController', 'RingChange', 'RING_COMMANDS']
+__all__ = ['Status', 'StepResult', 'TickController', 'RingChange', 'RING_COMMANDS', 'PendingStep']
 
 #: The ring-build services' steps (``~/ring_build/<step>``).
 RING_COMMANDS = ('start', 'release_next', 'segment_placed', 'abort')
@@ -60,6 +61,41 @@ class StepResult:
 
     publish: bool
     status: Status
+
+
+class PendingStep:
+    """A ring-build step handed to the tick thread: taken and answered there, or given up by
+    the service after its wait, in which case it is never taken (a refusal changes nothing)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._state = 'pending'
+        self._done = threading.Event()
+        self._answer = None
+
+    def take(self):
+        """Tick thread: True if the step is to be taken (the caller still waits)."""
+        with self._lock:
+            if self._state == 'given up':
+                return False
+            self._state = 'taken'
+            return True
+
+    def answer(self, ok, message):
+        """Tick thread: the step's outcome."""
+        self._answer = (ok, message)
+        self._done.set()
+
+    def wait(self, timeout_s):
+        """Service: the outcome, or a refusal if the tick thread did not take it in time."""
+        if not self._done.wait(timeout_s):
+            with self._lock:
+                if self._state == 'pending':
+                    self._state = 'given up'
+                    return False, (f'not taken: the tick thread did not come to it within '
+                                   f'{timeout_s:g} s (nothing changed)')
+            self._done.wait()                  # taken: it is being answered now
+        return self._answer
 
 
 class TickController:
@@ -130,8 +166,9 @@ class TickController:
     def request(self, settings=None, machine=None, lifecycle=None, build=None, command=None):
         """Queue a change for the next tick (thread-safe: a deque append): new settings,
         machine and/or build configuration, a lifecycle change ('activate', 'deactivate'), or
-        a ring-build ``command`` ``(step, answer)`` whose ``answer(success, message)`` is
-        called from the tick's thread; applied in order."""
+        a ring-build ``command`` ``(step, pending)``: if ``pending.take()`` (the caller has not
+        given up), the step is taken and ``pending.answer(success, message)`` called, from
+        the tick's thread; applied in order."""
         self._changes.append((settings, machine, lifecycle, build, command))
 
     def apply_requested(self):
@@ -143,7 +180,9 @@ class TickController:
             if lifecycle is not None:
                 getattr(self, lifecycle)()
             elif command is not None:
-                command[1](*self.ring_command(command[0], self._now_ns))
+                step, pending = command
+                if pending.take():                     # not given up by its caller
+                    pending.answer(*self.ring_command(step, self._now_ns))
             else:
                 before = before or self.settings
                 self.apply(settings, machine, build)

@@ -14,7 +14,6 @@ belong to a callback group that no executor runs (:class:`TakenByTickThread`).
 import functools
 import gc
 import sys
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -34,7 +33,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from .changes import ParameterChanges
-from .controller import RING_COMMANDS, RingChange, TickController
+from .controller import PendingStep, RING_COMMANDS, RingChange, TickController
 from .deadline import DeadlineLoop
 from .declare import current_values, declare_schema
 from .diagnostics import DiagnosticsReporter
@@ -390,19 +389,11 @@ class ShieldIkNode(LifecycleNode):
             self._drain_events()
         else:
             # The tick thread owns the build: it answers at the start of its next tick.
-            answered = threading.Event()
-            answer = []
-
-            def reply(ok, message):
-                answer.append((ok, message))
-                answered.set()
-            c.request(command=(step, reply))
+            pending = PendingStep()
+            c.request(command=(step, pending))
             self._loop.wake()
             wait_s = max(2.0, 3 * self._settings.period_ns * 1e-9)
-            if answered.wait(wait_s):
-                ok, message = answer[0]
-            else:
-                ok, message = False, f'no answer from the tick thread within {wait_s:g} s'
+            ok, message = pending.wait(wait_s)
         response.success, response.message = ok, message
         return response
 

@@ -377,3 +377,18 @@ def test_ring_build_report_levels_follow_the_tail_gap():
         assert dict(report.values)['min_tail_gap_cylinder'] == '14'
     assert levels == {'room': Level.OK, 'near': Level.WARN, 'below': Level.ERROR,
                       'off': Level.OK, 'off, touching': Level.ERROR}
+
+
+def test_a_step_given_up_by_its_service_is_never_taken():
+    from shield_ik_ros.controller import PendingStep
+    rig = pushed_rig()
+    late = PendingStep()
+    rig.c.request(command=('start', late))
+    assert late.wait(0.01)[0] is False                    # the service gave up first
+    rig.c.apply_requested()
+    assert not rig.c.build.building                       # so the tick thread did not take it
+    on_time = PendingStep()
+    rig.c.request(command=('start', on_time))
+    rig.c.apply_requested()
+    assert on_time.wait(0.01) == (True, 'ring build of ring 2 started')
+    assert rig.c.build.building
