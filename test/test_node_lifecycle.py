@@ -98,6 +98,8 @@ EXPLICIT = """/**:
       names: [upper, lower]
       upper: [1, 2, 6]
       lower: [3, 4, 5]
+    ring_build:
+      min_engaged: 3          # of 6 (the default 12 is the paper machine's: refused here)
 """
 
 
