@@ -10,6 +10,8 @@ Subcommands:
 * ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (workspace.py).
 * ``forward`` / ``forward-batch``: measured strokes -> pose estimate and stroke-sensor fault test
   (see forward_cli.py).
+* ``steer``: a shield pose and the designed tunnel axis -> the correction curve (see
+  steer_cli.py).
 
 Errors are one line on stderr and a non-zero exit: 2 for bad arguments or files, 1 when a
 trajectory contains unreachable poses and ``--strict`` is given, 3 for an internal error (a bug:
@@ -26,7 +28,7 @@ import sys
 
 import numpy as np
 
-from . import forward_cli, stream_cli
+from . import forward_cli, steer_cli, stream_cli
 from .config import default_config_path, load_machine
 from .kinematics import paper_stroke_accelerations, solve
 from .machine import ConfigError
@@ -137,6 +139,7 @@ def build_parser():
     p.set_defaults(handler=_cmd_workspace)
 
     forward_cli.add_cli_commands(sub, _add_config, _finite_float)
+    steer_cli.add_cli_commands(sub, _add_config, _finite_float)
     return parser
 
 

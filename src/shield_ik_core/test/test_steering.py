@@ -107,24 +107,33 @@ def test_planner_keeps_every_limit_and_ends_on_the_dta(start, lim):
         assert np.any(np.abs(e[before]) > tol)
 
 
+#: The LP's grid: 12 cells per ring width, and limits whose burst length dg / k is a whole
+#: number of cells (else the grid cannot hold the optimum's pieces and is longer by more).
+CELLS = 12
+aligned = st.tuples(st.integers(1, CELLS), st.floats(0.001, 0.012), st.floats(0.9, 2.0),
+                    st.floats(0.003, 0.05))
+
+
 @settings(max_examples=20, deadline=None)
-@given(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.012, 0.012)), limits)
+@given(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.012, 0.012)), aligned)
 def test_planner_uses_no_more_rings_than_the_lp_optimum(start, lim):
     e0, g0 = start
-    k, dg, w, tol = lim
+    cells, dg, w, tol = lim
+    k = dg / (cells * w / CELLS)
+    assume(1 / 1500 <= k <= 1 / 50)
     assume(abs(e0) > 1e-4 or abs(g0) > 1e-5)
     try:
         plan = plan_offset(e0, g0, **_limits(k, dg, w, tol))
     except SteeringError:
         return
     assume(plan.length_m < 25.0 * w)               # LP size
-    best = grid_optimum(e0, g0, **_limits(k, dg, w, tol), cells_per_ring=10)
+    best = grid_optimum(e0, g0, **_limits(k, dg, w, tol), cells_per_ring=CELLS)
     assert best is not None
     # The planner is the continuous optimum; the grid's can only be longer (its switch points
-    # sit on the grid), and no more than a few cells.
+    # sit on the grid), by less than a cell or two.
     assert plan.length_m <= best.length_m * (1 + 1e-9) + 1e-9
     assert plan.rings <= int(math.ceil(best.length_m / w - 1e-9))
-    assert best.length_m - plan.length_m <= 4 * best.cell_m + 1e-9
+    assert best.length_m - plan.length_m <= 2 * best.cell_m + 1e-9
 
 
 def test_planner_without_trend_limit_is_the_bang_bang_of_a_double_integrator():

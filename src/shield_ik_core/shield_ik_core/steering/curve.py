@@ -424,7 +424,7 @@ def plan_correction(alignment, position, rotation, settings, *, horizon_rings=20
             samples = CurveSamples(grid, h[0], v[0], h[1], v[1],
                                    origin=np.asarray(alignment.origin, dtype=float).copy(), **out)
             return CorrectionCurve(alignment, start, planes, settings, samples)
-        scale *= settings.max_curvature / worst
+        scale *= settings.max_curvature / worst * (1.0 - 1e-6)
     raise SteeringError(MIN_RADIUS, f'{MIN_RADIUS} = {settings.min_radius_m:g}: the curve still '
                         f'bends with radius {1.0 / worst:.1f} m after scaling the budget',
                         chainage=start.chainage)

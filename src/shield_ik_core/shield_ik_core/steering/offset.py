@@ -1,33 +1,37 @@
 """The 1-D correction planner: the offset of the shield from the DTA in one plane.
 
-In one plane (plan or profile) the shield's reference point B is ``e(s)`` metres off the
-designed tunnel axis (DTA) at chainage ``s0 + s``, with trend ``g = de/ds`` (m/m; the guidance
-display shows ``1000 g`` mm/m) and curvature ``u = d2e/ds2`` (1/m) RELATIVE to the DTA: the
-curve's absolute curvature in that plane is the DTA's plus ``u`` (to first order in the offset
-and the trend; :mod:`.curve` checks the exact 3-D curvature of the result).
+In one plane (plan or profile) the shield's origin B is ``e(s)`` metres off the designed
+tunnel axis (DTA) at chainage ``s0 + s``, with trend ``g = de/ds`` (m/m; guidance displays
+show ``1000 g`` mm/m) and curvature ``u = d2e/ds2`` (1/m) RELATIVE to the DTA: the curve's
+absolute curvature in that plane is the DTA's plus ``u`` (to first order in the offset and the
+trend; :mod:`.curve` checks the exact 3-D curvature of the result).
 
 Limits, all on the offset relative to the DTA:
 
-* curvature ``|u| <= max_curvature`` (the budget ``1/R_min`` minus the DTA's own curvature,
-  :func:`split_curvature_budget`);
-* trend change per ring width advanced ``|g(s + w) - g(s)| <= max_trend_change`` for EVERY
-  ``s`` (a sliding window one ring width long, not only at ring boundaries);
+* curvature ``|u| <= k`` (``max_curvature``: the budget ``1/R_min`` less the DTA's own
+  curvature, :mod:`.planes`);
+* trend change: ``|g(t) - g(s)| <= dg`` (``max_trend_change``) whenever ``|t - s| <= w``, the
+  ring width: over ANY distance of one ring width advanced, not only between ring boundaries
+  (and so also between them);
 * no overshoot: the offset never lies beyond ``tolerance_m`` on the other side of the DTA (the
   side opposite the start's; for a start on the DTA, opposite the side the trend points to).
 
-The planner holds ``|u| <= a = min(max_curvature, max_trend_change / w)`` everywhere; then every
-window of length w changes the trend by at most ``a w <= max_trend_change``, so the sliding
-window limit holds for any s (and at every ring boundary). Under that single bound the fastest
-return to ``e = g = 0`` is the classical minimum-time bang-bang of a double integrator, in closed
-form: full curvature toward the DTA, then full curvature away from it, switching on the parabola
-``e = -g |g| / (2 a)``; at most two pieces of constant curvature (circular arcs relative to the
-DTA). It never overshoots the DTA unless the start trend forces it (a shield heading for the DTA
-too steeply to stop in front of it), and then by the least possible ``g0^2 / (2 a) - |e0|``; if
-that exceeds the tolerance the plan is refused with :class:`~.errors.SteeringError` naming the
-binding limit. The plan is minimal-time for the bound ``a``; only when ``max_curvature >
-max_trend_change / w`` could a profile that uses the full curvature in short bursts inside each
-window be shorter. :mod:`.optimum` computes that optimum (an LP on a grid) for comparison: the
-gap is measured in bench/results_steering.md and bounded in the tests.
+The plan is the fewest-rings (shortest) return to ``e = g = 0``, exactly. Over a distance d
+no plan can change its trend by more than ``omega(d) = n min(k w, dg) + min(k r, dg)`` (``d =
+n w + r``): full curvature for the first ``b = min(w, dg / k)`` of every ring width, a
+staircase. The shortest plan lets the trend fall from g0 as fast as that allows and rise to 0
+at the end as late as it allows, ``g(s) = max(g0 - omega(s), -omega(L - s))`` (or the mirror
+image, rising first), with the length L found by a root search (scipy brentq) on the closed-
+form area ``integral of g = -e0``; pieces of curvature -k, 0 and +k ("bang-coast-bang" in each
+ring width). Any plan of length L lies above that profile, so none is shorter. When ``k w <=
+dg`` no ring width can use up the trend change, omega is linear, and this is the classical
+minimum-time bang-bang of a double integrator in closed form (two circular arcs relative to
+the DTA, switching on ``e = -g |g| / (2 k)``). The plan crosses the DTA only when the start
+trend forces it (heading for the DTA too steeply to stop in front of it), then by the least
+possible amount (braking as hard as the limits allow); beyond the tolerance it is refused with
+:class:`~.errors.SteeringError` naming the binding limit. :mod:`.optimum` solves the same
+problem as an LP on a grid (scipy HiGHS); the planner is never longer (the tests and
+bench/results_steering.md).
 """
 
 from dataclasses import dataclass

@@ -217,10 +217,13 @@ def plan_pushes(curve, machine, *, ring_pose=None, ring_transforms=None, push_en
     origins, rotations, builds = [o], [r], []
     first = 0                               # first grid sample of the current push
     axis = base.rotation[:, :, 0]
+    # A push covers one ring width of chainage give or take the curve's obliquity: look a few
+    # ring widths ahead of its first sample only.
+    per_ring = max(int(math.ceil(w / (grid[1] - grid[0]))) if len(grid) > 1 else 1, 1)
     while len(builds) <= len(grid):         # a forward curve builds at most one ring a sample
         k = len(builds)
         o, r = origins[-1], rotations[-1]
-        x = (base.position[first:] - o) @ r[:, 0]
+        x = (base.position[first:first + 3 * per_ring + 2] - o) @ r[:, 0]
         if k == 0 and x[0] > x_end + 1e-9:
             raise SteeringError(
                 'push_end_x_m', f'push_end_x_m = {x_end:g}: the shield is already at x '
@@ -228,6 +231,11 @@ def plan_pushes(curve, machine, *, ring_pose=None, ring_transforms=None, push_en
                 chainage=float(grid[0]))
         past = np.flatnonzero(x >= x_end)
         if past.size == 0:
+            if first + len(x) < len(grid):
+                raise SteeringError(
+                    'push_end_x_m', f'push_end_x_m = {x_end:g}: the shield advances less than '
+                    f'a ring width along ring {k}\'s axis over three ring widths of chainage',
+                    ring=k, chainage=float(grid[first]))
             break
         j = first + int(past[0])
         if j == first:                      # due right at the start (x = push_end_x_m)
@@ -237,10 +245,10 @@ def plan_pushes(curve, machine, *, ring_pose=None, ring_transforms=None, push_en
             # x along [c_{j-1}, c_j] as a cubic Hermite (x and dx/dc at both ends), solved
             # for x = x_end by Newton steps from the chord.
             i = j - first
-            c0, step = grid[j - 1], grid[j] - grid[j - 1]
-            x0, x1 = x[i - 1], x[i]
+            c0, step = float(grid[j - 1]), float(grid[j] - grid[j - 1])
+            x0, x1 = float(x[i - 1]), float(x[i])
             m0, m1 = ((base.velocity[[j - 1, j]] @ r[:, 0]) / base.chainage_rate[[j - 1, j]]
-                      * step)
+                      * step).tolist()
             t = (x_end - x0) / (x1 - x0)
             for _ in range(6):
                 t2, t3 = t * t, t * t * t
