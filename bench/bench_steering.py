@@ -64,7 +64,7 @@ def replan_times(rounds):
     alignment = load_alignment(demo_alignment_path())
     settings = SteeringSettings()
     machine = default_machine()
-    rows = []
+    cases = []
     for place, c in PLACES.items():
         pos = alignment.point_at(c, 0.08, -0.05)
         rot = alignment.frame(c) @ matrix_from_euler_zyx(0.0, 0.002, 0.003)
@@ -76,30 +76,36 @@ def replan_times(rounds):
         k_h, k_v = curve.planes.budget
         common = dict(max_trend_change=settings.max_trend_change,
                       ring_width_m=settings.ring_width_m, tolerance_m=settings.tolerance_m)
+        dta_curvature = curve.planes.dta_curvature
 
-        def full():
+        def full(pos=pos, rot=rot):
             plan_pushes(plan_correction(alignment, pos, rot, settings, horizon_rings=20),
                         machine)
 
-        def correction():
+        def correction(pos=pos, rot=rot):
             plan_correction(alignment, pos, rot, settings, horizon_rings=20)
 
-        def split():
+        def split(curve=curve):
             plan_pushes(curve, machine)
 
-        def planes():
-            plan_planes(h, v, settings, curve.planes.dta_curvature)
+        def planes(h=h, v=v, dta_curvature=dta_curvature):
+            plan_planes(h, v, settings, dta_curvature)
 
-        def lp():
+        def lp(h=h, v=v, k_h=k_h, k_v=k_v):
             grid_optimum(*h, max_curvature=k_h, **common, cells_per_ring=12)
             grid_optimum(*v, max_curvature=k_v, **common, cells_per_ring=12)
 
-        timings = {}
-        for _ in range(rounds):              # interleaved
-            for name, f, inner in (('full', full, 5), ('correction', correction, 5),
-                                   ('pushes', split, 5), ('planes', planes, 20), ('lp', lp, 1)):
-                timings.setdefault(name, []).append(_median_ms(f, 1, inner))
-        med = {k: statistics.median(v) for k, v in timings.items()}
+        cases.append((place, c, curve, pushes, (('full', full, 5), ('correction', correction, 5),
+                                                ('pushes', split, 5), ('planes', planes, 20),
+                                                ('lp', lp, 1))))
+    timings = {}
+    for _ in range(rounds):                  # interleaved over places and candidates
+        for place, _, _, _, candidates in cases:
+            for name, f, inner in candidates:
+                timings.setdefault((place, name), []).append(_median_ms(f, 1, inner))
+    rows = []
+    for place, c, curve, pushes, candidates in cases:
+        med = {name: statistics.median(timings[(place, name)]) for name, _, _ in candidates}
         rows.append((place, c, curve, pushes, med))
     return rows
 

@@ -236,14 +236,27 @@ def _pose(alignment, c, h=0.08, v=-0.05, attitude=(0.01, 0.002, 0.003)):
     return alignment.point_at(c, h, v), alignment.frame(c) @ matrix_from_euler_zyx(*attitude)
 
 
-@pytest.fixture(scope='module')
-def reference():
-    return demo_reference()
+def _demo_drive():
+    alignment = pytest.importorskip('shield_ik_core.alignment')
+    return alignment.load_alignment(alignment.demo_alignment_path())
 
 
-@pytest.fixture(scope='module', params=[1010.0, 1075.0, 1130.0])
+#: The DTAs the curve is checked on, with chainages on a line, a clothoid and an arc: the
+#: reference of this folder and (once shield_ik_core.alignment is there) the demo drive.
+DTAS = {'reference': (demo_reference, (1010.0, 1075.0, 1130.0)),
+        'demo_drive': (_demo_drive, (1100.0, 1270.0, 1400.0))}
+
+
+@pytest.fixture(scope='module', params=list(DTAS))
+def reference(request):
+    return DTAS[request.param][0]()
+
+
+@pytest.fixture(scope='module', params=[0, 1, 2])
 def curve(request, reference):
-    return plan_correction(reference, *_pose(reference, request.param), SteeringSettings())
+    name = 'reference' if isinstance(reference, ReferenceAlignment) else 'demo_drive'
+    c = DTAS[name][1][request.param]
+    return plan_correction(reference, *_pose(reference, c), SteeringSettings())
 
 
 def test_curve_starts_at_the_measured_pose(curve, reference):

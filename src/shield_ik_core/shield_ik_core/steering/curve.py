@@ -376,10 +376,11 @@ def plan_correction(alignment, position, rotation, settings, *, horizon_rings=20
     Notes
     -----
     The curvature budget is first-order (:mod:`.planes`): ``sqrt((c_h + k_h)^2 + (c_v +
-    k_v)^2) = 1 / R_min`` with the DTA's largest curvatures along the horizon. The exact 3-D
-    curvature of the sampled curve is checked; where the neglected terms (relative size about
-    ``kappa h`` and the trend squared, below 1 % within the deviation limit) exceed it, the
-    budget is scaled down by the excess and the planes replanned (at most three times).
+    k_v)^2) = 1 / R_min`` with the DTA's largest curvatures c along the horizon, each taken as
+    ``c / (1 - c |e0|)`` (a parallel curve at the start offset e0 inside the bend). The exact
+    3-D curvature of the sampled curve is checked; where the terms still neglected (relative
+    size about ``c |e|`` for offsets beyond the start's, below 1 % within the deviation limit)
+    exceed it, the budget is scaled down by the excess and the planes replanned.
     """
     start = start_state(alignment, position, rotation)
     for name, value in (('horizontal', start.horizontal_m), ('vertical', start.vertical_m)):
@@ -410,7 +411,11 @@ def plan_correction(alignment, position, rotation, settings, *, horizon_rings=20
             grid = grid[grid <= alignment.end + 1e-9]
             dta = _dta(alignment, grid)
             vertical = np.abs(dta.z2) / (1.0 + dta.grade ** 2) ** 1.5
-            dta_curvature = (float(np.max(np.abs(dta.kappa))), float(np.max(vertical)))
+            # A curve parallel to the DTA at offset e on the inside of a bend of curvature c
+            # bends with c / (1 - c |e|): the start offset's share, taken up front.
+            c_h, c_v = float(np.max(np.abs(dta.kappa))), float(np.max(vertical))
+            dta_curvature = (c_h / (1.0 - min(c_h * abs(start.horizontal_m), 0.5)),
+                             c_v / (1.0 - min(c_v * abs(start.vertical_m), 0.5)))
         planes = _plan(start, settings, dta_curvature, scale, allow_overshoot)
         needed = int(math.ceil(planes.length_m / w)) + 1
         if needed > rings and grid[-1] < alignment.end - 1e-9:
