@@ -210,8 +210,9 @@ def main():
               '40 starts: offsets 5, 10, 20, 50, 100, 200, 500, 1000 mm x trends -10, -5, 0, '
               '+5, +10 mm/m; tolerance 10 mm. Ratios are lengths (planner / LP on the grid); '
               'the LP grid can only be longer than the continuous optimum (its switch points '
-              'sit on the grid; the grids hold whole bursts of dg / k). "uniform" is a planner that keeps one curvature bound '
-              'min(k, dg / w) everywhere (bang-bang in closed form).', '',
+              'sit on the grid; the grids hold whole bursts of dg / k). "uniform" is a planner '
+              'that keeps one curvature bound min(k, dg / w) everywhere (bang-bang in closed '
+              'form).', '',
               '| limits | grid | starts planned | refused (forced overshoot) | planner / LP '
               'min / median / max | rings: planner - LP (counts) | uniform / LP min / median / '
               'max |', '|---|---|---|---|---|---|---|']

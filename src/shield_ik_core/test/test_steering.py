@@ -450,7 +450,7 @@ def test_rings_that_turn_away_make_the_plan_impossible_naming_the_limit(straight
         plan_pushes(curve, machine, ring_transforms=rings)
     assert exc.value.limit in LIMITS
     assert exc.value.ring >= 1
-    assert f'ring {exc.value.ring}' in str(exc.value)
+    assert f'from ring {exc.value.ring} ' in str(exc.value)
 
 
 def test_a_stroke_too_short_for_the_push_is_named(curve):

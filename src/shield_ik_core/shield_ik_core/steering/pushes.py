@@ -286,9 +286,9 @@ def plan_pushes(curve, machine, *, ring_pose=None, ring_transforms=None, push_en
     if bad.size:
         first_bad = int(bad[0])
         v = [x for x in sol.violations if x.sample == first_bad][0]
+        k = int(ring[first_bad])
         raise SteeringError(
-            v.limit, f'{v.limit}: ring {int(ring[first_bad])} of the plan (push from the '
-            f'current ring + {int(ring[first_bad])}), chainage {chain[first_bad]:.3f}: '
-            f'{str(v).replace(f" at sample {first_bad}", "")}',
-            ring=int(ring[first_bad]), chainage=float(chain[first_bad]))
+            v.limit, f'{v.limit}: the push from ring {k} (0 = the current ring) at chainage '
+            f'{chain[first_bad]:.3f}: {str(v).replace(f" at sample {first_bad}", "")}',
+            ring=k, chainage=float(chain[first_bad]))
     return PushPlan(curve, samples, ring, origins, rotations, builds, x_end, sol)

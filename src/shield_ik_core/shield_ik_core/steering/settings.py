@@ -146,7 +146,8 @@ class SteeringSettings:
         for name in params:
             if name.startswith('steering.') and name not in STEERING_PARAMETERS:
                 known = ', '.join(n.split('.', 1)[1] for n in STEERING_PARAMETERS)
-                raise ConfigError(name, params[name], f'a known steering parameter, one of {known}')
+                raise ConfigError(name, params[name],
+                                  f'a known steering parameter, one of {known}')
         if 'steering' in params:
             raise ConfigError('steering', params['steering'], 'a mapping of steering.* parameters')
         values = {name.split('.', 1)[1]: _get(params, name) for name in STEERING_PARAMETERS}
