@@ -143,11 +143,15 @@ def summary(curve, pushes, machine):
                  f'{1 / np.max(curve.samples.curvature):.0f} m (limit {s.min_radius_m:g} m)')
     sol = pushes.solution
     tilts = pushes.ring_tilts_deg
+    gaps = getattr(sol, 'tail_gaps', None)       # with the ring geometry of the machine
     lines.append(f'pushes: {len(pushes.build_chainages)} rings built over the horizon'
                  + (f', largest ring tilt {np.max(tilts):.3f} deg' if len(tilts) else '')
                  + f'; strokes {np.min(sol.strokes):.3f} .. {np.max(sol.strokes):.3f} m '
                  f'(limits {float(np.min(machine.stroke_min)):g} .. '
-                 f'{float(np.max(machine.stroke_max)):g}), all poses feasible')
+                 f'{float(np.max(machine.stroke_max)):g})'
+                 + (f', smallest tail gap {1000 * float(np.min(gaps)):.1f} mm'
+                    if gaps is not None and np.size(gaps) else '')
+                 + '; all poses feasible')
     return '\n'.join(lines)
 
 

@@ -375,8 +375,17 @@ def test_following_rings_are_built_every_ring_width_against_the_last(curve, mach
         assert x[end] == pytest.approx(pushes.push_end_x_m, abs=1e-9)
         new = at[pushes.ring[at] == k + 1][0]
         assert x[new] == pytest.approx(pushes.push_end_x_m - w, abs=0.01)
-        # The new ring's axis is the shield's at the build.
-        assert np.allclose(rel['rotation'][new][:, 0], [1, 0, 0], atol=1e-6)
+        # The shield starts the push nearly square on the new ring, close to its axis.
+        assert rel['rotation'][new][0, 0] > math.cos(math.radians(0.5))
+        assert np.hypot(*rel['position'][new][1:]) < 0.03
+    # Each ring aims its successor's face centre at B's path (the sampled part of it).
+    path = curve.samples.position
+    for k in range(3, len(o)):
+        d = o[k] - path[:-1]
+        seg = path[1:] - path[:-1]
+        t = np.clip(np.sum(d * seg, axis=1) / np.sum(seg * seg, axis=1), 0, 1)
+        gap = np.min(np.linalg.norm(d - t[:, None] * seg, axis=1))
+        assert gap < 5e-5, (k, gap)
     assert np.all(pushes.solution.feasible)
 
 
@@ -395,7 +404,7 @@ def test_targets_in_the_ring_frame_match_finite_differences(curve, machine):
         o, r = pushes.ring_origins[k], pushes.ring_rotations[k]
         # The same poses by hand in ring k's frame, and their central differences.
         p_lo, p_hi = r.T @ (lo.position[j] - o), r.T @ (hi.position[j] - o)
-        assert np.allclose(target.position, 0.5 * (p_lo + p_hi), atol=1e-9)
+        assert np.allclose(target.position, 0.5 * (p_lo + p_hi), atol=1e-8)   # + O(d^2)
         rate = speed / np.linalg.norm((p_hi - p_lo) / (2 * d))
         assert np.allclose(target.velocity, (p_hi - p_lo) / (2 * d) * rate,
                            atol=1e-7 * speed)

@@ -10,10 +10,15 @@ width of B's advance along its ring's axis, not at fixed chainages.
 Ring k+1's frame in ring k's comes from ``ring_transforms``: a ring geometry (an object with
 ``transform()`` returning ``(origin, rotation)``, such as ``shield_ik_core.rings.Ring``), a
 callable ``k -> (origin, rotation)``, or a sequence of ``(origin, rotation)``. None builds
-**following rings**: origin ``(w, 0, 0)`` in ring k (against its face) and the axis turned onto
-the shield axis at the build (the least rotation that does it, no roll), the ideal a ring
-sequence of tapered rings approximates; :attr:`PushPlan.ring_tilts_deg` says what taper each
-would need. Ring 0's pose in the tunnel frame is an input (survey); by default it stands square
+**following rings**, the ideal a sequence of tapered rings approximates: origin ``(w, 0, 0)``
+in ring k (against its face), the axis turned (the least rotation, no roll) to aim at the
+point of B's path ``FOLLOW_AIM_RINGS`` ring widths ahead of that face, so that the next ring's
+face centre lands on the path the shield took (before the plan's start, the start pose's axis
+extended back stands for the path). Turning the rings onto the shield's axis instead would let
+the ring chain drift off the shield on a curve (each ring aimed at where B is, 2.7 m further
+on): on the demo's 350 m curve by 0.16 m in 40 rings, into the tail skin; aimed at the path
+the chain stays within about 20 mm of it. :attr:`PushPlan.ring_tilts_deg` says what taper each
+ring would need. Ring 0's pose in the tunnel frame is an input (survey); by default it stands square
 behind the shield at the start of a push (B at ``(push_end_x_m - w, 0, 0)``, no rotation).
 
 Every sample of every push (and the build points, on both rings) is checked with
@@ -31,11 +36,15 @@ from ..kinematics import as_rotation, solve
 from ..motion import Target
 from .errors import SteeringError
 
-__all__ = ['PushPlan', 'plan_pushes', 'BUILD_CLEARANCE_M']
+__all__ = ['PushPlan', 'plan_pushes', 'BUILD_CLEARANCE_M', 'FOLLOW_AIM_RINGS']
 
 #: ASSUMPTION: stroke (m) left beyond the retracted one when a push starts, so that a segment
 #: of the ring width fits behind the retracted cylinders; sets the default ``push_end_x_m``.
 BUILD_CLEARANCE_M = 0.1
+
+#: A following ring's axis aims at the point of B's path this many ring widths ahead of its
+#: face: 1 puts the next ring's face centre on the path (see the module docstring).
+FOLLOW_AIM_RINGS = 1.0
 
 
 def _least_rotation(d):
@@ -48,6 +57,28 @@ def _least_rotation(d):
     return np.array([[x, -y, -z],
                      [y, 1.0 - f * y * y, -f * y * z],
                      [z, -f * y * z, 1.0 - f * z * z]])
+
+
+def _path_point(path, start_axis, face, direction, length):
+    """The point of B's path (samples in order, then the start pose's axis extended back) at
+    ``length`` from ``face``, ahead of it along ``direction``."""
+    recent = path[-min(len(path), 64):]
+    ahead = recent[(recent - face) @ direction > 0.0]
+    dist = np.linalg.norm(ahead - face, axis=1)
+    i = int(np.searchsorted(dist, length))      # distances grow along the path ahead of face
+    if 0 < i < len(dist):
+        t = (length - dist[i - 1]) / (dist[i] - dist[i - 1])
+        return ahead[i - 1] + t * (ahead[i] - ahead[i - 1])
+    if i == len(dist):
+        return ahead[-1]
+    if len(ahead) < len(path):                  # the path's sampled part starts farther out
+        return ahead[0]
+    # Before the plan's start: on the start pose's axis, u behind its first point, where
+    # |path[0] - u a - face| = length (the root nearer path[0]).
+    p = path[0] - face
+    b = float(p @ start_axis)
+    u = b - math.sqrt(max(b * b - float(p @ p) + length * length, 0.0))
+    return path[0] - u * start_axis
 
 
 def _transforms(ring_transforms):
@@ -261,8 +292,12 @@ def plan_pushes(curve, machine, *, ring_pose=None, ring_transforms=None, push_en
             d = (1.0 - t) * axis[j - 1] + t * axis[j]
         builds.append(c_build)
         if nxt is None:
-            # Following ring: against ring k's face, its axis turned onto the shield's.
-            step_o, step_r = np.array([w, 0.0, 0.0]), _least_rotation(r.T @ d)
+            # Following ring: against ring k's face, its axis aimed at the point of B's path
+            # one aim length ahead of that face (module docstring).
+            step_o = np.array([w, 0.0, 0.0])
+            face = o + r @ step_o
+            aim = _path_point(base.position[:j + 1], axis[0], face, r[:, 0], FOLLOW_AIM_RINGS * w)
+            step_r = _least_rotation(r.T @ (aim - face))
         else:
             step_o, step_r = _as_pose(nxt(k), f'ring_transforms[{k}]')
         origins.append(o + r @ step_o)
