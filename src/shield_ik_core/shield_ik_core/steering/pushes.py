@@ -69,9 +69,9 @@ def _path_point(path, start_axis, face, direction, length):
     if 0 < i < len(dist):
         t = (length - dist[i - 1]) / (dist[i] - dist[i - 1])
         return ahead[i - 1] + t * (ahead[i] - ahead[i - 1])
-    if i == len(dist):
+    if len(dist) and i == len(dist):            # the path so far is nearer: its last point
         return ahead[-1]
-    if len(ahead) < len(path):                  # the path's sampled part starts farther out
+    if len(dist) and len(recent) < len(path):   # the window starts farther out: its first
         return ahead[0]
     # Before the plan's start: on the start pose's axis, u behind its first point, where
     # |path[0] - u a - face| = length (the root nearer path[0]).
