@@ -417,6 +417,22 @@ def test_targets_in_the_ring_frame_match_finite_differences(curve, machine):
                            atol=1e-5 * np.max(np.abs(target.acceleration)) + 1e-18)
 
 
+def test_a_given_ring_pose_is_ring_zero_and_the_path_before_the_start_is_the_start_axis(
+        curve, machine):
+    # B 4.0 m ahead of the current ring's origin: the first build is 0.2 m into the plan, and
+    # its successor aims at the start pose's axis extended back (B's path before the plan).
+    s = curve.samples
+    p0, r0 = s.tunnel_positions[0], s.rotation[0]
+    origin = p0 - r0[:, 0] * 4.0
+    pushes = plan_pushes(curve, machine, ring_pose=(origin, r0), push_end_x_m=4.2)
+    assert np.allclose(pushes.ring_origins[0] + s.origin, origin, atol=1e-9)
+    assert pushes.build_chainages[0] - s.chainage[0] == pytest.approx(0.2, abs=0.01)
+    o2 = pushes.ring_origins[2] - s.position[0]
+    axis = r0[:, 0]
+    assert np.linalg.norm(o2 - (o2 @ axis) * axis) < 1e-9
+    assert o2 @ axis < 0
+
+
 class _TiltedRings:
     """A ring geometry whose transform tilts every ring by ``angle`` about -y (pitch up)."""
 
