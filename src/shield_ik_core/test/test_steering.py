@@ -330,6 +330,18 @@ def test_twist_and_accel_match_finite_differences_of_the_poses(curve):
                        atol=a_scale * 1e-4)
 
 
+def test_a_shield_on_the_dta_follows_it(reference):
+    c = 1060.0
+    curve = plan_correction(reference, reference.point_at(c), reference.frame(c),
+                            SteeringSettings())
+    # The start's deviation is zero to rounding (1e-10 m): a correction of millimetres.
+    assert curve.rings <= 1 and curve.length_m < 0.05
+    s = curve.samples
+    for i in range(0, len(s.chainage), 20):
+        assert np.max(np.abs(s.tunnel_positions[i] - reference.point_at(s.chainage[i]))) < 1e-8
+        assert np.allclose(s.rotation[i], reference.frame(s.chainage[i]), atol=1e-9)
+
+
 def test_start_refusals_name_their_parameter(reference):
     s = SteeringSettings()
     with pytest.raises(SteeringError) as exc:
