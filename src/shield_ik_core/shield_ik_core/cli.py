@@ -3,13 +3,17 @@
 Subcommands:
 
 * ``solve``: one pose (+ optional twist and accel) -> JSON with strokes, velocities, accelerations,
-  feasibility and violations.
-* ``batch``: a trajectory CSV -> setpoints CSV (derives twist and accel when the file lacks them).
+  tail gaps, feasibility and violations.
+* ``batch``: a trajectory CSV -> setpoints CSV (strokes, velocities, accelerations and tail gaps
+  per cylinder; derives twist and accel when the file lacks them).
   ``--limited``: the limited stream a machine would execute instead (see stream_cli.py).
 * ``paper``: the paper's Eq. 37 run on the configured machine: summary, plot, CSV files.
 * ``workspace``: the envelope of reachable pitch and yaw at a mean stroke (workspace.py).
 * ``forward`` / ``forward-batch``: measured strokes -> pose estimate and stroke-sensor fault test
   (see forward_cli.py).
+* ``hold``: the ring-build hold check at one pose -> JSON (see hold_cli.py, docs/statics.md).
+* ``alignment`` / ``deviation``: the designed tunnel axis at a chainage, and a shield pose's
+  deviation from it (see alignment_cli.py).
 * ``steer``: a shield pose and the designed tunnel axis -> the correction curve (see
   steer_cli.py).
 
@@ -28,7 +32,7 @@ import sys
 
 import numpy as np
 
-from . import forward_cli, steer_cli, stream_cli
+from . import alignment_cli, forward_cli, hold_cli, steer_cli, stream_cli
 from .config import default_config_path, load_machine
 from .kinematics import paper_stroke_accelerations, solve
 from .machine import ConfigError
@@ -139,6 +143,8 @@ def build_parser():
     p.set_defaults(handler=_cmd_workspace)
 
     forward_cli.add_cli_commands(sub, _add_config, _finite_float)
+    hold_cli.add_cli_commands(sub, _add_config, _finite_float)
+    alignment_cli.add_cli_commands(sub, _finite_float)
     steer_cli.add_cli_commands(sub, _add_config, _finite_float)
     return parser
 
@@ -185,11 +191,13 @@ def _plot(plot, path, *args):
 
 
 def _setpoint_table(machine, times, sol):
+    """Header and rows of the setpoints CSV: strokes, velocities, accelerations, tail gaps."""
     names = [n.replace('cylinder_', '') for n in machine.cylinder_names]
     header = (['t', 'feasible'] + [f'stroke_{n}' for n in names]
-              + [f'velocity_{n}' for n in names] + [f'acceleration_{n}' for n in names])
+              + [f'velocity_{n}' for n in names] + [f'acceleration_{n}' for n in names]
+              + [f'tail_gap_{n}' for n in names])
     data = np.hstack([np.asarray(times)[:, None], np.asarray(sol.feasible, float)[:, None],
-                      sol.strokes, sol.velocities, sol.accelerations])
+                      sol.strokes, sol.velocities, sol.accelerations, sol.tail_gaps])
     return header, data
 
 
