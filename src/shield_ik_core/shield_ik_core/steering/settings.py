@@ -7,8 +7,8 @@ the one frozen object the planner reads.
 """
 
 from dataclasses import dataclass, fields
-import math
 
+from ..config import MACHINE_PARAMETERS
 from ..machine import ConfigError
 from ..schema import ParameterSpec
 
@@ -16,9 +16,9 @@ __all__ = ['STEERING_PARAMETERS', 'STEERING_ASSUMPTIONS', 'SteeringSettings',
            'DEFAULT_RING_WIDTH_M', 'RING_WIDTH_PARAMETER']
 
 #: The ring width the planner splits pushes by: ``ring.width_m`` of the ring geometry
-#: (docs/rings.md), 1.5 m by default (ASSUMPTION there) when the configuration has none.
+#: (docs/rings.md; its default and accepted values are the machine configuration's).
 RING_WIDTH_PARAMETER = 'ring.width_m'
-DEFAULT_RING_WIDTH_M = 1.5
+DEFAULT_RING_WIDTH_M = MACHINE_PARAMETERS[RING_WIDTH_PARAMETER].default
 
 STEERING_PARAMETERS = {
     'steering.min_radius_m': ParameterSpec(
@@ -105,12 +105,10 @@ class SteeringSettings:
             name = (RING_WIDTH_PARAMETER if f.name == 'ring_width_m'
                     else f'steering.{f.name}')
             value = getattr(self, f.name)
-            if f.name == 'ring_width_m':
-                if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                        or not math.isfinite(value) or value <= 0.0:
-                    raise ConfigError(name, value, 'a finite width > 0 (m)')
-            else:
-                _get({name: value}, name)
+            spec = (MACHINE_PARAMETERS if f.name == 'ring_width_m' else STEERING_PARAMETERS)[name]
+            expected = spec.expectation(spec.coerce(value))
+            if expected:
+                raise ConfigError(name, value, expected)
             object.__setattr__(self, f.name, float(value))
 
     @property
