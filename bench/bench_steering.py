@@ -38,7 +38,7 @@ sys.path.insert(0, os.path.join(HERE, '..', 'src', 'shield_ik_core'))
 
 import scipy  # noqa: E402
 
-from shield_ik_core import default_machine  # noqa: E402
+from shield_ik_core import default_machine, solve  # noqa: E402
 from shield_ik_core.alignment import demo_alignment_path, load_alignment  # noqa: E402
 from shield_ik_core.rotations import matrix_from_euler_zyx  # noqa: E402
 from shield_ik_core.steering import (grid_optimum, plan_correction, plan_offset,  # noqa: E402
@@ -98,14 +98,22 @@ def replan_times(rounds):
         cases.append((place, c, curve, pushes, (('full', full, 5), ('correction', correction, 5),
                                                 ('pushes', split, 5), ('planes', planes, 20),
                                                 ('lp', lp, 1))))
+    # The load-independent yardstick: one IK solve of one pose (bench/results_core.md).
+    p0 = machine.retracted_position() + [0.8, 0.0, 0.0]
+
+    def one_solve():
+        solve(machine, p0, [0.0, 0.0, 0.0, 1.0])
+
     timings = {}
     for _ in range(rounds):                  # interleaved over places and candidates
+        timings.setdefault('solve', []).append(_median_ms(one_solve, 1, 200))
         for place, _, _, _, candidates in cases:
             for name, f, inner in candidates:
                 timings.setdefault((place, name), []).append(_median_ms(f, 1, inner))
     rows = []
     for place, c, curve, pushes, candidates in cases:
         med = {name: statistics.median(timings[(place, name)]) for name, _, _ in candidates}
+        med['solve'] = statistics.median(timings['solve'])
         rows.append((place, c, curve, pushes, med))
     return rows
 
@@ -181,7 +189,9 @@ def main():
     parser.add_argument('--out', default=os.path.join(HERE, 'results_steering.md'))
     args = parser.parse_args()
     t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
     replans = replan_times(args.rounds)
+    load1 = os.getloadavg()[0]
     sweeps = {cells: sweep(cells) for cells in (12, 24)}
     splits = split_check()
     took = time.perf_counter() - t0
@@ -194,18 +204,25 @@ def main():
              '## (A) One replan, 20-ring horizon (demo drive, paper machine, default limits)', '',
              'Start: 80 mm right, 50 mm low, trends -3 / -2 mm/m (yaw 3 mrad left, pitch 2 mrad '
              'nose down relative to the DTA).', '',
-             '| place (chainage) | rings needed | (a) replan | plan_correction | plan_pushes | '
-             'planes only | (b) baseline: LP planes | (b) / (a) | vs 10 ms goal | of the 1 s '
-             'guidance period |', '|---|---|---|---|---|---|---|---|---|---|']
+             f'Load average (1 min) {load0:.1f} at the start of (A), {load1:.1f} at its end; '
+             f'one `solve` of one pose, measured in the same rounds as the yardstick, took '
+             f'{1000 * replans[0][4]["solve"]:.1f} us (bench/results_core.md: 17.2 us on an '
+             'idle machine), so the times below scale with the load.', '',
+             '| place (chainage) | rings needed | (a) replan | in one-pose solves | '
+             'plan_correction | plan_pushes | planes only | (b) baseline: LP planes | (b) / (a) | '
+             'vs 10 ms goal | of the 1 s guidance period |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
     for place, c, curve, pushes, med in replans:
         lines.append(f'| {place} ({c:g}) | {curve.rings} | {med["full"]:.2f} ms | '
+                     f'{med["full"] / med["solve"]:.0f} | '
                      f'{med["correction"]:.2f} ms | {med["pushes"]:.2f} ms | '
                      f'{1000 * med["planes"]:.0f} us | {med["lp"]:.0f} ms | '
                      f'{med["lp"] / med["full"]:.0f}x | '
                      f'{"met" if med["full"] < GOAL_MS else "missed"} | '
                      f'{100 * med["full"] / GUIDANCE_PERIOD_MS:.2f} % |')
     lines += ['', 'A replan samples 201 poses (10 per ring), builds about 20 following rings, '
-              'and solves the IK of all 241 poses (the build points twice) against every limit.',
+              'and solves the IK of all 241 poses (the build points twice) against every limit, '
+              'tail gaps included.',
               '', '## (B) The 1-D planner against the LP optimum', '',
               '40 starts: offsets 5, 10, 20, 50, 100, 200, 500, 1000 mm x trends -10, -5, 0, '
               '+5, +10 mm/m; tolerance 10 mm. Ratios are lengths (planner / LP on the grid); '

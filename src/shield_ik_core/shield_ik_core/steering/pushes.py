@@ -59,10 +59,11 @@ def _least_rotation(d):
                      [z, -f * y * z, 1.0 - f * z * z]])
 
 
-def _path_point(path, start_axis, face, direction, length):
+def _path_point(path, start_axis, face, direction, length, window):
     """The point of B's path (samples in order, then the start pose's axis extended back) at
-    ``length`` from ``face``, ahead of it along ``direction``."""
-    recent = path[-min(len(path), 64):]
+    ``length`` from ``face``, ahead of it along ``direction``, among the last ``window``
+    samples."""
+    recent = path[-min(len(path), window):]
     ahead = recent[(recent - face) @ direction > 0.0]
     dist = np.linalg.norm(ahead - face, axis=1)
     i = int(np.searchsorted(dist, length))      # distances grow along the path ahead of face
@@ -296,7 +297,8 @@ def plan_pushes(curve, machine, *, ring_pose=None, ring_transforms=None, push_en
             # one aim length ahead of that face (module docstring).
             step_o = np.array([w, 0.0, 0.0])
             face = o + r @ step_o
-            aim = _path_point(base.position[:j + 1], axis[0], face, r[:, 0], FOLLOW_AIM_RINGS * w)
+            aim = _path_point(base.position[:j + 1], axis[0], face, r[:, 0],
+                              FOLLOW_AIM_RINGS * w, 3 * per_ring + 2)
             step_r = _least_rotation(r.T @ (aim - face))
         else:
             step_o, step_r = _as_pose(nxt(k), f'ring_transforms[{k}]')
