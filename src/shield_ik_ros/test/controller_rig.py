@@ -15,6 +15,7 @@ from shield_ik_core.stream import stream_violations
 from logic_harness import feasible_position, IDENTITY, MACHINE, N, SEC, T0
 from shield_ik_ros.changes import ParameterChanges
 from shield_ik_ros.controller import TickController
+from shield_ik_ros.ring_build import build_config
 from shield_ik_ros.parameters import PARAMETERS
 from shield_ik_ros.settings import NodeSettings
 
@@ -36,7 +37,9 @@ class Rig:
         self.changes = ParameterChanges()
         self.changes.reset(self.settings, values)
         self.out = tuple(np.zeros(N) for _ in range(3))
-        self.c = TickController(MACHINE, self.settings, *self.out)
+        self.c = TickController(MACHINE, self.settings, *self.out,
+                                build=build_config(values, MACHINE),
+                                ring_number=values['ring.number'])
         self.now_ns = T0
         self.stamp_ns = T0
         self.rows = []                          # (time s, strokes, velocities, accels, limits)
@@ -53,7 +56,9 @@ class Rig:
             if PARAMETERS[name].read_only:                # rclpy refuses these itself
                 refused[name] = f'{name} is read-only'
                 continue
-            reason = self.changes.refusal([(name, value)], self.c.lifecycle)
+            build = self.c.build
+            reason = self.changes.refusal([(name, value)], self.c.lifecycle,
+                                          build.number + 1 if build.building else None)
             if reason:
                 refused[name] = reason
                 continue
@@ -62,7 +67,7 @@ class Rig:
         change = self.changes.take()             # the request is complete
         queued = len(self.c._changes)
         if change is not None:
-            self.c.request(change[0], change[1])
+            self.c.request(change[0], change[1], build=change[3])
         # One request, one change (whatever number of parameters it set), or none.
         assert len(self.c._changes) - queued == (change is not None)
         assert change is None or set(change[2]) == set(values) - set(refused)
@@ -104,13 +109,16 @@ class Rig:
 
     def violations(self):
         """Broken stream rules over every consecutive published pair, each pair judged by the
-        limits the stream was on for its second setpoint (a lowered limit is met by braking,
-        on the old limits until the stream is within the new ones)."""
+        limits the stream was on for its setpoints (a lowered limit is met by braking, on the
+        old limits until the stream is within the new ones: the looser of the two)."""
         out = []
         for k in range(1, len(self.rows)):
             a, b = self.rows[k - 1], self.rows[k]
+            # The first of a pair may still be on the old limits (braking onto new ones): the
+            # pair is judged by the looser of the two.
+            speed, accel = np.maximum(a[4][0], b[4][0]), np.maximum(a[4][1], b[4][1])
             out += stream_violations([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], [a[3], b[3]],
-                                     b[4][0], b[4][1], MACHINE.stroke_min, MACHINE.stroke_max)
+                                     speed, accel, MACHINE.stroke_min, MACHINE.stroke_max)
         return out
 
 
