@@ -80,8 +80,9 @@ class RingRun:
         (``ring``: the node's ``estimated_pose``) is ambiguous for a few ticks around a change:
         its stamp is the measurement's and it is computed on the estimate's own thread, so one
         received just after the change may still be in the old ring, one stamped just before it
-        already in the new. Such a pose is taken in the ring current when it was received or
-        the one before, whichever keeps the series continuous (rings are a width apart).
+        already in the new, and the recorder may receive the change after such a pose. Such a
+        pose is taken in the ring current when it was received, the one before or the one
+        after, whichever keeps the series continuous (rings are a width apart).
         """
         chain = self.chain()
         change_log = np.array([c[5] for c in self.changes])
@@ -91,8 +92,8 @@ class RingRun:
             if number is None:
                 current = self.first_ring + int(np.searchsorted(change_log, log_time,
                                                                side='right'))
-                candidates = [n for n in (current, current - 1) if n in chain]
-                if ps and len(candidates) == 2:
+                candidates = [n for n in (current, current - 1, current + 1) if n in chain]
+                if ps and len(candidates) > 1:
                     number = min(candidates, key=lambda n: float(np.linalg.norm(
                         chain[n][0] @ position + chain[n][1] - ps[-1])))
                 else:
@@ -156,6 +157,12 @@ def load_run(path):
     run.changes = sorted({c[2]: c for c in run.changes}.values(), key=lambda c: c[0])
     run.targets.sort(key=lambda x: x[0])
     run.estimates.sort(key=lambda x: x[0])
+    # /diagnostics is shared by every node of the ROS domain: keep the reports of the node that
+    # made most of them (a test or demo in the same domain adds others).
+    nodes = [kv.get('node') for _, kv in run.status]
+    if nodes:
+        ours = max(set(nodes), key=nodes.count)
+        run.status = [(t, kv) for t, kv in run.status if kv.get('node') == ours]
     run.status.sort(key=lambda x: x[0])
     order = np.argsort(measured_t, kind='stable')
     run.measured_t = np.array(measured_t)[order]

@@ -76,8 +76,10 @@ def make_bag(path):
             estimate.pose.pose = msg.pose
             late = cycle.phase == CyclePhase.WAITING and cycle.number == 1 and build \
                 is not None and t >= build + 3.0
+            # And the first one in the new ring is received before the recorder has the change.
+            early = change_t is not None and t == round(change_t + 0.1, 6)
             writer.write(f'{NS}/estimated_pose', serialize_message(estimate),
-                         int((t + (0.03 if late else 0.01)) * 1e9))
+                         int((t + (0.03 if late else 0.01) - (0.1 if early else 0.0)) * 1e9))
             js = JointState(name=machine.cylinder_names,
                             position=[float(target.position[0] - 2.8)] * 27)
             _stamp(js.header, t)
@@ -105,6 +107,10 @@ def make_bag(path):
             status = _status(t, cycle.number, 'retracting' if building else 'pushing',
                              23 if building else 27, gap)
             writer.write('/diagnostics', serialize_message(status), int(t * 1e9))
+            if round(t * 10) % 20 == 0:        # another node of the domain, now and then
+                other = _status(t, 9, 'holding', 6, 0.001)
+                other.status[1].values[0].value = '/elsewhere/shield_ik_node'
+                writer.write('/diagnostics', serialize_message(other), int(t * 1e9))
             t = round(t + 0.1, 6)
     return path, (origin, rotation), (build, change_t)
 
