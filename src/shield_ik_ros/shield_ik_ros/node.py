@@ -184,8 +184,8 @@ class ShieldIkNode(LifecycleNode):
         if s.lock_memory:
             self._warn_if(lock_memory())
         self.grid = TickGrid(s.period_ns, self._clock.now().nanoseconds)
-        self._diagnostics_last_ns = self._markers_last_ns = self.grid.origin_ns
-        self._report_due = {'diagnostics': self.grid.origin_ns, 'markers': self.grid.origin_ns}
+        self.diagnostics_due_ns = self._diagnostics_last_ns = self.grid.origin_ns
+        self._markers_due_ns = self._markers_last_ns = self.grid.origin_ns
         if s.gc_freeze:
             # Start-up objects (modules, machine, messages) are never garbage; freezing them keeps
             # each collection during ticks short (it only scans what ticks allocate).
@@ -230,6 +230,9 @@ class ShieldIkNode(LifecycleNode):
                                                       self.on_joint_states, INPUT_QOS)
         self._pub_rings = self.create_publisher(TransformStamped, 'ring_transforms', RING_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, 'machine_markers', 10)
+        # At the shortest markers_period_s: a change of the period needs no new timer.
+        self._markers_timer = self.create_timer(
+            PARAMETERS['markers_period_s'].low, self.on_markers_timer)
         self._ring_services = [self.create_service(
             Trigger, f'~/ring_build/{step}', functools.partial(self.on_ring_step, step))
             for step in RING_COMMANDS]
@@ -247,6 +250,7 @@ class ShieldIkNode(LifecycleNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
+        self.destroy_timer(self._markers_timer)
         for sub, _ in self._takes:
             self.destroy_subscription(sub)
         self.destroy_subscription(self._sub_feedback)
@@ -309,10 +313,10 @@ class ShieldIkNode(LifecycleNode):
             self._logger.info(f'rate changed to {s.rate_hz:g} Hz')
         if s.diagnostics_period_s != before.diagnostics_period_s:
             # From the change: the next report one new period after the last one.
-            self._report_due['diagnostics'] = self._diagnostics_last_ns + int(
+            self.diagnostics_due_ns = self._diagnostics_last_ns + int(
                 s.diagnostics_period_s * 1e9)
         if s.markers_period_s != before.markers_period_s:
-            self._report_due['markers'] = self._markers_last_ns + int(s.markers_period_s * 1e9)
+            self._markers_due_ns = self._markers_last_ns + int(s.markers_period_s * 1e9)
         self._messages.set_frame_id(s.ring_frame_id)
 
     def apply_requested(self):
@@ -469,30 +473,23 @@ class ShieldIkNode(LifecycleNode):
             self._loop = None
 
     # ------------------------------------------------------------------ diagnostics
-    @property
-    def diagnostics_due_ns(self):
-        """When the next report is due: diagnostics or the machine picture."""
-        due = self._report_due
-        return min(due['diagnostics'], due['markers']) if self._settings.markers_period_s \
-            else due['diagnostics']
+    def on_markers_timer(self):
+        """machine_markers when due (an executor timer: the picture takes about 1.5 ms, never
+        in the tick thread)."""
+        s = self._settings
+        now_ns = self._clock.now().nanoseconds
+        if not s.markers_period_s or now_ns < self._markers_due_ns:
+            return
+        self._markers_last_ns = now_ns
+        self._markers_due_ns = now_ns + int(s.markers_period_s * 1e9)
+        self._pub_markers.publish(machine_markers(
+            self._controller.picture(), s.ring_frame_id, self._clock.now().to_msg()))
 
     def publish_diagnostics(self, stamp_ns):
-        """Publish the reports that are due: /diagnostics, machine_markers."""
-        s, due = self._settings, self._report_due
-        if s.markers_period_s and stamp_ns >= due['markers']:
-            self._markers_last_ns = stamp_ns
-            due['markers'] = stamp_ns + int(s.markers_period_s * 1e9)
-            c = self._controller
-            self._pub_markers.publish(machine_markers(
-                c.picture(), self._settings.ring_frame_id, self._clock.now().to_msg()))
-        if stamp_ns < due['diagnostics']:
-            return
+        """Publish the five status reports: inputs, feasibility, timing, stroke sensors, ring
+        build."""
         self._diagnostics_last_ns = stamp_ns
-        due['diagnostics'] = stamp_ns + int(s.diagnostics_period_s * 1e9)
-        self._publish_reports()
-
-    def _publish_reports(self):
-        """The five status reports: inputs, feasibility, timing, stroke sensors, ring build."""
+        self.diagnostics_due_ns = stamp_ns + int(self._settings.diagnostics_period_s * 1e9)
         now = self._clock.now()
         c, s, reporter = self._controller, self._settings, self._reporter
         reports = (reporter.inputs(c.inputs, c.decider.state, now.nanoseconds),
