@@ -185,7 +185,6 @@ class ShieldIkNode(LifecycleNode):
             self._warn_if(lock_memory())
         self.grid = TickGrid(s.period_ns, self._clock.now().nanoseconds)
         self.diagnostics_due_ns = self._diagnostics_last_ns = self.grid.origin_ns
-        self._markers_due_ns = self._markers_last_ns = self.grid.origin_ns
         if s.gc_freeze:
             # Start-up objects (modules, machine, messages) are never garbage; freezing them keeps
             # each collection during ticks short (it only scans what ticks allocate).
@@ -230,9 +229,8 @@ class ShieldIkNode(LifecycleNode):
                                                       self.on_joint_states, INPUT_QOS)
         self._pub_rings = self.create_publisher(TransformStamped, 'ring_transforms', RING_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, 'machine_markers', 10)
-        # At the shortest markers_period_s: a change of the period needs no new timer.
-        self._markers_timer = self.create_timer(
-            PARAMETERS['markers_period_s'].low, self.on_markers_timer)
+        self._markers_timer = None
+        self._create_markers_timer(s.markers_period_s)
         self._ring_services = [self.create_service(
             Trigger, f'~/ring_build/{step}', functools.partial(self.on_ring_step, step))
             for step in RING_COMMANDS]
@@ -250,7 +248,7 @@ class ShieldIkNode(LifecycleNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
-        self.destroy_timer(self._markers_timer)
+        self._create_markers_timer(0.0)
         for sub, _ in self._takes:
             self.destroy_subscription(sub)
         self.destroy_subscription(self._sub_feedback)
@@ -291,6 +289,8 @@ class ShieldIkNode(LifecycleNode):
             return
         settings, machine, names, build = change
         self._logger.info(f'parameters changed: {", ".join(sorted(names))}')
+        if 'markers_period_s' in names:
+            self._create_markers_timer(settings.markers_period_s)     # (executor thread)
         if self._loop is not None:
             self._controller.request(settings, machine, build=build)
             self._loop.wake()
@@ -315,8 +315,6 @@ class ShieldIkNode(LifecycleNode):
             # From the change: the next report one new period after the last one.
             self.diagnostics_due_ns = self._diagnostics_last_ns + int(
                 s.diagnostics_period_s * 1e9)
-        if s.markers_period_s != before.markers_period_s:
-            self._markers_due_ns = self._markers_last_ns + int(s.markers_period_s * 1e9)
         self._messages.set_frame_id(s.ring_frame_id)
 
     def apply_requested(self):
@@ -473,17 +471,20 @@ class ShieldIkNode(LifecycleNode):
             self._loop = None
 
     # ------------------------------------------------------------------ diagnostics
+    def _create_markers_timer(self, period_s):
+        """The machine_markers timer (none for 0), in the executor: the picture takes about
+        1.5 ms, never in the tick thread. Made anew at a change: the period counts from it."""
+        if self._markers_timer is not None:
+            self.destroy_timer(self._markers_timer)
+            self._markers_timer = None
+        if period_s:
+            self._markers_timer = self.create_timer(period_s, self.on_markers_timer)
+
     def on_markers_timer(self):
-        """machine_markers when due (an executor timer: the picture takes about 1.5 ms, never
-        in the tick thread)."""
-        s = self._settings
-        now_ns = self._clock.now().nanoseconds
-        if not s.markers_period_s or now_ns < self._markers_due_ns:
-            return
-        self._markers_last_ns = now_ns
-        self._markers_due_ns = now_ns + int(s.markers_period_s * 1e9)
+        """Publish machine_markers."""
         self._pub_markers.publish(machine_markers(
-            self._controller.picture(), s.ring_frame_id, self._clock.now().to_msg()))
+            self._controller.picture(), self._settings.ring_frame_id,
+            self._clock.now().to_msg()))
 
     def publish_diagnostics(self, stamp_ns):
         """Publish the five status reports: inputs, feasibility, timing, stroke sensors, ring
