@@ -14,6 +14,8 @@ Subcommands:
 * ``hold``: the ring-build hold check at one pose -> JSON (see hold_cli.py, docs/statics.md).
 * ``alignment`` / ``deviation``: the designed tunnel axis at a chainage, and a shield pose's
   deviation from it (see alignment_cli.py).
+* ``steer``: a shield pose and the designed tunnel axis -> the correction curve (see
+  steer_cli.py).
 
 Errors are one line on stderr and a non-zero exit: 2 for bad arguments or files, 1 when a
 trajectory contains unreachable poses and ``--strict`` is given, 3 for an internal error (a bug:
@@ -30,7 +32,7 @@ import sys
 
 import numpy as np
 
-from . import alignment_cli, forward_cli, hold_cli, stream_cli
+from . import alignment_cli, forward_cli, hold_cli, steer_cli, stream_cli
 from .config import default_config_path, load_machine
 from .kinematics import paper_stroke_accelerations, solve
 from .machine import ConfigError
@@ -143,6 +145,7 @@ def build_parser():
     forward_cli.add_cli_commands(sub, _add_config, _finite_float)
     hold_cli.add_cli_commands(sub, _add_config, _finite_float)
     alignment_cli.add_cli_commands(sub, _finite_float)
+    steer_cli.add_cli_commands(sub, _add_config, _finite_float)
     return parser
 
 
