@@ -28,6 +28,7 @@ setup(
             'fake_guidance = shield_ik_ros.fake_guidance:main',
             'record_setpoints = shield_ik_ros.record:main',
             'fake_hydraulics = shield_ik_ros.fake_hydraulics:main',
+            'shield_steering = shield_ik_ros.steering_node:main',
         ],
     },
 )
