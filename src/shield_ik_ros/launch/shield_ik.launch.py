@@ -4,6 +4,7 @@
     ros2 launch shield_ik_ros shield_ik.launch.py params_file:=/path/my_machine.yaml \
         namespace:=tbm1 fake_guidance:=true
     ros2 launch shield_ik_ros shield_ik.launch.py demo:=true
+    ros2 launch shield_ik_ros shield_ik.launch.py steering:=true
 
 ``demo:=true`` is the closed loop of ``scripts/demo.sh eq37``: fake_guidance plays the paper's
 Eq. 37 run at 10x -> shield_ik_node (with config/demo_10x.yaml's limits) -> fake_hydraulics ->
@@ -15,6 +16,12 @@ only: the node publishes nothing until joint_states arrive from the machine (req
 The parameters file must key its parameters ``/**:`` (any node name and namespace) or the node's
 full name when a namespace is given; the installed file uses ``shield_ik_node:``, which matches
 the node in the root namespace only (docs/node.md). demo_10x.yaml is keyed ``/**:``.
+
+``steering:=true`` also starts ``shield_steering`` (docs/steering_node.md) beside the node: it
+takes ``guidance_pose`` in the tunnel frame and publishes the node's targets (with its default
+parameters: the demo drive; give a real drive's parameters with ``ros2 run``). It publishes
+target_pose itself, so it is not started with ``demo:=true``; do not combine it with
+``fake_guidance:=true``.
 
 ``node_name:=thrust_ik`` names the node (launch passes ``-r __node:=thrust_ik``): one node of
 that name in the graph, owning every topic, in either tick mode (docs/architecture.md).
@@ -64,9 +71,17 @@ def generate_launch_description():
             description="'true': the closed-loop demo of scripts/demo.sh eq37: fake_guidance "
                         '(Eq. 37 at 10x), the node with config/demo_10x.yaml and '
                         'fake_hydraulics; ends after the run'),
+        DeclareLaunchArgument(
+            'steering', default_value='false',
+            description="'true': also start shield_steering (guidance_pose in the tunnel frame "
+                        '-> target_pose/twist/accel in the current ring); not with demo'),
         Node(package=PACKAGE, executable='shield_ik_node', name=node_name, namespace=namespace,
              parameters=[params_file], output='screen', emulate_tty=True,
              condition=UnlessCondition(demo)),
+        Node(package=PACKAGE, executable='shield_steering', name='shield_steering',
+             namespace=namespace, output='screen', emulate_tty=True,
+             condition=IfCondition(AndSubstitution(LaunchConfiguration('steering'),
+                                                   NotSubstitution(demo)))),
         Node(package=PACKAGE, executable='fake_guidance', name='fake_guidance',
              namespace=namespace, output='screen',
              condition=IfCondition(AndSubstitution(LaunchConfiguration('fake_guidance'),

@@ -123,7 +123,8 @@ def _started(description, **given):
 
 def test_launch_arguments_are_declared_with_descriptions(launch_description):
     declared, _ = _entities(launch_description)
-    assert set(declared) == {'params_file', 'namespace', 'node_name', 'fake_guidance', 'demo'}
+    assert set(declared) == {'params_file', 'namespace', 'node_name', 'fake_guidance', 'demo',
+                             'steering'}
     assert all(kw.get('description') for kw in declared.values())
 
 
@@ -278,3 +279,36 @@ def test_demo_topics_close_the_loop(launch_description, namespace):
         sinks = {_resolved(t, nodes[sink], arguments): kind for t, kind in subscribed.items()}
         assert name in sinks, f'{sink} does not subscribe {name} ({source} publishes it)'
         assert sinks[name] == published[topic], f'{topic}: types differ'
+
+
+#: shield_steering <-> shield_ik_node (docs/steering_node.md).
+STEERING_FLOWS = [('shield_steering', 'target_pose', 'shield_ik_node'),
+                  ('shield_steering', 'target_twist', 'shield_ik_node'),
+                  ('shield_steering', 'target_accel', 'shield_ik_node'),
+                  ('shield_ik_node', 'ring_transforms', 'shield_steering'),
+                  ('shield_ik_node', 'estimated_pose', 'shield_steering')]
+
+
+@pytest.mark.parametrize('namespace', ['', 'tbm1'])
+def test_steering_starts_beside_the_node_and_connects(launch_description, namespace):
+    arguments, started = _started(launch_description, steering='true', namespace=namespace)
+    nodes = {n['executable']: n for n in started}
+    assert sorted(n['executable'] for n in started) == ['shield_ik_node', 'shield_steering']
+    assert (LIB / 'shield_steering').is_file()
+    # Its own defaults only: the node's parameters file would be unknown parameters to it.
+    assert not nodes['shield_steering'].get('parameters')
+    topics = {exe: _topics(exe) for exe in nodes}
+    for source, topic, sink in STEERING_FLOWS:
+        published, _ = topics[source]
+        _, subscribed = topics[sink]
+        assert topic in published, f'{source} publishes no {topic}'
+        name = _resolved(topic, nodes[source], arguments)
+        sinks = {_resolved(t, nodes[sink], arguments): kind for t, kind in subscribed.items()}
+        assert name in sinks, f'{sink} does not subscribe {name} ({source} publishes it)'
+        assert sinks[name] == published[topic], f'{topic}: types differ'
+
+
+def test_steering_is_off_by_default_and_not_with_the_demo(launch_description):
+    for given in ({}, {'demo': 'true', 'steering': 'true'}):
+        _, started = _started(launch_description, **given)
+        assert 'shield_steering' not in [n['executable'] for n in started], given
