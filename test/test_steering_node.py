@@ -24,7 +24,7 @@ from shield_ik_core import (default_machine, forward, machine_from_parameters,
 from shield_ik_core.alignment import demo_alignment_path, load_alignment
 from std_msgs.msg import Float64MultiArray
 
-from node_harness import INSTALL, pose_msg, Process, stream_faults
+from node_harness import INSTALL, pose_msg, Process, stamp_ns, stream_faults
 
 MACHINE = default_machine()
 LIB = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
@@ -62,7 +62,8 @@ def test_steering_brings_the_shield_back_onto_the_dta(launch, tmp_path):
     latest = {}
     deviations, statuses = [], []
     node.create_subscription(JointState, 'joint_states',
-                             lambda m: latest.__setitem__('strokes', np.array(m.position)), 10)
+                             lambda m: latest.update(strokes=np.array(m.position),
+                                                     stamp=stamp_ns(m)), 10)
     node.create_subscription(PoseStamped, 'target_pose',
                              lambda m: latest.__setitem__('target', m), 10)
     node.create_subscription(Float64MultiArray, 'steering/deviations',
@@ -90,7 +91,9 @@ def test_steering_brings_the_shield_back_onto_the_dta(launch, tmp_path):
                       prior_orientation=prior_q)
         p = RING_O + RING_R @ est.position
         q = quaternion_from_matrix(RING_R @ est.rotation)
-        guidance_pub.publish(pose_msg(p, q, probe.now_ns(), 'tunnel'))
+        # Stamped with the measurement's time (the strokes'), as a guidance system stamps its
+        # fix: the steering advances the plan from then.
+        guidance_pub.publish(pose_msg(p, q, latest['stamp'], 'tunnel'))
         fixes.append((probe.now_ns(), *DTA.deviation(p)[1:]))
 
     def back_on_line():
@@ -119,6 +122,10 @@ def test_steering_brings_the_shield_back_onto_the_dta(launch, tmp_path):
         # The plan's figures: 0.79 m to the tolerance at 0.05 m/s is 16 s (and the machine's
         # lag); well short of it would mean the limits were not applied.
         assert 12.0 < took < RUN_S, took
+        moved = np.flatnonzero(np.abs(h - 0.03) > 1e-4)[0]
+        within = np.flatnonzero(np.abs(h) >= TOLERANCE_M)[-1] + 1
+        print(f'B moving after {(b[moved, 0] - b[0, 0]) * 1e-9:.1f} s, B within the tolerance '
+              f'after {(b[within, 0] - b[moved, 0]) * 1e-9:.1f} s more; ', end='')
         print(f'back within {TOLERANCE_M} m after {took:.1f} s, {len(fixes)} fixes, '
               f'largest swing past the DTA {1000 * max(0.0, -h.min()):.2f} mm')
         assert any(s.level == DiagnosticStatus.OK and {kv.key: kv.value for kv in s.values}.get('plan_rings')
