@@ -22,6 +22,7 @@ ROS_MODULES = frozenset((
     'fake_guidance',    # console script: a guidance publisher node
     'fake_hydraulics',  # console script: the ROS node around hydraulics.py (logic, checked)
     'record',           # console script record_setpoints: a subscriber node writing a file
+    'steering_node',    # console script shield_steering: the ROS node around steering_logic
 ))
 # Not listed, so checked: demo_jump and demo_report are `python -m` tools whose scenario and
 # report code is tested without ROS (test_demo_tools.py); demo_jump imports rclpy in run() only.
@@ -37,7 +38,7 @@ def test_the_allow_list_names_modules_of_the_package():
 
 def test_logic_modules_do_not_import_rclpy():
     logic = [m for m in package_modules() if m not in ROS_MODULES]
-    assert {'setpoints', 'feedback', 'hydraulics'} <= set(logic)     # the directory was read
+    assert {'setpoints', 'feedback', 'hydraulics', 'steering_logic'} <= set(logic)     # the directory was read
     # In a fresh interpreter (other tests of the session import rclpy themselves), one import
     # at a time: the first module that brings rclpy in is named.
     code = '\n'.join([
