@@ -19,9 +19,10 @@ import rclpy.logging
 from rclpy.node import Node
 from shield_ik_core import quaternion_from_matrix
 from shield_ik_core.alignment import demo_alignment_path, load_alignment
+from shield_ik_core.config import MACHINE_PARAMETERS
 from shield_ik_core.machine import ConfigError
 from shield_ik_core.schema import ParameterError, ParameterSpec
-from shield_ik_core.steering import STEERING_PARAMETERS
+from shield_ik_core.steering import RING_WIDTH_PARAMETER, STEERING_PARAMETERS
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .declare import declare_schema
@@ -44,8 +45,8 @@ PARAMETERS = {
     'rate_hz': ParameterSpec(10.0, 'target publish rate, Hz', 0.1, 1000.0),
     'diagnostics_period_s': ParameterSpec(1.0, "period of the 'steering' status, s", 0.01,
                                           3600.0),
-    'ring.width_m': ParameterSpec(1.5, 'ring width w: the trend-change window (as the IK '
-                                  "node's ring.width_m), m", 0.1, 10.0),
+    # The ring width as the IK node's (the machine schema's): the trend-change window.
+    RING_WIDTH_PARAMETER: MACHINE_PARAMETERS[RING_WIDTH_PARAMETER],
     **STEERING_PARAMETERS,
     **NODE_STEERING_PARAMETERS,
 }
