@@ -14,7 +14,6 @@ belong to a callback group that no executor runs (:class:`TakenByTickThread`).
 import functools
 import gc
 import sys
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,13 +27,13 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from shield_ik_core import machine_from_parameters, NODE_NAME
+from shield_ik_core import hold_check, machine_from_parameters, NODE_NAME
 from shield_ik_core.schema import ParameterError, ParameterSpec
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from .changes import ParameterChanges
-from .controller import RING_COMMANDS, RingChange, TickController
+from .controller import PendingStep, RING_COMMANDS, RingChange, TickController
 from .deadline import DeadlineLoop
 from .declare import current_values, declare_schema
 from .diagnostics import DiagnosticsReporter
@@ -168,6 +167,10 @@ class ShieldIkNode(LifecycleNode):
         self._settings, s = settings, settings
         self._messages = SetpointMessages(machine.cylinder_names, s)
         build = build_config(values, machine)
+        # The hold check's first call imports scipy's LP solver (about 0.5 s): here, not in a
+        # tick at the first release.
+        hold_check(machine, machine.retracted_position(), (0.0, 0.0, 0.0, 1.0), [], 0.0,
+                   build.settings.max_cylinder_force_n)
         resume = self._controller.decider.held if getattr(self, '_controller', None) else None
         self._controller = TickController(machine, s, *self._messages.arrays, build=build,
                                           ring_number=values['ring.number'])
@@ -386,19 +389,11 @@ class ShieldIkNode(LifecycleNode):
             self._drain_events()
         else:
             # The tick thread owns the build: it answers at the start of its next tick.
-            answered = threading.Event()
-            answer = []
-
-            def reply(ok, message):
-                answer.append((ok, message))
-                answered.set()
-            c.request(command=(step, reply))
+            pending = PendingStep()
+            c.request(command=(step, pending))
             self._loop.wake()
             wait_s = max(2.0, 3 * self._settings.period_ns * 1e-9)
-            if answered.wait(wait_s):
-                ok, message = answer[0]
-            else:
-                ok, message = False, f'no answer from the tick thread within {wait_s:g} s'
+            ok, message = pending.wait(wait_s)
         response.success, response.message = ok, message
         return response
 
