@@ -22,7 +22,8 @@ from shield_ik_core.alignment import demo_alignment_path, load_alignment
 from shield_ik_core.config import MACHINE_PARAMETERS
 from shield_ik_core.machine import ConfigError
 from shield_ik_core.schema import ParameterError, ParameterSpec
-from shield_ik_core.steering import RING_WIDTH_PARAMETER, STEERING_PARAMETERS
+from shield_ik_core.steering import STEERING_PARAMETERS
+from shield_ik_core.steering.settings import RING_WIDTH_PARAMETER
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .declare import declare_schema
