@@ -22,6 +22,7 @@ ROS_MODULES = frozenset((
     'fake_guidance',    # console script: a guidance publisher node
     'fake_hydraulics',  # console script: the ROS node around hydraulics.py (logic, checked)
     'record',           # console script record_setpoints: a subscriber node writing a file
+    'steering_node',    # console script shield_steering: the ROS node around steering_logic
     'fake_erector',     # console script: the ROS node around erector.py (logic, checked)
     'record_bag',       # console script: raw subscriptions written by bag.py (logic, checked)
 ))
@@ -39,7 +40,7 @@ def test_the_allow_list_names_modules_of_the_package():
 
 def test_logic_modules_do_not_import_rclpy():
     logic = [m for m in package_modules() if m not in ROS_MODULES]
-    assert {'setpoints', 'feedback', 'hydraulics'} <= set(logic)     # the directory was read
+    assert {'setpoints', 'feedback', 'hydraulics', 'steering_logic'} <= set(logic)     # the directory was read
     # In a fresh interpreter (other tests of the session import rclpy themselves), one import
     # at a time: the first module that brings rclpy in is named.
     code = '\n'.join([
