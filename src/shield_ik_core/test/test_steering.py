@@ -241,10 +241,11 @@ def _demo_drive():
     return alignment.load_alignment(alignment.demo_alignment_path())
 
 
-#: The DTAs the curve is checked on, with chainages on a line, a clothoid and an arc: the
-#: reference of this folder and (once shield_ik_core.alignment is there) the demo drive.
-DTAS = {'reference': (demo_reference, (1010.0, 1075.0, 1130.0)),
-        'demo_drive': (_demo_drive, (1100.0, 1270.0, 1400.0))}
+#: The DTAs the curve is checked on, with chainages on a line, a clothoid and an arc (and on
+#: the demo drive a circular crest in the profile): the reference of this folder (no elements:
+#: its curvature rates by differences) and the demo drive (rates from its elements).
+DTAS = {'reference': (demo_reference, (1010.0, 1075.0, 1130.0, 1150.0)),
+        'demo_drive': (_demo_drive, (1100.0, 1270.0, 1400.0, 1850.0))}
 
 
 @pytest.fixture(scope='module', params=list(DTAS))
@@ -252,7 +253,7 @@ def reference(request):
     return DTAS[request.param][0]()
 
 
-@pytest.fixture(scope='module', params=[0, 1, 2])
+@pytest.fixture(scope='module', params=[0, 1, 2, 3])
 def curve(request, reference):
     name = 'reference' if isinstance(reference, ReferenceAlignment) else 'demo_drive'
     c = DTAS[name][1][request.param]

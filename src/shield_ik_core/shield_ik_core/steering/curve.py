@@ -16,12 +16,13 @@ curvature), so that the curve's first pose is the measured one.
 
 Derivatives along the curve are exact, by second-order Taylor arithmetic ("jets") in the
 chainage: the offsets' derivatives come from the plan (curvature piecewise constant), the
-DTA's from its element formulas (heading, curvature, grade, vertical curvature); only the
-derivatives of the DTA's curvatures (constant on clothoids, zero on lines and arcs, needed for
-the angular acceleration alone) are central differences over ``CURVATURE_STEP_M``. At the
-advance speed V of B along the curve, ``dc/dt = V / |Q'|``: velocity ``Q' dc/dt``,
-acceleration ``Q'' (dc/dt)^2 + Q' d2c/dt2``, angular velocity and acceleration from the Z-Y-X
-angle rates (Eq. 28, 35).
+DTA's from its element formulas (heading, curvature, grade, vertical curvature), the
+derivatives of its curvatures from the elements too (a clothoid's is constant, a line's and an
+arc's zero, a circular vertical curve's from its radius; they enter the angular acceleration
+alone); only for a table without elements (a CSV DTA) are they central differences over
+``CURVATURE_STEP_M``. At the advance speed V of B along the curve, ``dc/dt = V / |Q'|``:
+velocity ``Q' dc/dt``, acceleration ``Q'' (dc/dt)^2 + Q' d2c/dt2``, angular velocity and
+acceleration from the Z-Y-X angle rates (Eq. 28, 35).
 """
 
 from dataclasses import dataclass
@@ -87,20 +88,47 @@ def _second(state):
     return state.vertical_curvature * (1.0 + state.grade ** 2) ** 1.5
 
 
+def _element_rates(alignment, c, grade, second):
+    """d kappa / dc and d3z/dc3 from the alignment's elements, or None for a table.
+
+    A clothoid's curvature is linear in its length, (k1 - k0) / L; lines and arcs have 0. A
+    parabola's z'' is constant; a circle of radius R has z'' = (1 + z'^2)^(3/2) / R (signed),
+    so z''' = 3 z' z''^2 / (1 + z'^2).
+    """
+    elements = getattr(alignment, 'plan_elements', ())
+    segments = getattr(alignment, 'profile_segments', ())
+    if not elements or not segments:
+        return None
+    starts = np.array([e.start_chainage for e in elements])
+    rate = np.array([(e.end_curvature - e.start_curvature) / e.length if e.length > 0 else 0.0
+                     for e in elements])
+    kappa1 = rate[np.clip(np.searchsorted(starts, c, side='right') - 1, 0, len(starts) - 1)]
+    seg_starts = np.array([g.start for g in segments])
+    circle = np.array([g.kind == 'circle' for g in segments])
+    on_circle = circle[np.clip(np.searchsorted(seg_starts, c, side='right') - 1, 0,
+                               len(seg_starts) - 1)]
+    z3 = np.where(on_circle, 3.0 * grade * second ** 2 / (1.0 + grade ** 2), 0.0)
+    return kappa1, z3
+
+
 def _dta(alignment, c):
     c = np.asarray(c, dtype=float)
     n = len(c)
-    h = CURVATURE_STEP_M
-    lo = np.maximum(c - h, alignment.start)
-    hi = np.minimum(c + h, alignment.end)
-    state = alignment.state(np.concatenate([c, lo, hi]))
     local = alignment.position(c, local=True)
+    state = alignment.state(c)
     second = _second(state)
-    span = hi - lo
-    kappa1 = (state.curvature[2 * n:] - state.curvature[n:2 * n]) / span
-    z3 = (second[2 * n:] - second[n:2 * n]) / span
-    return _Dta(local[:, :2], local[:, 2], state.heading[:n], state.curvature[:n], kappa1,
-                state.grade[:n], second[:n], z3)
+    rates = _element_rates(alignment, c, state.grade, second)
+    if rates is None:
+        # A table (no elements): central differences of the curvatures.
+        h = CURVATURE_STEP_M
+        lo = np.maximum(c - h, alignment.start)
+        hi = np.minimum(c + h, alignment.end)
+        both = alignment.state(np.concatenate([lo, hi]))
+        span = hi - lo
+        rates = ((both.curvature[n:] - both.curvature[:n]) / span,
+                 (_second(both)[n:] - _second(both)[:n]) / span)
+    return _Dta(local[:, :2], local[:, 2], state.heading, state.curvature, rates[0],
+                state.grade, second, rates[1])
 
 
 @dataclass(frozen=True)
