@@ -4,7 +4,7 @@ fake_guidance (Eq. 37 at 10x) -> shield_ik_node (require_feedback, config/demo_1
 -> fake_hydraulics -> joint_states -> shield_ik_node. The following error -- each measured
 stroke against the setpoint stream interpolated at the measurement's stamp
 (shield_ik_ros.demo_report.following_error) -- stays below FOLLOWING_ERROR_BOUND_M, the bound the
-README states; the stream obeys its rules throughout and the loop ends on the core's offline
+docs/demo.md states; the stream obeys its rules throughout and the loop ends on the core's offline
 solution.
 """
 
@@ -24,7 +24,7 @@ MACHINE = default_machine()
 SHARE = INSTALL / 'shield_ik_ros' / 'share' / 'shield_ik_ros'
 HYDRAULICS_EXE = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / 'fake_hydraulics'
 SCALE = 10.0
-#: Measured on the shared 2-core VM (README, the node section): 0.19-0.44 mm in 13 of 15 runs,
+#: Measured on the shared 2-core VM (docs/demo.md): 0.19-0.44 mm in 13 of 15 runs,
 #: 0.75 and 2.7 mm in the other two, in the start transient (the stream's acceleration steps;
 #: the cylinders extrapolate the newest setpoint) with node ticks missed there. The bound leaves
 #: room for a loaded machine: a 70 ms stall at an acceleration step of 4 m/s^2 costs 10 mm.
