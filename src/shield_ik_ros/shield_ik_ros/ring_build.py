@@ -242,6 +242,7 @@ class RingBuild:
         self.speeds = None            # (n,) speed limits of the stream during the build
         self.hold = None              # the last HoldCheck
         self.aborting = False         # an abort with nothing seated: ends when all are back
+        self._attached = None         # (key, machine) of the last attachment()
         self.last_event = ''
 
     # ------------------------------------------------------------------ queries
@@ -266,10 +267,14 @@ class RingBuild:
         return np.array([s in BEARING for s in self.states])
 
     def attachment(self):
-        """The machine with every shoe on its own ring (ring points in {A_k})."""
+        """The machine with every shoe on its own ring (ring points in {A_k}); the same object
+        while the attachment stays (the pose estimate keeps its window)."""
         if not self.on_next.any():
             return self.machine
-        return attached_machine(self.machine, self.ring, self.on_next)
+        key = (self.machine, self.ring, self.on_next.tobytes())
+        if self._attached is None or self._attached[0] != key:
+            self._attached = (key, attached_machine(self.machine, self.ring, self.on_next))
+        return self._attached[1]
 
     def state_names(self):
         """Each cylinder's state, as text, in cylinder order."""

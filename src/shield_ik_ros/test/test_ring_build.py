@@ -392,3 +392,17 @@ def test_a_step_given_up_by_its_service_is_never_taken():
     rig.c.apply_requested()
     assert on_time.wait(0.01) == (True, 'ring build of ring 2 started')
     assert rig.c.build.building
+
+
+def test_the_attached_machine_is_built_once_per_attachment():
+    rig = pushed_rig()
+    ok(rig, 'start')
+    ok(rig, 'release_next')
+    segment = [m - 1 for m in rig.c.build_config.settings.segments[0]]
+    until(rig, lambda: states(rig)[segment[0]] == 'retracted')
+    ok(rig, 'segment_placed')
+    follow(rig, 2)
+    first = rig.c.build.attachment()
+    assert first is not MACHINE
+    follow(rig, 5)
+    assert rig.c.build.attachment() is first and rig.c._estimate_on[0] is first
