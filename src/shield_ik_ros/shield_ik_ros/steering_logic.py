@@ -42,6 +42,10 @@ NODE_STEERING_PARAMETERS = {
         0.2, 'largest stamp difference (s) between a guidance fix and estimated_pose that '
         're-measures the ring pose', 0.0, 10.0),
     'steering.horizon_rings': ParameterSpec(20, 'ring widths planned ahead', 1, 1000),
+    'steering.push_end_x_m': ParameterSpec(
+        0.0, "x of B in the current ring's frame where each push ends (m): the target rests "
+        'there until the change of reference to the next ring (the ring build); 0 = no end',
+        0.0, 100.0),
 }
 
 #: Why a guidance fix is refused (the Rejection's reason).
@@ -134,6 +138,8 @@ class SteeringController:
         self.window_ns = int(own['steering.remeasure_window_s'] * 1e9)
         self.horizon_rings = int(own['steering.horizon_rings'])
         self.first_ring = int(own['steering.first_ring_number'])
+        self.push_end_x = float(own['steering.push_end_x_m'])
+        self._rest = None              # (ring number, Target) where the push of that ring ended
         self._lengths = (front_length_m, tail_length_m)
         # Ring N's frame in ring N-1's, from ring_transforms; poses in tunnel by composition.
         self._relative = {}
@@ -309,13 +315,42 @@ class SteeringController:
             self.hold_reason = str(exc)
             return None
         self.hold_reason = ''
+        if self._rest is not None and self._rest[0] == self.current_ring:
+            return self._rest[1]
+        target = self._in_ring(s, 0, ring)
+        if self.push_end_x and target.position[0] >= self.push_end_x:
+            # The push of this ring ends: rest at the end, unchanged by later fixes (their noise
+            # would move a shield that must stand still for the build) until the next ring.
+            self._rest = (self.current_ring, self._push_end(ring, age))
+            return self._rest[1]
+        return target
+
+    def _in_ring(self, samples, k, ring):
+        """Sample ``k`` of the plan's ``samples`` re-expressed in the ring ``(origin, R)``."""
         origin, rotation = ring
         turn = rotation.T
         # Relative to the alignment's local origin first: survey-size coordinates cancel.
-        position = turn @ (s.position[0] + (s.origin - origin))
-        return Target(position, turn @ s.rotation[0], turn @ s.velocity[0],
-                      turn @ s.angular_velocity[0], turn @ s.acceleration[0],
-                      turn @ s.angular_acceleration[0])
+        position = turn @ (samples.position[k] + (samples.origin - origin))
+        return Target(position, turn @ samples.rotation[k], turn @ samples.velocity[k],
+                      turn @ samples.angular_velocity[k], turn @ samples.acceleration[k],
+                      turn @ samples.angular_acceleration[k])
+
+    def _push_end(self, ring, age_ns):
+        """B at rest on the plan where its x in the ring reaches ``steering.push_end_x_m``.
+
+        Bisection on the chainage between the fix (or where the shield stands, if it is past
+        the end already: never back) and the target's; x grows along the plan.
+        """
+        low = self.plan.start_chainage
+        high = self._chainage_after(max(age_ns, 0) * 1e-9)
+        if self._in_ring(self.plan.sample([low]), 0, ring).position[0] < self.push_end_x:
+            for _ in range(40):
+                mid = 0.5 * (low + high)
+                x = self._in_ring(self.plan.sample([mid]), 0, ring).position[0]
+                low, high = (mid, high) if x < self.push_end_x else (low, mid)
+        end = self._in_ring(self.plan.sample([low]), 0, ring)
+        zero = np.zeros(3)
+        return Target(end.position, end.rotation, zero, zero, zero, zero)
 
     def _chainage_after(self, elapsed_s):
         """Chainage B reaches ``elapsed_s`` after the fix at the advance speed.
@@ -345,6 +380,9 @@ class SteeringController:
         out = {'ring': str(self.current_ring), 'ring_frame': self.ring_frame_id,
                'ring_pose_source': self.ring_pose_source, 'replans': str(self.replans),
                'holding': self.hold_reason or 'no', 'last_refusal': str(self.last_refusal or '')}
+        if self.push_end_x:
+            ended = self._rest is not None and self._rest[0] == self.current_ring
+            out['push'] = f'ended at x {self.push_end_x:g} m' if ended else 'pushing'
         for reason, count in self.refusals.items():
             out[f'refused_{reason}'] = str(count)
         if self.plan is not None:

@@ -197,3 +197,46 @@ def test_bad_configuration_names_the_parameter():
         SteeringController(DTA, {'steering.min_radius_mm': 100.0})
     with pytest.raises(ValueError, match='steering.guidance_timeout_s'):
         SteeringController(DTA, {'steering.guidance_timeout_s': -1.0})
+
+
+def test_push_ends_at_rest_at_push_end_x_until_the_next_ring():
+    end_x = P_RING[0] + 0.02                  # 20 mm of push at 0.05 m/s: 0.4 s
+    c = SteeringController(DTA, {**PARAMS, 'steering.push_end_x_m': end_x})
+    assert c.on_guidance('tunnel', T0, FIX_P, FIX_Q, T0) is None
+    moving = c.step(T0 + SEC // 5)
+    assert moving.position[0] < end_x and np.linalg.norm(moving.velocity) > 0.04
+    assert c.status()['push'] == 'pushing'
+    rest = c.step(T0 + SEC // 2)
+    # At rest exactly at the end, on the plan (the same pose as the plan's at that x).
+    assert rest.position[0] == pytest.approx(end_x, abs=1e-9)
+    for v in (rest.velocity, rest.angular_velocity, rest.acceleration, rest.angular_acceleration):
+        assert np.all(v == 0.0)
+    tunnel = RING_O + RING_R @ rest.position
+    ch, h, v = DTA.deviation(tunnel)
+    (h_plan, _, _), (v_plan, _, _) = c.plan.offsets(ch)
+    assert (h, v) == pytest.approx((float(h_plan), float(v_plan)), abs=1e-9)
+    assert c.status()['push'].startswith('ended')
+    # A later (noisy) fix replans, but the resting target does not move: the shield stands
+    # still for the build.
+    fix = RING_O + RING_R @ (rest.position + [0.0, 0.001, -0.001])
+    assert c.on_guidance('tunnel', T0 + SEC // 2, fix, FIX_Q, T0 + SEC // 2) is None
+    again = c.step(T0 + SEC // 2 + SEC // 10)
+    assert again.position.tolist() == rest.position.tolist()
+    # The change of reference to ring 2 ends the rest: the targets move on in ring 2.
+    ring = Ring(width_m=1.5, taper_m=0.0, widest_angle_deg=0.0, outer_diameter_m=6.3)
+    o, r = ring.transform()
+    assert c.on_ring_transform('ring_1', 'ring_2', o, quaternion_from_matrix(r)) is None
+    fix = RING_O + RING_R @ rest.position
+    assert c.on_guidance('tunnel', T0 + SEC, fix, FIX_Q, T0 + SEC) is None
+    on = c.step(T0 + SEC + SEC // 10)
+    assert on.position[0] == pytest.approx(end_x - 1.5 + 0.005, abs=2e-4)
+    assert np.linalg.norm(on.velocity) > 0.04
+    assert c.status()['push'] == 'pushing'
+
+
+def test_push_already_past_its_end_rests_where_the_shield_stands():
+    c = SteeringController(DTA, {**PARAMS, 'steering.push_end_x_m': P_RING[0] - 0.01})
+    assert c.on_guidance('tunnel', T0, FIX_P, FIX_Q, T0) is None
+    rest = c.step(T0 + SEC // 2)
+    np.testing.assert_allclose(rest.position, P_RING, rtol=0, atol=1e-8)   # never back
+    assert np.all(rest.velocity == 0.0)
