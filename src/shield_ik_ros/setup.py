@@ -31,6 +31,7 @@ setup(
             'shield_steering = shield_ik_ros.steering_node:main',
             'fake_erector = shield_ik_ros.fake_erector:main',
             'record_bag = shield_ik_ros.record_bag:main',
+            'fake_tunnel = shield_ik_ros.fake_tunnel:main',
         ],
     },
 )

@@ -7,13 +7,20 @@ node and shuts rclpy down in order.
 """
 
 import signal
+import sys
 
 import rclpy
+import rclpy.logging
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from shield_ik_core.machine import ConfigError
+from shield_ik_core.schema import ParameterError
 
-__all__ = ['init_with_stop_signals', 'spin_until_stopped', 'stamp_ns',
-           'stop_requested']
+__all__ = ['EXIT_CONFIG_ERROR', 'init_with_stop_signals', 'run_node', 'spin_until_stopped',
+           'stamp_ns', 'stop_requested']
+
+#: Exit status for an invalid start-up parameter (every executable).
+EXIT_CONFIG_ERROR = 2
 
 _stop = {'requested': False}
 
@@ -57,3 +64,25 @@ def spin_until_stopped(node, after_each=None):
         pass
     finally:
         executor.remove_node(node)
+
+
+def run_node(factory, name, args=None, errors=()):
+    """The executables' ``main``: start ``factory()``, spin until stopped, shut down in order.
+
+    A :class:`~shield_ik_core.schema.ParameterError` or
+    :class:`~shield_ik_core.machine.ConfigError` (or one of ``errors``) raised by the
+    constructor is logged as the invalid configuration it names, and the process exits with
+    status 2 (as shield_ik_node).
+    """
+    init_with_stop_signals(args)
+    try:
+        node = factory()
+    except (ParameterError, ConfigError, *errors) as exc:
+        rclpy.logging.get_logger(name).fatal(f'invalid configuration: {exc}')
+        rclpy.try_shutdown()
+        sys.exit(EXIT_CONFIG_ERROR)
+    try:
+        spin_until_stopped(node)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

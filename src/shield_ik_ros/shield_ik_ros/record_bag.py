@@ -40,6 +40,12 @@ TOPICS = {
     'ring_transforms': ('geometry_msgs/msg/TransformStamped', 'transient_local', 1000),
     'machine_markers': ('visualization_msgs/msg/MarkerArray', 'volatile', 10),
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 'volatile', 100),
+    # shield_steering and the simulated drive's fake_tunnel (docs/steering_node.md, demo.md).
+    'guidance_pose': ('geometry_msgs/msg/PoseStamped', 'volatile', 100),
+    'steering/deviations': ('std_msgs/msg/Float64MultiArray', 'volatile', 100),
+    'drive/true_pose': ('geometry_msgs/msg/PoseStamped', 'volatile', 100),
+    'drive/tail_gaps': ('std_msgs/msg/Float64MultiArray', 'volatile', 100),
+    'drive/ground': ('std_msgs/msg/Float64MultiArray', 'transient_local', 1000),
 }
 
 #: The parameter schema (read at start-up).

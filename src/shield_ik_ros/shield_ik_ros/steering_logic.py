@@ -25,7 +25,7 @@ from shield_ik_core.steering import (plan_correction, STEERING_PARAMETERS, Steer
 
 from .inputs import Rejection
 
-__all__ = ['NODE_STEERING_PARAMETERS', 'Deviations', 'SteeringController', 'ring_pose_from',
+__all__ = ['NODE_STEERING_PARAMETERS', 'pose7', 'Deviations', 'SteeringController', 'ring_pose_from',
            'REFUSAL_REASONS', 'DEVIATION_LABELS']
 
 #: The node's own parameters besides ``steering.*`` of the planner (STEERING_PARAMETERS).
@@ -95,7 +95,8 @@ def ring_pose_from(shield_in_tunnel, shield_in_ring):
     return np.asarray(p_t, float) - rotation @ np.asarray(p_r, float), rotation
 
 
-def _pose7(values, name):
+def pose7(values, name):
+    """``(origin, rotation)`` of a 7-number pose parameter; ConfigError naming ``name``."""
     v = np.asarray(values, dtype=float)
     if v.shape != (7,) or not np.all(np.isfinite(v)):
         raise ConfigError(name, list(values), '7 finite numbers: x y z qx qy qz qw')
@@ -147,7 +148,7 @@ class SteeringController:
         self.ring_pose_source = 'none yet'
         first = own['steering.first_ring_pose']
         if first is not None:
-            origin, rotation = _pose7(first, 'steering.first_ring_pose')
+            origin, rotation = pose7(first, 'steering.first_ring_pose')
             self._base = (self.first_ring, origin, rotation)
             self.ring_pose_source = 'parameter steering.first_ring_pose'
         self.current_ring = self.first_ring

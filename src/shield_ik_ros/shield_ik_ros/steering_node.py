@@ -9,25 +9,20 @@ diagnostics status. The logic is :class:`shield_ik_ros.steering_logic.SteeringCo
 topics, parameters and behaviour: docs/steering_node.md.
 """
 
-import sys
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Accel, PoseStamped, PoseWithCovarianceStamped, Twist
 from geometry_msgs.msg import TransformStamped
-import rclpy
-import rclpy.logging
 from rclpy.node import Node
 from shield_ik_core import quaternion_from_matrix
 from shield_ik_core.alignment import demo_alignment_path, load_alignment
 from shield_ik_core.config import MACHINE_PARAMETERS
-from shield_ik_core.machine import ConfigError
 from shield_ik_core.schema import ParameterError, ParameterSpec
 from shield_ik_core.steering import STEERING_PARAMETERS
 from shield_ik_core.steering.settings import RING_WIDTH_PARAMETER
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .declare import declare_schema
-from .process import init_with_stop_signals, spin_until_stopped, stamp_ns
+from .process import EXIT_CONFIG_ERROR, run_node, stamp_ns
 from .qos import INPUT_QOS, RING_QOS, SETPOINT_QOS
 from .steering_logic import DEVIATION_LABELS, NODE_STEERING_PARAMETERS, SteeringController
 from .throttle import LogThrottle, suppressed_text
@@ -35,8 +30,6 @@ from .throttle import LogThrottle, suppressed_text
 __all__ = ['PARAMETERS', 'SteeringNode', 'main', 'EXIT_CONFIG_ERROR']
 
 NODE_NAME = 'shield_steering'
-#: Exit status for an invalid start-up parameter (as shield_ik_node).
-EXIT_CONFIG_ERROR = 2
 
 #: The parameter schema (all read at start-up).
 PARAMETERS = {
@@ -173,18 +166,7 @@ class SteeringNode(Node):
 
 def main(args=None):
     """Run until SIGINT/SIGTERM; exit status 2 for an invalid parameter."""
-    init_with_stop_signals(args)
-    try:
-        node = SteeringNode()
-    except (ParameterError, ConfigError) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
-        rclpy.try_shutdown()
-        sys.exit(EXIT_CONFIG_ERROR)
-    try:
-        spin_until_stopped(node)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SteeringNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':
