@@ -7,14 +7,24 @@
 #         target (controlled stop) and a recovery 80 mm away; summary + out/demo_jump.png;
 #   ring  three ring cycles (push, ring build by fake_erector, change of reference) on tapered
 #         rings, time-compressed, recorded as an MCAP bag; summary + out/demo_ring.png, copied
-#         to docs/figures/ring_cycle.png.
+#         to docs/figures/ring_cycle.png;
+#   drive RINGS (20) rings along the demo drive's LandXML axis (a 350 m curve): shield_steering
+#         steers from fake_tunnel's noisy guidance (ground drift, one outage), fake_erector builds
+#         each ring with its taper chosen by the stroke-difference rule; summary + out/demo_drive.png,
+#         copied to docs/figures/drive.png.
 # `bash scripts/demo.sh` runs eq37 and jump (about 30 s after the build), `bash scripts/demo.sh
-# ring` the ring cycles (about 100 s). Ends by itself and stops every process it started.
+# ring` the ring cycles (about 100 s), `bash scripts/demo.sh drive` the drive (about 8 min; `drive 3`
+# for three rings). Ends by itself and stops every process it started.
 set -eo pipefail
 scenarios=("$@")
 [ ${#scenarios[@]} -gt 0 ] || scenarios=(eq37 jump)
+drive_rings=20
+if [ "${scenarios[0]}" = drive ] && [ ${#scenarios[@]} -eq 2 ]; then
+  drive_rings=${scenarios[1]}; scenarios=(drive)
+fi
 for s in "${scenarios[@]}"; do
-  case "$s" in eq37|jump|ring) ;; *) echo "usage: bash scripts/demo.sh [eq37] [jump] [ring]" >&2; exit 2 ;; esac
+  case "$s" in eq37|jump|ring|drive) ;; *)
+    echo "usage: bash scripts/demo.sh [eq37] [jump] [ring] | drive [RINGS]" >&2; exit 2 ;; esac
 done
 root="$(cd "$(dirname "$0")/.." && pwd)"
 # shellcheck disable=SC1091
@@ -46,6 +56,25 @@ wait_for() {
   done
   echo "timed out waiting for '$2' in $1" >&2
   return 1
+}
+
+# wait_erector PID LOG TIMEOUT_S: until fake_erector exits (0: every ring built), failing early
+# if another demo process died.
+wait_erector() {
+  local status=
+  for _ in $(seq $(( $3 * 10 ))); do
+    if ! kill -0 "$1" 2>/dev/null; then
+      wait "$1" && status=0 || status=$?
+      break
+    fi
+    for p in "${pids[@]}"; do
+      kill -0 "$p" 2>/dev/null || [ "$p" = "$1" ] || {
+        echo "a demo process exited early; see out/*.log" >&2; return 1; }
+    done
+    sleep 0.1
+  done
+  [ "$status" = 0 ] || { echo "fake_erector failed (status ${status:-timeout}):" >&2
+    tail -n 5 "$2" >&2; return 1; }
 }
 
 eq37() {
@@ -118,24 +147,50 @@ ring() {
     -p push_accel_m_s2:=0.25 -p rate_hz:=50.0 -p wait_for_subscribers:=1 \
     >"$out/demo_ring_guidance.log" 2>&1 & pids+=($!)
   # Until the erector has built every ring (it exits 0; 1 after a timeout), at most 300 s.
-  local status=
-  for _ in $(seq 3000); do
-    if ! kill -0 "$erector" 2>/dev/null; then
-      wait "$erector" && status=0 || status=$?
-      break
-    fi
-    for p in "${pids[@]}"; do
-      kill -0 "$p" 2>/dev/null || [ "$p" = "$erector" ] || {
-        echo "a demo process exited early; see out/demo_ring_*.log" >&2; return 1; }
-    done
-    sleep 0.1
-  done
-  [ "$status" = 0 ] || { echo "fake_erector failed (status ${status:-timeout}):" >&2
-    tail -n 5 "$out/demo_ring_erector.log" >&2; return 1; }
+  wait_erector "$erector" "$out/demo_ring_erector.log" 300
   sleep 1.0   # at rest on the last ring: its last reports
   stop_all
   python -m shield_ik_ros.demo_ring "$out/demo_ring.mcap" "$out/demo_ring.png" \
     --copy "$root/docs/figures/ring_cycle.png"
+}
+
+drive() {
+  # Ring 1 stands square to the DTA at chainage 1300 (in the clothoid before the 350 m curve),
+  # 40 mm right of it and 30 mm below; the shield starts 0.1 m of stroke out of it.
+  local rings=$drive_rings chainage=1300.0 right=0.04 up=-0.03 start=0.1
+  # B's x in the ring at the retracted pose is 2.6 m: each push ends 1.62 m of stroke out (a
+  # ring width and the clearance the build needs on the taper's widest side).
+  local push_end=4.22
+  local first
+  first=$(python -m shield_ik_ros.demo_drive first-ring-pose --chainage $chainage \
+    --right $right --up $up)
+  echo "== drive: $rings rings along the demo drive from chainage $chainage, starting"
+  echo "  $(python -c "print(round($right*1000), 'mm right,', round(-$up*1000), 'mm low')"); advance 0.2 m/s (time-compressed), guidance 10 Hz"
+  echo "  with 1 mm noise, ground drift, an outage in ring 5 (logs in out/demo_drive_*.log)"
+  rm -f "$out/demo_drive.mcap"
+  "$lib/record_bag" --ros-args -p output:="$out/demo_drive.mcap" \
+    >"$out/demo_drive_record.log" 2>&1 & pids+=($!)
+  "$lib/fake_hydraulics" --ros-args -p max_speed_m_s:=1.5 -p max_extrapolation_s:=0.5 \
+    -p initial_stroke_m:=$start >"$out/demo_drive_hydraulics.log" 2>&1 & pids+=($!)
+  "$lib/shield_ik_node" --ros-args --params-file "$share/paper_machine.yaml" \
+    --params-file "$share/demo_10x.yaml" --params-file "$share/demo_ring.yaml" \
+    --params-file "$share/demo_drive.yaml" >"$out/demo_drive_node.log" 2>&1 & pids+=($!)
+  "$lib/fake_tunnel" --ros-args -p first_ring_pose:="$first" -p initial_stroke_m:=$start \
+    -p guidance_rate_hz:=10.0 -p outage_ring:=5 -p outage_s:=2.0 \
+    >"$out/demo_drive_tunnel.log" 2>&1 & pids+=($!)
+  "$lib/shield_steering" --ros-args -p steering.first_ring_pose:="$first" \
+    -p steering.advance_speed_m_s:=0.2 -p steering.push_end_x_m:=$push_end \
+    -p steering.guidance_timeout_s:=1.0 -p rate_hz:=50.0 -p diagnostics_period_s:=0.5 \
+    >"$out/demo_drive_steering.log" 2>&1 & pids+=($!)
+  wait_for "$out/demo_drive_record.log" 'first message on .*cylinder_setpoints'
+  "$lib/fake_erector" --ros-args -p rings:=$rings -p place_time_s:=0.2 -p poll_period_s:=0.1 \
+    -p timeout_s:=60.0 ${DRIVE_ERECTOR_ARGS:-} >"$out/demo_drive_erector.log" 2>&1 &
+  local erector=$!; pids+=($!)
+  wait_erector "$erector" "$out/demo_drive_erector.log" $(( rings * 60 + 60 ))
+  sleep 1.0   # at rest on the last ring: its last reports
+  stop_all
+  python -m shield_ik_ros.demo_drive report "$out/demo_drive.mcap" "$out/demo_drive.png" \
+    $([ "$rings" = 20 ] && echo --copy "$root/docs/figures/drive.png")
 }
 
 for s in "${scenarios[@]}"; do

@@ -12,8 +12,9 @@ per plane, binding limits, where the tolerance is reached, the rings built and t
 margins) goes to standard output, or to standard error when the CSV does. The plot shows the
 plan and profile deviations (and trends) against chainage.
 
-The limits are the ``steering.*`` parameters and ``ring.width_m`` of ``--config`` (defaults:
-docs/steering.md); the machine of the same file checks every pose of the pushes relative to its
+The limits are the ``steering.*`` parameters and ``ring.width_m`` of ``--config``'s
+``shield_steering`` section (as the steering node reads them; defaults: docs/steering.md), or
+of its ``shield_ik_node`` section for files without one; the machine of the same file checks every pose of the pushes relative to its
 ring (ring 0 at ``--ring-pose``, default square behind the shield at the start of a push; the
 next rings following the shield). Exit 0; 1 when the limits make the plan impossible (the line
 names the limit); 2 for a bad file or argument (as the other commands).
@@ -24,8 +25,10 @@ import sys
 import numpy as np
 
 from .config import default_config_path, load_parameters, machine_from_parameters
+from .machine import ConfigError
 from .rotations import matrix_from_quaternion, quaternion_from_matrix
 from .steering import plan_correction, plan_pushes, SteeringError, SteeringSettings
+from .steering.settings import STEERING_NODE_NAME
 from .trajectory_csv import output_path, write_csv
 
 #: The CSV's columns.
@@ -65,6 +68,15 @@ def add_cli_commands(subparsers, add_config, finite_float):
     p.set_defaults(handler=_cmd_steer)
 
 
+def steering_parameters(path, machine_params):
+    """The steering limits of a parameters file: its ``shield_steering`` section over the
+    machine's (``ring.width_m``), or the machine's section alone without one."""
+    try:
+        return {**machine_params, **load_parameters(path, STEERING_NODE_NAME)}
+    except ConfigError:            # no shield_steering section: the machine's (older files)
+        return machine_params
+
+
 def _cmd_steer(args, out):
     # Imported here: the alignment package is the heaviest import of the tool (scipy).
     from .alignment import load_alignment
@@ -73,8 +85,9 @@ def _cmd_steer(args, out):
         raise SteerInputError(f'--rings {args.rings}: expected 1 .. 10000 ring widths')
     if not 1 <= args.samples_per_ring <= 1000:
         raise SteerInputError(f'--samples-per-ring {args.samples_per_ring}: expected 1 .. 1000')
-    params = load_parameters(args.config or default_config_path())
-    settings = SteeringSettings.from_parameters(params)
+    path = args.config or default_config_path()
+    params = load_parameters(path)
+    settings = SteeringSettings.from_parameters(steering_parameters(path, params))
     machine = machine_from_parameters(params)
     alignment = load_alignment(args.file, name=args.name)
     rotation = matrix_from_quaternion(args.pose[3:])

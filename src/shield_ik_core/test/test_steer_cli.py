@@ -83,6 +83,33 @@ def test_steer_reads_the_steering_parameters_of_the_config(dta, tmp_path, capsys
     assert code == 2 and 'steering.min_radius' in err
 
 
+def test_steer_prefers_the_shield_steering_section(dta, tmp_path, capsys):
+    config = tmp_path / 'machine.yaml'
+    config.write_text('shield_ik_node:\n  ros__parameters:\n    steering:\n'
+                      '      min_radius_m: 250.0\n'
+                      'shield_steering:\n  ros__parameters:\n    steering:\n'
+                      '      min_radius_m: 2000.0\n', encoding='utf-8')
+    args = ['steer', alignment.demo_alignment_path(), '--pose', *_pose_args(dta, c=1100.0),
+            '--rings', '30']
+    _, _, default_err = _run(args, capsys)
+    _, _, slow_err = _run(args + ['--config', str(config)], capsys)
+    line = [[x for x in text.splitlines() if x.startswith('correction:')][0]
+            for text in (default_err, slow_err)]
+    assert int(line[1].split()[1]) > int(line[0].split()[1])
+
+
+def test_the_shipped_steering_section_is_the_schema_defaults():
+    from shield_ik_core.config import default_config_path, load_parameters
+    from shield_ik_core.steering import STEERING_PARAMETERS
+    steering = load_parameters(default_config_path(), 'shield_steering')
+    machine = load_parameters(default_config_path())
+    assert {k for k in steering if k.startswith('steering.')} == set(STEERING_PARAMETERS)
+    for name, spec in STEERING_PARAMETERS.items():
+        assert steering[name] == pytest.approx(spec.default, rel=1e-3), name
+    assert steering['ring.width_m'] == machine['ring.width_m']
+    assert not any(k.startswith('steering.') for k in machine)    # the IK node refuses them
+
+
 def test_steer_exit_codes_name_the_problem(dta, tmp_path, capsys):
     demo = alignment.demo_alignment_path()
     code, _, err = _run(['steer', demo, '--pose', *_pose_args(dta, h=1.3), '--rings', '5'],

@@ -126,8 +126,13 @@ class FakeTunnel(Node):
         """The strokes: the shield moves if every cylinder bears on the current ring."""
         if len(msg.position) != self.world.machine.cylinder_count:
             return
+        was = self.world.bearing
         self.world.on_strokes(msg.position)
         self._stamp_ns = stamp_ns(msg.header.stamp)
+        if self.world.bearing != was:
+            self._logger.info(f'ring {self.world.ring}: ' + (
+                'every cylinder bears: the shield moves with the strokes' if self.world.bearing
+                else 'a cylinder is off the ring: the shield stands still'))
 
     def on_ring(self, msg):
         """shield_ik_node's change of reference (history before this world's ring ignored)."""

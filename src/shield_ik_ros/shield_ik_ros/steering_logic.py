@@ -194,11 +194,16 @@ class SteeringController:
         rotation = matrix_from_quaternion(q / norm)
         limit = self.settings.max_guidance_jump_m
         if self.fix is not None:
-            jump = float(np.linalg.norm(p - self.fix[1]))
+            # The shield may have advanced since the last fix, at most at the advance speed:
+            # only a move beyond that and the limit is a jump (the fixes may be sparse).
+            elapsed_s = max(int(stamp_ns) - self.fix[0], 0) * 1e-9
+            moved = float(np.linalg.norm(p - self.fix[1]))
+            jump = moved - self.settings.advance_speed_m_s * elapsed_s
             if jump > limit:
                 return self._refuse('guidance_jump', f'steering.max_guidance_jump_m = {limit:g}:'
-                                    f' the fix is {1000.0 * jump:.1f} mm from the last accepted'
-                                    ' one')
+                                    f' the fix is {1000.0 * moved:.1f} mm from the last accepted'
+                                    f' one, {1000.0 * jump:.1f} mm more than the advance at '
+                                    f'steering.advance_speed_m_s in the {elapsed_s:.3f} s since')
         try:
             plan = plan_correction(self.alignment, p, rotation, self.settings,
                                    horizon_rings=self.horizon_rings, previous=self.plan)

@@ -18,7 +18,7 @@ from shield_ik_core.alignment import demo_alignment_path, load_alignment
 from shield_ik_core.config import MACHINE_PARAMETERS
 from shield_ik_core.schema import ParameterError, ParameterSpec
 from shield_ik_core.steering import STEERING_PARAMETERS
-from shield_ik_core.steering.settings import RING_WIDTH_PARAMETER
+from shield_ik_core.steering.settings import RING_WIDTH_PARAMETER, STEERING_NODE_NAME
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .declare import declare_schema
@@ -29,7 +29,7 @@ from .throttle import LogThrottle, suppressed_text
 
 __all__ = ['PARAMETERS', 'SteeringNode', 'main', 'EXIT_CONFIG_ERROR']
 
-NODE_NAME = 'shield_steering'
+NODE_NAME = STEERING_NODE_NAME
 
 #: The parameter schema (all read at start-up).
 PARAMETERS = {

@@ -108,6 +108,10 @@ class TunnelWorld:
     bearing_tolerance_m : float
         The strokes fit one pose on one ring within this (largest residual): otherwise some
         cylinder does not bear (a ring build) and the shield stands still.
+    max_step_m : float
+        A fit farther than this from the last pose is not a move of the shield (which the
+        strokes follow smoothly) but every shoe on the next ring before its change of reference
+        arrived: the shield stands still.
     max_rings : int
         Rings whose drift is drawn in advance (the ground of one seed is the same whatever
         the run's length).
@@ -115,11 +119,12 @@ class TunnelWorld:
 
     def __init__(self, machine, first_ring, position, rotation, ground=Ground(),
                  noise=GuidanceNoise(), first_ring_number=1, bearing_tolerance_m=1e-3,
-                 max_rings=10000):
+                 max_step_m=0.05, max_rings=10000):
         self.machine = machine
         self.ground = ground
         self.noise = noise
         self.tolerance = float(bearing_tolerance_m)
+        self.max_step = float(max_step_m)
         self.first_ring = int(first_ring_number)
         self.ring = self.first_ring
         origin, turn = first_ring
@@ -144,7 +149,8 @@ class TunnelWorld:
         Returns
         -------
         bool
-            True if the pose was updated (every cylinder bears on the current ring).
+            True if the pose was updated (every cylinder bears on the current ring, and the
+            pose they give is within ``max_step_m`` of the last).
         """
         measured = np.asarray(measured, dtype=float)
         fit = forward(self.machine, measured, prior_position=self.position,
@@ -152,10 +158,11 @@ class TunnelWorld:
         # Every cylinder against the fitted pose (not the fit's own residuals, which leave out
         # a cylinder its fault test isolated).
         residual = measured - stroke_equation(self.machine, fit.position, fit.rotation)
-        self.bearing = bool(np.max(np.abs(residual)) <= self.tolerance)
+        dx = float(fit.position[0] - self.position[0])
+        self.bearing = bool(np.max(np.abs(residual)) <= self.tolerance) \
+            and abs(dx) <= self.max_step
         if not self.bearing:
             return False
-        dx = float(fit.position[0] - self.position[0])
         axis = self.rotation[:, 0]
         g_h, g_v = self.drift * 1e-3
         # Along the shield's own axis, and the ground's drift (right is -y in the ring).

@@ -95,6 +95,21 @@ def test_refusals_are_named_and_change_nothing(steering, case):
         assert steering.plan is plan and steering.fix is fix
 
 
+def test_a_jump_is_a_move_beyond_the_advance_since_the_last_fix():
+    c = SteeringController(DTA, PARAMS)          # 0.05 m/s, jumps of 50 mm
+    assert c.on_guidance('tunnel', T0, FIX_P, FIX_Q, T0) is None
+    # 2 s later the shield may have advanced 100 mm: 140 mm along its axis is no jump ...
+    ahead = FIX_P + RING_R @ [0.14, 0.0, 0.0]
+    assert c.on_guidance('tunnel', T0 + 2 * SEC, ahead, FIX_Q, T0 + 2 * SEC) is None
+    # ... but 160 mm more 0.1 s later is (5 mm of advance and 50 mm allowed).
+    far = ahead + RING_R @ [0.16, 0.0, 0.0]
+    refusal = c.on_guidance('tunnel', T0 + 2 * SEC + SEC // 10, far, FIX_Q,
+                            T0 + 2 * SEC + SEC // 10)
+    assert refusal.reason == 'guidance_jump', refusal
+    assert 'steering.max_guidance_jump_m = 0.05' in refusal.detail
+    assert '160.0 mm from the last accepted one, 155.0 mm more' in refusal.detail
+
+
 def test_plan_jump_against_the_running_plan_is_refused():
     """The planner's own check (previous=) is kept: a fix beside the plan, not the last fix."""
     c = SteeringController(DTA, {**PARAMS, 'steering.max_guidance_jump_m': 0.04})

@@ -84,6 +84,23 @@ def test_a_cylinder_off_the_ring_stops_the_shield():
     np.testing.assert_array_equal(w.rotation, before[1])
 
 
+def test_every_shoe_on_the_next_ring_before_its_change_is_no_move():
+    w = world()
+    push(w, 1.55)
+    ring = Ring(width_m=1.5, taper_m=0.0, widest_angle_deg=0.0, outer_diameter_m=6.3)
+    o, rr = ring.transform()
+    before = w.position.copy()
+    # Every shoe seated on ring 2: the strokes of the same pose relative to ring 2 fit a pose
+    # 1.5 m back on ring 1 -- not a move.
+    seated = strokes(MACHINE, rr.T @ (w.position - o), quaternion_from_matrix(rr.T))
+    assert not w.on_strokes(seated)
+    np.testing.assert_array_equal(w.position, before)
+    # Once the change arrives, the same strokes are the pose it already has.
+    w.on_ring_transform(o, quaternion_from_matrix(rr))
+    assert w.on_strokes(seated)
+    np.testing.assert_allclose(w.position, rr.T @ (before - o), rtol=0, atol=1e-9)
+
+
 def test_the_tunnel_pose_is_continuous_across_a_change_of_reference():
     w = world(rotation=yaw(0.002))
     push(w, 1.55)

@@ -69,3 +69,16 @@ shield_ik_node:
       retract_speed_m_s: 0.05         # ASSUMPTION: released cylinders retracting from the ring
       approach_speed_m_s: 0.01        # ASSUMPTION: extending onto the new segment's face
       clearance_m: 0.05               # ASSUMPTION: retract to 50 mm short of the new face
+# The steering limits (docs/steering.md) for shield_steering and `shield-ik steer`; a section of
+# its own, since shield_ik_node refuses parameters it does not know.
+shield_steering:
+  ros__parameters:
+    ring:
+      width_m: 1.5                    # as shield_ik_node's ring.width_m: the trend-change window
+    steering:
+      min_radius_m: 250.0             # ASSUMPTION: 6.5 m shields manage 150-250 m; the cautious end
+      max_trend_change_mm_per_m: 5.0  # ASSUMPTION: a few mm/m per ring, as guidance practice
+      tolerance_m: 0.01               # guidance displays count +-10 mm as on line
+      advance_speed_m_s: 8.333e-4     # 50 mm/min; real drives advance 20-80 mm/min
+      max_deviation_m: 1.0            # ASSUMPTION: beyond 1 m a correction curve hides a problem
+      max_guidance_jump_m: 0.05       # ASSUMPTION: 50 mm beyond the advance is a survey error

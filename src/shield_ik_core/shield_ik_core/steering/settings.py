@@ -13,7 +13,10 @@ from ..machine import ConfigError
 from ..schema import ParameterSpec
 
 __all__ = ['STEERING_PARAMETERS', 'STEERING_ASSUMPTIONS', 'SteeringSettings',
-           'DEFAULT_RING_WIDTH_M', 'RING_WIDTH_PARAMETER']
+           'DEFAULT_RING_WIDTH_M', 'RING_WIDTH_PARAMETER', 'STEERING_NODE_NAME']
+
+#: The steering node's name: its section of a parameters file holds the steering limits.
+STEERING_NODE_NAME = 'shield_steering'
 
 #: The ring width the planner splits pushes by: ``ring.width_m`` of the ring geometry
 #: (docs/rings.md; its default and accepted values are the machine configuration's).
