@@ -30,7 +30,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$root/scripts/env.sh"
 cd "$root"
-out="$root/out"
+out="${SHIELD_IK_DEMO_OUT:-$root/out}"   # SHIELD_IK_DEMO_OUT: elsewhere (the tests)
 mkdir -p "$out"
 lib="$root/install/shield_ik_ros/lib/shield_ik_ros"
 share="$root/install/shield_ik_ros/share/shield_ik_ros/config"
@@ -158,6 +158,8 @@ drive() {
   # Ring 1 stands square to the DTA at chainage 1300 (in the clothoid before the 350 m curve),
   # 40 mm right of it and 30 mm below; the shield starts 0.1 m of stroke out of it.
   local rings=$drive_rings chainage=1300.0 right=0.04 up=-0.03 start=0.1
+  # The guidance falls silent for 2 s in the middle of ring 5's push (ring 2's in a short run).
+  local outage=$(( rings < 5 ? 2 : 5 ))
   # B's x in the ring at the retracted pose is 2.6 m: each push ends 1.62 m of stroke out (a
   # ring width and the clearance the build needs on the taper's widest side).
   local push_end=4.22
@@ -166,7 +168,7 @@ drive() {
     --right $right --up $up)
   echo "== drive: $rings rings along the demo drive from chainage $chainage, starting"
   echo "  $(python -c "print(round($right*1000), 'mm right,', round(-$up*1000), 'mm low')"); advance 0.2 m/s (time-compressed), guidance 10 Hz"
-  echo "  with 1 mm noise, ground drift, an outage in ring 5 (logs in out/demo_drive_*.log)"
+  echo "  with 1 mm noise, ground drift, an outage in ring $outage (logs in $out/demo_drive_*.log)"
   rm -f "$out/demo_drive.mcap"
   "$lib/record_bag" --ros-args -p output:="$out/demo_drive.mcap" \
     >"$out/demo_drive_record.log" 2>&1 & pids+=($!)
@@ -176,7 +178,7 @@ drive() {
     --params-file "$share/demo_10x.yaml" --params-file "$share/demo_ring.yaml" \
     --params-file "$share/demo_drive.yaml" >"$out/demo_drive_node.log" 2>&1 & pids+=($!)
   "$lib/fake_tunnel" --ros-args -p first_ring_pose:="$first" -p initial_stroke_m:=$start \
-    -p guidance_rate_hz:=10.0 -p outage_ring:=5 -p outage_s:=2.0 \
+    -p guidance_rate_hz:=10.0 -p outage_ring:=$outage -p outage_s:=2.0 \
     >"$out/demo_drive_tunnel.log" 2>&1 & pids+=($!)
   "$lib/shield_steering" --ros-args -p steering.first_ring_pose:="$first" \
     -p steering.advance_speed_m_s:=0.2 -p steering.push_end_x_m:=$push_end \
@@ -190,6 +192,7 @@ drive() {
   sleep 1.0   # at rest on the last ring: its last reports
   stop_all
   python -m shield_ik_ros.demo_drive report "$out/demo_drive.mcap" "$out/demo_drive.png" \
+    --json "$out/demo_drive.json" \
     $([ "$rings" = 20 ] && echo --copy "$root/docs/figures/drive.png")
 }
 

@@ -11,6 +11,7 @@ no ROS.
 
 import argparse
 from dataclasses import dataclass
+import json
 import shutil
 import sys
 
@@ -239,6 +240,7 @@ def main(argv=None):
     report.add_argument('--namespace', default='')
     report.add_argument('--converged-after-rings', type=int, default=5)
     report.add_argument('--copy', help='also copy the plot here')
+    report.add_argument('--json', help='also write the figures here, as JSON')
     args = parser.parse_args(argv)
     alignment = load_alignment(args.alignment)
     if args.command == 'first-ring-pose':
@@ -253,6 +255,9 @@ def main(argv=None):
     figures, lines = summarize(run, alignment, args.converged_after_rings)
     for line in lines:
         print(f'  {line}')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as f:
+            json.dump(figures, f, indent=1)
     plot(run, alignment, args.png, figures)
     print(f'  plot: {args.png}')
     if args.copy:
