@@ -16,7 +16,7 @@ from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ri
 from .machine import ConfigError, Machine, TailClearance
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
-from .rings import attached_machine, contact_strokes, next_ring_pose, Ring
+from .rings import attached_machine, contact_strokes, key_position, next_ring_pose, Ring
 from .statics import hold_check, HoldCheck, HoldSettings, shield_wrench
 from .stream import (consistency_tolerances, SetpointGenerator, StreamLimits, StreamMode,
                      StreamSample, stream_violations, time_scale, TIME_SCALE_MARGIN)
@@ -50,6 +50,7 @@ __all__ = [
     'consistency_tolerances', 'SetpointGenerator', 'StreamLimits', 'StreamMode', 'StreamSample',
     'stream_violations', 'time_scale', 'TIME_SCALE_MARGIN',
     'hold_check', 'HoldCheck', 'HoldSettings', 'hold_settings_from_parameters', 'shield_wrench',
-    'attached_machine', 'contact_strokes', 'next_ring_pose', 'Ring', 'ring_from_parameters',
+    'attached_machine', 'contact_strokes', 'key_position', 'next_ring_pose', 'Ring',
+    'ring_from_parameters',
     'TailClearance', 'tail_clearance_from_parameters', 'tail_gaps',
 ]

@@ -12,7 +12,9 @@ against ring k's by the taper angle atan(t / D_r).
 * :func:`contact_strokes` -- the stroke at which each shoe touches the new ring's face;
 * :func:`attached_machine` -- a :class:`~shield_ik_core.Machine` whose shoes bear partly on
   ring k and partly on ring k+1, so that :func:`~shield_ik_core.solve` handles a pose during a
-  ring build.
+  ring build;
+* :func:`key_position` -- the clock angle of the next ring's widest side that squares its face
+  to the shield's axis best (the stroke-difference rule of ring selection).
 
 Frames: everything is in {A_k}, the current reference ring (SI units, clock angles as in
 docs/conventions.md). The tail gap (the paper's Delta r_i) is in :mod:`.kinematics`
@@ -27,7 +29,7 @@ import numpy as np
 from .kinematics import as_rotation, strokes
 from .machine import ConfigError, Machine
 
-__all__ = ['Ring', 'next_ring_pose', 'contact_strokes', 'attached_machine']
+__all__ = ['Ring', 'next_ring_pose', 'contact_strokes', 'attached_machine', 'key_position']
 
 
 def _number(name, value):
@@ -238,3 +240,89 @@ def attached_machine(machine, ring, on_next):
     axes[mask] = turn[:, 0]
     args['ring_axes'] = axes
     return Machine(**args)
+
+
+#: Candidates whose residuals differ by less than this (rad) are a tie: the first one wins.
+KEY_TIE_RAD = 1e-12
+
+
+def key_position(ring, rotation, key_positions=16):
+    """The key position of the next ring: where its widest side goes so that its face is most
+    nearly square to the shield's axis.
+
+    The stroke-difference rule of ring selection: the shield's pitch and yaw against the ring
+    axis (what the differences of the thrust cylinders' strokes show) are taken out by a
+    tapered ring that turns the new ring's axis onto the shield's. Among ``key_positions``
+    equally spaced clock angles ``beta_j = 360 j / key_positions`` deg, the chosen one
+    minimises the angle between the new ring's axis and the shield's axis,
+
+    ``R_r(beta) x = cos(a) x - sin(a) r(beta)``, ``a = atan(t / D_r)``,
+    ``r(beta) = (0, sin beta, cos beta)`` (:meth:`Ring.transform`), against ``d = R x``.
+
+    The new axis leans away from the widest side, so the best continuous angle is opposite
+    the clock angle of the shield axis' lean: ``atan2(-d_y, -d_z)`` (a shield yawed left, d_y
+    > 0, gets its widest side on the right, 270 deg; nose up, at the invert, 180 deg).
+
+    Parameters
+    ----------
+    ring : Ring
+        The next ring; its taper and outer diameter count, its ``widest_angle_deg`` is what
+        the result replaces.
+    rotation : array-like, shape (3, 3) or (4,)
+        ``ringk_R_shield``: the shield {B} in the current ring's frame {A_k} (as the node's
+        ``estimated_pose`` gives it), a rotation matrix or a quaternion (x, y, z, w).
+    key_positions : int
+        Number of equally spaced clock angles the ring can be keyed at (>= 1), the first at
+        0 deg (12 o'clock).
+
+    Returns
+    -------
+    widest_angle_deg : float
+        The chosen clock angle of the widest side, deg in [0, 360). Candidates within
+        :data:`KEY_TIE_RAD` of the best residual are a tie, won by the smallest angle (a shield
+        square to ring k, or a parallel ring, gets 0).
+    residual_rad : float
+        The angle left between the new ring's axis and the shield's axis, rad (>= 0).
+
+    Raises
+    ------
+    TypeError
+        For a ``ring`` that is not a :class:`Ring`.
+    ValueError
+        Naming ``key_positions`` (not an integer >= 1) or ``rotation`` (not one rotation
+        matrix or unit quaternion).
+
+    Examples
+    --------
+    >>> yaw = math.radians(1.0)     # the shield turned 1 deg to the left
+    >>> rotation = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0],
+    ...             [0, 0, 1]]
+    >>> angle, residual = key_position(Ring(1.5, 0.04, 0.0, 6.3), rotation)
+    >>> angle, round(math.degrees(residual), 4)
+    (270.0, 0.6362)
+    """
+    if not isinstance(ring, Ring):
+        raise TypeError(f'ring must be a Ring, not {type(ring).__name__}')
+    if isinstance(key_positions, bool) or not isinstance(key_positions, (int, np.integer)) \
+            or key_positions < 1:
+        raise ValueError(f'key_positions = {key_positions!r}: expected an integer >= 1 '
+                         '(equally spaced clock angles of the widest side)')
+    matrix = np.asarray(rotation, dtype=float)
+    if matrix.shape not in ((3, 3), (4,)):
+        raise ValueError(f'rotation: expected one rotation matrix (3, 3) or quaternion (4,), '
+                         f'got shape {matrix.shape}')
+    try:
+        matrix = as_rotation(matrix)
+    except ValueError as exc:
+        raise ValueError(f'rotation: {exc}') from exc
+    axis = matrix[:, 0]
+    angles = np.arange(int(key_positions)) * (360.0 / int(key_positions))
+    beta = np.radians(angles)
+    a = ring.taper_angle_rad
+    # The new ring's axis for every candidate (rows), as Ring.transform turns x.
+    new = np.column_stack([np.full(beta.shape, math.cos(a)), -math.sin(a) * np.sin(beta),
+                           -math.sin(a) * np.cos(beta)])
+    # Angle between unit vectors, accurate near 0 (unlike acos of the dot product).
+    residuals = np.arctan2(np.linalg.norm(np.cross(new, axis), axis=1), new @ axis)
+    best = int(np.flatnonzero(residuals <= residuals.min() + KEY_TIE_RAD)[0])
+    return float(angles[best]), float(residuals[best])
