@@ -14,17 +14,30 @@ A ring build, as a segment erector drives it through shield_ik_node's services
    ``ring_transforms``: the build is complete (the erector does not need to know how many
    segments a ring has: until that message it keeps asking for the next release).
 
+Keyed (``keyed=True``): before step 1 the erector waits until the shield is at rest (its
+``estimated_pose``, :meth:`ErectorLogic.on_estimate`), chooses the clock angle of the new ring's
+widest side from the shield's attitude there (``key_rule``, e.g.
+:func:`shield_ik_core.key_position`) and sets it as the node's ``ring.widest_angle_deg`` (the
+call KEY); then it calls start. If the shield moves again before start is accepted (start
+refused because the push goes on), it keys again at the next rest: never while the shield
+moves, never twice in one rest.
+
 :class:`ErectorLogic` holds that state on a clock the caller gives (seconds, any origin shared
 with the stamps it is given); the ROS node (fake_erector.py) calls :meth:`~ErectorLogic.due`
 on a timer and feeds back responses, diagnostics phases and ring changes. No rclpy.
 """
 
+from collections import deque
 import re
 
-__all__ = ['ErectorLogic', 'Step']
+import numpy as np
+
+__all__ = ['ErectorLogic', 'KEY', 'Step']
 
 #: Node steps (the service names under ``<node>/ring_build/``).
 START, RELEASE, PLACED, ABORT = 'start', 'release_next', 'segment_placed', 'abort'
+#: Set the next ring's ``ring.widest_angle_deg`` on the node to :attr:`ErectorLogic.key_angle_deg`.
+KEY = 'key'
 #: Calls of abort without an answer before the erector gives up.
 ABORT_TRIES = 3
 
@@ -32,7 +45,7 @@ ABORT_TRIES = 3
 class Step:
     """The erector's state (text values, logged)."""
 
-    STARTING = 'starting'          # calling start until it succeeds
+    STARTING = 'starting'          # calling start until it succeeds (keyed: the key first)
     RELEASING = 'releasing'        # calling release_next
     RETRACTING = 'retracting'      # released: waiting for the node's 'retracted'
     PLACING = 'placing'            # the segment goes in (place_time_s)
@@ -65,10 +78,24 @@ class ErectorLogic:
     wait_retracted : bool
         Start the placing time when the node reports the cylinders retracted (:meth:`on_phase`);
         False: at the release (then segment_placed is refused until they are).
+    keyed : bool
+        Key each ring before its build: at rest, :meth:`due` returns KEY (set the node's
+        ``ring.widest_angle_deg`` to :attr:`key_angle_deg`) before start. False: start at once,
+        the node's ring as it is.
+    key_rule : callable or None
+        ``key_rule(rotation) -> (widest_angle_deg, residual_rad)`` or ``-> widest_angle_deg``:
+        the key from the shield's rotation in the current ring (3x3, the estimate at rest);
+        required with ``keyed``.
+    rest_tolerance_m : float
+        At rest: every estimated position of the last ``rest_time_s`` within this of the newest
+        one, m (> 0).
+    rest_time_s : float
+        How long the estimates must show the shield still, s (>= 0).
     """
 
     def __init__(self, rings, place_time_s=1.0, poll_period_s=0.2, timeout_s=300.0,
-                 refusal_log_period_s=5.0, wait_retracted=True):
+                 refusal_log_period_s=5.0, wait_retracted=True, keyed=False, key_rule=None,
+                 rest_tolerance_m=1e-4, rest_time_s=0.5):
         if rings < 1:
             raise ValueError(f'rings = {rings}: expected at least one ring build')
         for name, value in (('place_time_s', place_time_s), ('timeout_s', timeout_s),
@@ -77,18 +104,38 @@ class ErectorLogic:
                 raise ValueError(f'{name} = {value}: expected a time >= 0 s')
         if not poll_period_s > 0:
             raise ValueError(f'poll_period_s = {poll_period_s}: expected a positive period')
+        if keyed and not callable(key_rule):
+            raise ValueError(f'key_rule = {key_rule!r}: keyed needs a callable '
+                             'key_rule(rotation) -> widest angle in deg')
+        if not rest_tolerance_m > 0:
+            raise ValueError(f'rest_tolerance_m = {rest_tolerance_m}: expected a positive '
+                             'distance in m')
+        if not rest_time_s >= 0:
+            raise ValueError(f'rest_time_s = {rest_time_s}: expected a time >= 0 s')
         self.rings = int(rings)
         self.place_time_s = float(place_time_s)
         self.poll_period_s = float(poll_period_s)
         self.timeout_s = float(timeout_s)
         self.refusal_log_period_s = float(refusal_log_period_s)
         self.wait_retracted = bool(wait_retracted)
+        self.keyed = bool(keyed)
+        self.key_rule = key_rule
+        self.rest_tolerance_m = float(rest_tolerance_m)
+        self.rest_time_s = float(rest_time_s)
         self.step = Step.STARTING
         self.built = 0                  # ring builds completed
         self.segment = 0                # segments released in the current build
         self.placed = 0                 # segments placed in the current build
         self.new_rings = []             # the numbers of the rings built, in order
         self.log = []                   # (level, text) for the caller to log and clear
+        self.ring = None                # the current ring's number, once the node has said it
+        self.key_angle_deg = None       # the widest side's angle of the KEY call (out or last)
+        self.key_residual_rad = None    # what key_rule said is left of the shield's lean
+        self.keys = []                  # (ring number or None, angle deg, residual) accepted
+        self._estimates = deque()       # (stamp_s, position, rotation): the rest window
+        self._at_rest = False
+        self._rest_episode = 0          # counts the starts of rest
+        self._keyed_episode = None      # the rest episode in which the ring was keyed
         self._pending = None            # the call awaiting its response
         self._abort_tries = 0
         self._dropped = []              # calls whose answers come after a change: ignored
@@ -141,6 +188,14 @@ class ErectorLogic:
             return None
         call = {Step.STARTING: START, Step.RELEASING: RELEASE, Step.PLACE: PLACED,
                 Step.ABORTING: ABORT}.get(self.step)
+        if call == START and self.keyed:
+            # Start only at rest, keyed in this rest: a key from before the shield last moved
+            # is stale, and a build must not start on it.
+            if not self._at_rest:
+                return None
+            if self._keyed_episode != self._rest_episode:
+                call = KEY
+                self._choose_key()
         self._pending = call
         if call != self._last_call:          # the first attempt at this step
             self._asked_s = now_s
@@ -164,7 +219,17 @@ class ErectorLogic:
         self._refusal = (None, None, 0, 0.0)
         self._next_s = None
         self._since_s = now_s
-        if call == START:
+        if call == KEY:
+            self._keyed_episode = self._rest_episode
+            ring = self.ring + 1 if self.ring is not None else None
+            self.keys.append((ring, self.key_angle_deg, self.key_residual_rad))
+            residual = None if self.key_residual_rad is None else \
+                f'{self.key_residual_rad * 1e3:.3f} mrad of lean left'
+            details = '; '.join(text for text in (residual, message) if text)
+            self._say('info', f'{f"ring {ring}" if ring is not None else "the next ring"}: '
+                      f'widest side at {self.key_angle_deg:g} deg'
+                      + (f' ({details})' if details else ''))
+        elif call == START:
             self.segment = self.placed = 0
             self._build_start_s = now_s
             self._say('info', f'start (ring build {self.built + 1} of {self.rings}): {message}')
@@ -195,14 +260,16 @@ class ErectorLogic:
                 self._say('error', f'abort: no answer after {ABORT_TRIES} tries ({reason})')
                 self.step = Step.FAILED
 
-    def on_phase(self, phase, stamp_s, now_s, released=None):
-        """The node's ring-build phase and segments released (its 'ring build' diagnostics,
-        stamped ``stamp_s``).
+    def on_phase(self, phase, stamp_s, now_s, released=None, ring=None):
+        """The node's ring-build phase, segments released and current ring number (its 'ring
+        build' diagnostics, stamped ``stamp_s``).
 
         The diagnostics also mend a lost answer: a call that the node took although its answer
         said otherwise (or never came) shows there as one segment more released, or as the
         released segment seating. The erector then goes on from there, saying so.
         """
+        if ring is not None:                # (ring numbers only go up: a late status is old)
+            self.ring = max(int(ring), self.ring or 0)
         if self.step == Step.RELEASING and released == self.segment + 1 \
                 and phase in ('retracting', 'retracted') and self._asked_s is not None \
                 and stamp_s >= self._asked_s and self._pending is None:
@@ -234,6 +301,7 @@ class ErectorLogic:
     def on_ring_transform(self, child_number, stamp_s, now_s):
         """A ``ring_transforms`` message: ring ``child_number`` is the reference since
         ``stamp_s``. The change that ends the current build completes it."""
+        self.ring = max(int(child_number), self.ring or 0)
         if self._build_start_s is None or stamp_s < self._build_start_s \
                 or self.step in (Step.STARTING, Step.DONE, Step.FAILED):
             return                       # history, or no build of ours
@@ -251,7 +319,48 @@ class ErectorLogic:
             self._dropped.append(self._pending)
         self._pending = None
         self._next_s = None
+        # The estimates are in the new ring now: the next key waits for a rest seen there.
+        self._estimates.clear()
+        self._set_rest(False)
         self.step = Step.DONE if self.built >= self.rings else Step.STARTING
+
+    def on_estimate(self, position, rotation, stamp_s):
+        """The node's latest ``estimated_pose``: the shield in the current ring, P (3,) in m and
+        R (3, 3), stamped ``stamp_s``. Updates :attr:`at_rest`; older stamps are ignored."""
+        if self._estimates and stamp_s <= self._estimates[-1][0]:
+            return
+        self._estimates.append((float(stamp_s), np.array(position, float),
+                                np.array(rotation, float)))
+        start = stamp_s - self.rest_time_s
+        # Keep the newest estimate at or before the window's start: it shows where the shield
+        # was when the window began.
+        while len(self._estimates) > 1 and self._estimates[1][0] <= start:
+            self._estimates.popleft()
+        still = self._estimates[0][0] <= start
+        if still:
+            window = np.array([p for _, p, _ in self._estimates])
+            moved = np.linalg.norm(window - window[-1], axis=1).max()
+            still = bool(moved < self.rest_tolerance_m)
+        self._set_rest(still)
+
+    @property
+    def at_rest(self):
+        """True while the estimates of the last ``rest_time_s`` show the shield still."""
+        return self._at_rest
+
+    def _set_rest(self, still):
+        if still and not self._at_rest:
+            self._rest_episode += 1
+        self._at_rest = still
+
+    def _choose_key(self):
+        result = self.key_rule(self._estimates[-1][2])
+        if isinstance(result, (tuple, list)):
+            angle, residual = result
+        else:
+            angle, residual = result, None
+        self.key_angle_deg = float(angle)
+        self.key_residual_rad = None if residual is None else float(residual)
 
     def _take(self, call):
         """True for the answer to a dropped call (answers of one service come in order)."""
