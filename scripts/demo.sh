@@ -186,7 +186,8 @@ drive() {
     >"$out/demo_drive_steering.log" 2>&1 & pids+=($!)
   wait_for "$out/demo_drive_record.log" 'first message on .*cylinder_setpoints'
   "$lib/fake_erector" --ros-args -p rings:=$rings -p place_time_s:=0.2 -p poll_period_s:=0.1 \
-    -p timeout_s:=60.0 ${DRIVE_ERECTOR_ARGS:-} >"$out/demo_drive_erector.log" 2>&1 &
+    -p timeout_s:=60.0 -p taper_rule:=attitude -p ring_taper_m:=0.04 \
+    -p ring_outer_diameter_m:=6.3 >"$out/demo_drive_erector.log" 2>&1 &
   local erector=$!; pids+=($!)
   wait_erector "$erector" "$out/demo_drive_erector.log" $(( rings * 60 + 60 ))
   sleep 1.0   # at rest on the last ring: its last reports

@@ -185,16 +185,16 @@ def plot(run, alignment, png, figures):
     cc = np.linspace(c[0] - 5.0, c[-1] + 5.0, 400)
     dta = alignment.position(cc, local=True)
     ax_plan.plot(dta[:, 0], dta[:, 1], color='k', lw=0.8, label='DTA')
-    frames = alignment.frame(c)
-    local = run.true_p - np.r_[alignment.origin[:2], 0.0]
+    # The cutterhead's horizontal deviation, exaggerated, beside the DTA at its chainage.
     exaggerate = 200.0
-    shown = dta_at = alignment.position(c, local=True)
-    shown = dta_at[:, :2] + exaggerate * 1e-3 * 1e3 * (
-        -dev[:, 1, None] * frames[:, :2, 1])          # right = -y of the DTA frame
-    ax_plan.plot(local[:, 0], local[:, 1], color=colors[0], lw=2.0, alpha=0.4,
-                 label='shield B (true scale)')
-    ax_plan.plot(shown[:, 0], shown[:, 1], color=colors[3], lw=1.0,
-                 label=f'front deviation x {exaggerate:g}')
+    base = alignment.position(c, local=True)[:, :2]
+    right = -alignment.frame(c)[:, :2, 1]
+    shown = base + exaggerate * dev[:, 1, None] * right
+    ax_plan.plot(shown[:, 0], shown[:, 1], color=colors[0], lw=1.4,
+                 label=f'cutterhead, horizontal deviation x {exaggerate:g}')
+    if rings:
+        at = alignment.position(np.array(rings), local=True)
+        ax_plan.plot(at[:, 0], at[:, 1], 'k|', ms=10, label='ring changes')
     ax_plan.set_aspect('equal', adjustable='datalim')
     ax_plan.set_xlabel('east - origin (m)')
     ax_plan.set_ylabel('north - origin (m)')
