@@ -180,8 +180,11 @@ drive() {
   "$lib/fake_tunnel" --ros-args -p first_ring_pose:="$first" -p initial_stroke_m:=$start \
     -p guidance_rate_hz:=10.0 -p outage_ring:=$outage -p outage_s:=2.0 \
     >"$out/demo_drive_tunnel.log" 2>&1 & pids+=($!)
+  # Time-compressed 240x (0.2 m/s against 50 mm/min), the steering's timings and jump scale
+  # with it: the guidance may be 1 s old, and after a stall the shield catches up with its
+  # target at up to the 1 m/s limit for a moment, so a jump is 0.15 m beyond the advance.
   "$lib/shield_steering" --ros-args -p steering.first_ring_pose:="$first" \
-    -p steering.advance_speed_m_s:=0.2 -p steering.push_end_x_m:=$push_end \
+    -p steering.max_guidance_jump_m:=0.15 -p steering.advance_speed_m_s:=0.2 -p steering.push_end_x_m:=$push_end \
     -p steering.guidance_timeout_s:=1.0 -p rate_hz:=50.0 -p diagnostics_period_s:=0.5 \
     >"$out/demo_drive_steering.log" 2>&1 & pids+=($!)
   wait_for "$out/demo_drive_record.log" 'first message on .*cylinder_setpoints'

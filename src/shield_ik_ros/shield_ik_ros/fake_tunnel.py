@@ -102,7 +102,8 @@ class FakeTunnel(Node):
         self._outage = (values['outage_ring'], values['outage_s'], values['outage_after_m'])
         self._outage_until_ns = None
         self._outage_over = False
-        self._stamp_ns = None          # of the last joint_states
+        self._stamp_ns = None          # of the strokes the world last moved with
+        self._strokes = None           # the latest joint_states not yet taken: (list, stamp)
         self._next_ns = None
         self._clock = self.get_clock()
         self._logger = self.get_logger()
@@ -114,7 +115,7 @@ class FakeTunnel(Node):
         self._pub_ground = self.create_publisher(Float64MultiArray, 'drive/ground', _GROUND_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SETPOINT_QOS)
         self.create_subscription(TransformStamped, 'ring_transforms', self.on_ring, RING_QOS)
-        self.create_timer(min(self._period_s / 10.0, 0.01), self.on_timer)
+        self.create_timer(0.02, self.on_timer)
         self._publish_ground()
         drift = self.world.drift
         self._logger.info(
@@ -123,12 +124,18 @@ class FakeTunnel(Node):
             f'{1000 * noise.position_m:g} mm and {1000 * noise.attitude_rad:g} mrad')
 
     def on_joint_states(self, msg):
-        """The strokes: the shield moves if every cylinder bears on the current ring."""
-        if len(msg.position) != self.world.machine.cylinder_count:
+        """The latest strokes (the world moves with them on the timer: fewer fits, same path)."""
+        if len(msg.position) == self.world.machine.cylinder_count:
+            self._strokes = (list(msg.position), stamp_ns(msg.header.stamp))
+
+    def _move(self):
+        """The shield moves if every cylinder bears on the current ring."""
+        if self._strokes is None:
             return
+        strokes, self._stamp_ns = self._strokes
+        self._strokes = None
         was = self.world.bearing
-        self.world.on_strokes(msg.position)
-        self._stamp_ns = stamp_ns(msg.header.stamp)
+        self.world.on_strokes(strokes)
         if self.world.bearing != was:
             self._logger.info(f'ring {self.world.ring}: ' + (
                 'every cylinder bears: the shield moves with the strokes' if self.world.bearing
@@ -149,7 +156,8 @@ class FakeTunnel(Node):
             f'smallest tail gap {1000 * np.min(gaps):.1f} mm (cylinder {np.argmin(gaps) + 1})')
 
     def on_timer(self):
-        """A guidance fix when one is due (and guidance is not in its outage)."""
+        """Move with the latest strokes; a guidance fix when one is due (and not silent)."""
+        self._move()
         if self._stamp_ns is None:
             return
         now = self._clock.now().nanoseconds

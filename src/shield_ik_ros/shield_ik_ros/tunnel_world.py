@@ -107,18 +107,21 @@ class TunnelWorld:
     first_ring_number : int
     bearing_tolerance_m : float
         The strokes fit one pose on one ring within this (largest residual): otherwise some
-        cylinder does not bear (a ring build) and the shield stands still.
+        cylinder does not bear (a ring build: released cylinders retract at least
+        ``ring_build.clearance_m``, 50 mm) and the shield stands still. The node's moves from
+        rest run straight in stroke space, a few mm off any rigid pose on the way: the shield
+        then takes the fitted pose.
     max_step_m : float
-        A fit farther than this from the last pose is not a move of the shield (which the
-        strokes follow smoothly) but every shoe on the next ring before its change of reference
-        arrived: the shield stands still.
+        A fit this far behind the last pose is not a move (the shield does not back into its
+        ring) but every shoe on the next ring before its change of reference arrived: the
+        shield stands still.
     max_rings : int
         Rings whose drift is drawn in advance (the ground of one seed is the same whatever
         the run's length).
     """
 
     def __init__(self, machine, first_ring, position, rotation, ground=Ground(),
-                 noise=GuidanceNoise(), first_ring_number=1, bearing_tolerance_m=1e-3,
+                 noise=GuidanceNoise(), first_ring_number=1, bearing_tolerance_m=0.02,
                  max_step_m=0.05, max_rings=10000):
         self.machine = machine
         self.ground = ground
@@ -150,7 +153,7 @@ class TunnelWorld:
         -------
         bool
             True if the pose was updated (every cylinder bears on the current ring, and the
-            pose they give is within ``max_step_m`` of the last).
+            pose they give is not ``max_step_m`` or more behind the last).
         """
         measured = np.asarray(measured, dtype=float)
         fit = forward(self.machine, measured, prior_position=self.position,
@@ -160,7 +163,7 @@ class TunnelWorld:
         residual = measured - stroke_equation(self.machine, fit.position, fit.rotation)
         dx = float(fit.position[0] - self.position[0])
         self.bearing = bool(np.max(np.abs(residual)) <= self.tolerance) \
-            and abs(dx) <= self.max_step
+            and dx >= -self.max_step
         if not self.bearing:
             return False
         axis = self.rotation[:, 0]

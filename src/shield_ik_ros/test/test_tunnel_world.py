@@ -78,7 +78,7 @@ def test_a_cylinder_off_the_ring_stops_the_shield():
     push(w, 0.5)
     before = w.position.copy(), w.rotation.copy()
     measured = strokes(MACHINE, w.position + [0.01, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])
-    measured[4] -= 0.01                    # cylinder 5 retracting: not on the ring
+    measured[4] -= 0.03                    # cylinder 5 retracting: not on the ring
     assert not w.on_strokes(measured) and not w.bearing
     np.testing.assert_array_equal(w.position, before[0])
     np.testing.assert_array_equal(w.rotation, before[1])
@@ -99,6 +99,18 @@ def test_every_shoe_on_the_next_ring_before_its_change_is_no_move():
     w.on_ring_transform(o, quaternion_from_matrix(rr))
     assert w.on_strokes(seated)
     np.testing.assert_allclose(w.position, rr.T @ (before - o), rtol=0, atol=1e-9)
+
+
+def test_strokes_a_little_off_a_rigid_pose_move_the_shield_to_the_fit():
+    # A move from rest runs straight in stroke space: mm off any rigid pose on the way.
+    w = world()
+    target = strokes(MACHINE, START + [0.2, 0.0, 0.0], quaternion_from_matrix(yaw(0.01)))
+    halfway = 0.5 * (strokes(MACHINE, START, [0.0, 0.0, 0.0, 1.0]) + target)
+    assert w.on_strokes(halfway) and w.bearing
+    assert 0.09 < w.position[0] - START[0] < 0.11
+    # And the shield never backs into its ring: a fit 50 mm behind is not a move.
+    behind = strokes(MACHINE, w.position - [0.06, 0.0, 0.0], quaternion_from_matrix(w.rotation))
+    assert not w.on_strokes(behind)
 
 
 def test_the_tunnel_pose_is_continuous_across_a_change_of_reference():
