@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import re
 
 import numpy as np
-from shield_ik_core import matrix_from_quaternion, Target
+from shield_ik_core import matrix_from_quaternion, rotation_exp, rotation_log, Target
 from shield_ik_core.alignment import (DEFAULT_FRONT_LENGTH_M, DEFAULT_TAIL_LENGTH_M,
                                       shield_deviation)
 from shield_ik_core.machine import ConfigError
@@ -42,6 +42,11 @@ NODE_STEERING_PARAMETERS = {
         0.2, 'largest stamp difference (s) between a guidance fix and estimated_pose that '
         're-measures the ring pose', 0.0, 10.0),
     'steering.horizon_rings': ParameterSpec(20, 'ring widths planned ahead', 1, 1000),
+    'steering.fix_gain': ParameterSpec(
+        1.0, 'weight of a guidance fix against the running plan when replanning: the plan '
+        'restarts at plan + gain x (fix - plan) in offsets and attitude (1 = from the fix '
+        'alone; less filters the fixes\' noise and the machine\'s lag behind its targets)',
+        0.01, 1.0),
     'steering.push_end_x_m': ParameterSpec(
         0.0, "x of B in the current ring's frame where each push ends (m): the target rests "
         'there until the change of reference to the next ring (the ring build); 0 = no end',
@@ -140,6 +145,7 @@ class SteeringController:
         self.horizon_rings = int(own['steering.horizon_rings'])
         self.first_ring = int(own['steering.first_ring_number'])
         self.push_end_x = float(own['steering.push_end_x_m'])
+        self.fix_gain = float(own['steering.fix_gain'])
         self._rest = None              # (ring number, Target) where the push of that ring ended
         self._lengths = (front_length_m, tail_length_m)
         # Ring N's frame in ring N-1's, from ring_transforms; poses in tunnel by composition.
@@ -205,7 +211,8 @@ class SteeringController:
                                     f' one, {1000.0 * jump:.1f} mm more than the advance at '
                                     f'steering.advance_speed_m_s in the {elapsed_s:.3f} s since')
         try:
-            plan = plan_correction(self.alignment, p, rotation, self.settings,
+            start_p, start_r = self._start(p, rotation)
+            plan = plan_correction(self.alignment, start_p, start_r, self.settings,
                                    horizon_rings=self.horizon_rings, previous=self.plan)
             deviation = shield_deviation(self.alignment, p, rotation, *self._lengths,
                                          max_deviation_m=max(self.settings.max_deviation_m,
@@ -224,6 +231,29 @@ class SteeringController:
         self.replans += 1
         self._remeasure()
         return None
+
+    def _start(self, position, rotation):
+        """Where the new plan starts: the fix, or with ``steering.fix_gain`` < 1 the running
+        plan's pose at the fix's chainage moved that share of the way to the fix.
+
+        The machine follows its targets with a lag: a fix shows it behind the running plan by
+        that lag, and a plan restarted from the fix alone commands the difference again, which
+        with the fixes' noise makes the loop chatter (docs/steering_node.md). The share of the
+        difference a fix carries is a first-order filter of it, per fix.
+        """
+        if self.plan is None or self.fix_gain >= 1.0:
+            return position, rotation
+        chainage = float(self.alignment.deviation(position)[0])
+        try:
+            s = self.plan.sample([chainage])
+        except ValueError:               # the fix is off the plan's span: from the fix
+            return position, rotation
+        planned_p = s.position[0] + s.origin
+        planned_r = s.rotation[0]
+        k = self.fix_gain
+        blended_p = planned_p + k * (np.asarray(position, float) - planned_p)
+        blended_r = planned_r @ rotation_exp(k * rotation_log(planned_r.T @ rotation))
+        return blended_p, blended_r
 
     def on_ring_transform(self, parent, child, origin, quaternion):
         """A change of reference: ring N's frame (``child``) in ring N-1's (``parent``).
