@@ -195,7 +195,9 @@ class ShieldIkNode(LifecycleNode):
         self._logger.info(f'{machine.cylinder_count} cylinders, {s.rate_hz:g} Hz ({s.tick_mode} '
                           f'tick), ring frame {s.ring_frame_id!r}, output {s.output}; configured')
         if s.tick_mode == 'deadline':
-            self._loop = DeadlineLoop(self, lambda: self._clock.now().nanoseconds, self._takes,
+            # The node clock without sim time (refused above) is the system clock, which
+            # time.time_ns reads as rcl does (CLOCK_REALTIME): no Time object per tick.
+            self._loop = DeadlineLoop(self, time.time_ns, self._takes,
                                       s.realtime_priority, self._warn_if)
             self._loop.start()
         else:
@@ -203,16 +205,16 @@ class ShieldIkNode(LifecycleNode):
 
     def _create_entities(self, s):
         group = TakenByTickThread() if s.tick_mode == 'deadline' else None
-        m = self._messages
+        # (publisher, the SetpointMessages attribute holding its serialized message)
         self._publishers_out = []
         if s.output in ('trajectory', 'both'):
             self._publishers_out.append((self.create_publisher(
-                JointTrajectory, 'cylinder_setpoints', SETPOINT_QOS), m.setpoints))
+                JointTrajectory, 'cylinder_setpoints', SETPOINT_QOS), 'setpoints'))
         if s.output in ('commands', 'both'):
             self._publishers_out.append((self.create_publisher(
-                Float64MultiArray, 'commands', SETPOINT_QOS), m.commands))
+                Float64MultiArray, 'commands', SETPOINT_QOS), 'commands'))
         self._publishers_out.append((self.create_publisher(
-            JointState, 'cylinder_joint_states', SETPOINT_QOS), m.joint_states))
+            JointState, 'cylinder_joint_states', SETPOINT_QOS), 'joint_states'))
         self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pub_estimate = self.create_publisher(PoseWithCovarianceStamped, 'estimated_pose',
                                                    SETPOINT_QOS)
@@ -430,9 +432,10 @@ class ShieldIkNode(LifecycleNode):
         result = self._controller.step(now_ns, stamp_ns, grid.period_ns)
         if result.publish:
             for_ns = stamp_ns + self._settings.lead_ns
-            self._messages.stamp(stamp_ns, for_ns)
-            for publisher, msg in self._publishers_out:
-                publisher.publish(msg)
+            messages = self._messages
+            messages.fill(stamp_ns, for_ns)
+            for publisher, name in self._publishers_out:
+                getattr(messages, name).publish(publisher)
             # Write time without a second clock read: now_ns was read just after start.
             self._stats.written(now_ns + time.perf_counter_ns() - start, for_ns)
         if self._controller.events:
