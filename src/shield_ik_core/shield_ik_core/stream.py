@@ -840,7 +840,8 @@ class SetpointGenerator:
         drift = x0 + dt * v0 + (dt * dt / 3.0) * a0
         safe_lo, safe_hi = self._safe
         vmax_f, amax_f, lo_f, hi_f = self._lim
-        if not ((x0 >= safe_lo) & (x0 <= safe_hi)).all():
+        # (count_nonzero for all() and any() on this path: a third of their cost per call)
+        if np.count_nonzero((x0 >= safe_lo) & (x0 <= safe_hi)) != self.n:
             # Near a stroke limit: one tick in range, and still able to stop in range at
             # max_accel; a cylinder that could not takes its own full-braking knot instead
             # (whose stop point is the current one's): safety before the common scaling.
@@ -850,13 +851,13 @@ class SetpointGenerator:
             v1 = v0 + (0.5 * dt) * (a0 + a1)
             xs = _stop_point(dt, drift + (dt * dt / 6.0) * a1, v1, a1, amax_f)
             late = (xs < lo_f) | (xs > hi_f)
-            if late.any():
+            if np.count_nonzero(late):
                 m0 = np.ceil(np.abs(h) / (amax_f * dt) - 1e-9)
                 brake = np.where(m0 > 0, -h / (np.maximum(m0, 1.0) * dt), 0.0)
                 a1 = np.where(late, brake, a1)
         v1 = v0 + (0.5 * dt) * (a0 + a1)
         x1 = drift + (dt * dt / 6.0) * a1
-        if not (np.isfinite(x1).all() and np.isfinite(v1).all()):
+        if np.count_nonzero(np.isfinite(x1)) + np.count_nonzero(np.isfinite(v1)) != 2 * self.n:
             # Overflow at an absurd dt: hold, which a dt that large allows.
             return x0.copy(), np.zeros(self.n), np.zeros(self.n)
         return (np.minimum(np.maximum(x1, lo_f), hi_f),
@@ -904,7 +905,7 @@ class SetpointGenerator:
 
     def _plan_toward(self, dt, xt, vt, at):
         """Re-plan toward the target model; (knot acceleration a1, planned ticks) or None."""
-        accel = bool(at.any())
+        accel = np.count_nonzero(at) != 0
         if self._plan is not None and self._plan_dt == dt:
             result = self._warm(dt, xt, vt, at, accel)
             if result is not None:

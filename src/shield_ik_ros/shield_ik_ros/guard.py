@@ -21,21 +21,22 @@ class OutputGuard:
         self._smin, self._smax = b.stroke_min, b.stroke_max
         self._vmax, self._vmin = b.max_speed, -b.max_speed
         self._amax, self._amin = b.max_accel, -b.max_accel
-        # Scratch buffers: the check runs every tick and allocates nothing.
+        # Scratch buffers: the check runs every tick and allocates nothing. One row of ``ok``
+        # per comparison, counted at once (count_nonzero: a third of ndarray.all's cost).
         n = len(self._lo)
-        self._ok, self._ok2, self._abs = np.empty(n, bool), np.empty(n, bool), np.empty(n)
+        self._ok, self._abs = np.empty((4, n), bool), np.empty(n)
+        self._rows = tuple(self._ok)
+        self._size = self._ok.size
 
     def admits(self, strokes, velocities, accelerations):
         """True if every value is finite and within its limit (NaN fails every comparison)."""
-        ok, ok2, absolute = self._ok, self._ok2, self._abs
-        np.greater_equal(strokes, self._lo, out=ok)
-        np.less_equal(strokes, self._hi, out=ok2)
-        ok &= ok2
-        np.less_equal(np.abs(velocities, out=absolute), self._vtol, out=ok2)
-        ok &= ok2
-        np.less_equal(np.abs(accelerations, out=absolute), self._atol, out=ok2)
-        ok &= ok2
-        return bool(ok.all())
+        low, high, speed, accel = self._rows
+        absolute = self._abs
+        np.greater_equal(strokes, self._lo, out=low)
+        np.less_equal(strokes, self._hi, out=high)
+        np.less_equal(np.abs(velocities, out=absolute), self._vtol, out=speed)
+        np.less_equal(np.abs(accelerations, out=absolute), self._atol, out=accel)
+        return np.count_nonzero(self._ok) == self._size
 
     def clip_into(self, strokes, velocities, accelerations, out_strokes, out_velocities,
                   out_accelerations):
