@@ -107,7 +107,7 @@ class TickController:
     settings : NodeSettings
     strokes, velocities, accelerations : ndarray, shape (n,)
         Output arrays (m, m/s, m/s^2), written by :meth:`step` when it says publish (the node
-        passes views of its message buffers: no per-tick copy).
+        passes the rows of one (3, n) array, which it copies into its serialized messages).
     """
 
     def __init__(self, machine, settings, strokes, velocities, accelerations, build=None,

@@ -5,7 +5,7 @@ cylinders should do (follow the exact IK solution, or stop), and feeds that to t
 :class:`~shield_ik_core.SetpointGenerator`, which makes the stream safe: every consecutive
 pair of setpoints within max_speed x dt and max_accel x dt, all cylinders on one time scaling,
 the exact IK solution whenever the target is reachable within the limits. It writes the
-setpoint into its three output arrays (the node hands it views of its message buffers) and says
+setpoint into its three output arrays (the node's, copied into its messages) and says
 why in :attr:`SetpointDecider.state`, a :class:`TickState`. No rclpy.
 """
 
