@@ -43,7 +43,7 @@ NODE_STEERING_PARAMETERS = {
         're-measures the ring pose', 0.0, 10.0),
     'steering.horizon_rings': ParameterSpec(20, 'ring widths planned ahead', 1, 1000),
     'steering.fix_gain': ParameterSpec(
-        1.0, 'weight of a guidance fix against the running plan when replanning: the plan '
+        0.3, 'weight of a guidance fix against the running plan when replanning: the plan '
         'restarts at plan + gain x (fix - plan) in offsets and attitude (1 = from the fix '
         'alone; less filters the fixes\' noise and the machine\'s lag behind its targets)',
         0.01, 1.0),

@@ -107,10 +107,11 @@ class TunnelWorld:
     first_ring_number : int
     bearing_tolerance_m : float
         The strokes fit one pose on one ring within this (largest residual): otherwise some
-        cylinder does not bear (a ring build: released cylinders retract at least
-        ``ring_build.clearance_m``, 50 mm) and the shield stands still. The node's moves from
-        rest run straight in stroke space, a few mm off any rigid pose on the way: the shield
-        then takes the fitted pose.
+        cylinder does not bear (a ring build) and the shield stands still. Small: a segment's
+        cylinders starting to retract would tilt a looser fit (2 mm on seven cylinders of the
+        invert: 0.2 mrad). The node's moves from rest run straight in stroke space, off any
+        rigid pose on the way: the shield then stands still until the strokes fit again, and
+        moves on to the fit.
     max_step_m : float
         A fit this far behind the last pose is not a move (the shield does not back into its
         ring) but every shoe on the next ring before its change of reference arrived: the
@@ -121,7 +122,7 @@ class TunnelWorld:
     """
 
     def __init__(self, machine, first_ring, position, rotation, ground=Ground(),
-                 noise=GuidanceNoise(), first_ring_number=1, bearing_tolerance_m=0.02,
+                 noise=GuidanceNoise(), first_ring_number=1, bearing_tolerance_m=0.002,
                  max_step_m=0.05, max_rings=10000):
         self.machine = machine
         self.ground = ground

@@ -28,7 +28,7 @@ FIX_Q = quaternion_from_matrix(RING_R)
 #: Time-compressed limits, as the process test (docs/steering_node.md).
 PARAMS = {'steering.min_radius_m': 15.0, 'steering.max_trend_change_mm_per_m': 100.0,
           'steering.advance_speed_m_s': 0.05, 'steering.guidance_timeout_s': 1.0,
-          'steering.first_ring_pose': [*RING_O, *FIX_Q]}
+          'steering.first_ring_pose': [*RING_O, *FIX_Q], 'steering.fix_gain': 1.0}
 
 
 def homogeneous(origin, rotation):
@@ -255,3 +255,29 @@ def test_push_already_past_its_end_rests_where_the_shield_stands():
     rest = c.step(T0 + SEC // 2)
     np.testing.assert_allclose(rest.position, P_RING, rtol=0, atol=1e-8)   # never back
     assert np.all(rest.velocity == 0.0)
+
+
+def test_a_fix_moves_the_plan_its_share_of_the_way():
+    gain = 0.3
+    c = SteeringController(DTA, {**PARAMS, 'steering.fix_gain': gain})
+    assert c.on_guidance('tunnel', T0, FIX_P, FIX_Q, T0) is None   # the first: from the fix
+    assert c.plan.start.horizontal_m == pytest.approx(0.03, abs=1e-9)
+    first = c.plan
+    # 0.2 s later, 10 mm along and 4 mm left of where the plan has B, turned 1 mrad left.
+    ahead = FIX_P + RING_R @ [0.01, 0.0, 0.0]
+    ch = DTA.deviation(ahead)[0]
+    s = first.sample([ch])
+    planned_p, planned_r = s.position[0] + s.origin, s.rotation[0]
+    left = DTA.frame(ch)[:, 1]
+    turn = matrix_from_quaternion([0.0, 0.0, np.sin(5e-4), np.cos(5e-4)])
+    fix_p, fix_r = planned_p + 0.004 * left, planned_r @ turn
+    assert c.on_guidance('tunnel', T0 + SEC // 5, fix_p, quaternion_from_matrix(fix_r),
+                         T0 + SEC // 5) is None
+    # The new plan starts 30 % of the way: 1.2 mm left of the old plan, turned 0.3 mrad.
+    (h_old, _, _), _ = first.offsets(ch)
+    assert c.plan.start.horizontal_m == pytest.approx(float(h_old) - gain * 0.004, abs=2e-6)
+    start = c.plan.sample([c.plan.start_chainage])
+    angle = rotation_log(planned_r.T @ start.rotation[0])
+    np.testing.assert_allclose(angle, [0.0, 0.0, gain * 1e-3], rtol=0, atol=2e-6)
+    # The refusal checks and the ring re-measurement keep the fix itself.
+    np.testing.assert_allclose(c.fix[1], fix_p, rtol=0, atol=0)

@@ -101,13 +101,20 @@ def test_every_shoe_on_the_next_ring_before_its_change_is_no_move():
     np.testing.assert_allclose(w.position, rr.T @ (before - o), rtol=0, atol=1e-9)
 
 
-def test_strokes_a_little_off_a_rigid_pose_move_the_shield_to_the_fit():
-    # A move from rest runs straight in stroke space: mm off any rigid pose on the way.
+def test_after_strokes_off_a_rigid_pose_the_shield_moves_on_to_the_fit():
+    # Strokes off any rigid pose by more than the tolerance (one cylinder 5 mm out): no move.
     w = world()
-    target = strokes(MACHINE, START + [0.2, 0.0, 0.0], quaternion_from_matrix(yaw(0.01)))
+    end = START + [0.2, 0.0, 0.0]
+    target = strokes(MACHINE, end, quaternion_from_matrix(yaw(0.01)))
     halfway = 0.5 * (strokes(MACHINE, START, [0.0, 0.0, 0.0, 1.0]) + target)
-    assert w.on_strokes(halfway) and w.bearing
-    assert 0.09 < w.position[0] - START[0] < 0.11
+    halfway[0] += 0.005
+    assert not w.on_strokes(halfway)
+    np.testing.assert_array_equal(w.position, START)
+    # Rigid again at the end: the shield is there (x from the strokes; its lateral offset
+    # along the axis it had, which the strokes do not observe).
+    assert w.on_strokes(target) and w.bearing
+    assert w.position[0] == pytest.approx(end[0], abs=1e-9)
+    np.testing.assert_allclose(w.rotation, yaw(0.01), rtol=0, atol=1e-9)
     # And the shield never backs into its ring: a fit 50 mm behind is not a move.
     behind = strokes(MACHINE, w.position - [0.06, 0.0, 0.0], quaternion_from_matrix(w.rotation))
     assert not w.on_strokes(behind)
