@@ -25,6 +25,7 @@ ROS_MODULES = frozenset((
     'steering_node',    # console script shield_steering: the ROS node around steering_logic
     'fake_erector',     # console script: the ROS node around erector.py (logic, checked)
     'record_bag',       # console script: raw subscriptions written by bag.py (logic, checked)
+    'fake_tunnel',      # console script: the ROS node around tunnel_world.py (logic, checked)
 ))
 # Not listed, so checked: demo_jump and demo_report are `python -m` tools whose scenario and
 # report code is tested without ROS (test_demo_tools.py); demo_jump imports rclpy in run() only.
