@@ -10,7 +10,7 @@
 #         to docs/figures/ring_cycle.png;
 #   drive RINGS (20) rings along the demo drive's LandXML axis (a 350 m curve): shield_steering
 #         steers from fake_tunnel's noisy guidance (ground drift, one outage), fake_erector builds
-#         each ring with its taper chosen by the stroke-difference rule; summary + out/demo_drive.png,
+#         each ring with its key aimed at where the shield goes; summary + out/demo_drive.png,
 #         copied to docs/figures/drive.png.
 # `bash scripts/demo.sh` runs eq37 and jump (about 30 s after the build), `bash scripts/demo.sh
 # ring` the ring cycles (about 100 s), `bash scripts/demo.sh drive` the drive (about 8 min; `drive 3`
@@ -189,7 +189,7 @@ drive() {
     >"$out/demo_drive_steering.log" 2>&1 & pids+=($!)
   wait_for "$out/demo_drive_record.log" 'first message on .*cylinder_setpoints'
   "$lib/fake_erector" --ros-args -p rings:=$rings -p place_time_s:=0.2 -p poll_period_s:=0.1 \
-    -p timeout_s:=60.0 -p taper_rule:=attitude -p ring_taper_m:=0.04 \
+    -p timeout_s:=60.0 -p taper_rule:=aim -p ring_width_m:=1.5 -p ring_taper_m:=0.04 \
     -p ring_outer_diameter_m:=6.3 >"$out/demo_drive_erector.log" 2>&1 &
   local erector=$!; pids+=($!)
   wait_erector "$erector" "$out/demo_drive_erector.log" $(( rings * 60 + 60 ))

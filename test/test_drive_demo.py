@@ -2,7 +2,7 @@
 
 shield_steering steers from fake_tunnel's noisy guidance (ground drift, a 2 s outage in ring
 2's push); shield_ik_node streams the setpoints to fake_hydraulics; fake_erector builds each
-ring, its taper's widest side chosen by the stroke-difference rule; record_bag writes the run;
+ring, its key aimed at where the shield goes (taper_rule aim); record_bag writes the run;
 ``demo_drive report`` summarises it (docs/demo.md, "The drive"). What only processes show is
 checked here: two changes of reference while steering, the steering's targets following them
 (``ring_<N>`` frames), the outage riding through, and the stream rules on every consecutive pair

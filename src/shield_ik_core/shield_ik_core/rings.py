@@ -246,7 +246,7 @@ def attached_machine(machine, ring, on_next):
 KEY_TIE_RAD = 1e-12
 
 
-def key_position(ring, rotation, key_positions=16):
+def key_position(ring, rotation, key_positions=16, position=None):
     """The key position of the next ring: where its widest side goes so that its face is most
     nearly square to the shield's axis.
 
@@ -274,6 +274,11 @@ def key_position(ring, rotation, key_positions=16):
     key_positions : int
         Number of equally spaced clock angles the ring can be keyed at (>= 1), the first at
         0 deg (12 o'clock).
+    position : array-like, shape (3,), optional
+        B in {A_k}. Given, the new ring's axis aims instead at where B gets after one more
+        push of a ring width along the shield's axis, ``d = B + w R x - (w, 0, 0)`` from the
+        new ring's origin: the rings then also follow the shield's lateral offset (the tail
+        clearance), not only its attitude. Without it, ``d = R x``.
 
     Returns
     -------
@@ -316,6 +321,14 @@ def key_position(ring, rotation, key_positions=16):
     except ValueError as exc:
         raise ValueError(f'rotation: {exc}') from exc
     axis = matrix[:, 0]
+    if position is not None:
+        b = np.asarray(position, dtype=float)
+        if b.shape != (3,) or not np.all(np.isfinite(b)):
+            raise ValueError(f'position = {np.asarray(position).tolist()}: expected B in the '
+                             'ring frame, 3 finite numbers (m)')
+        w = ring.width_m
+        aim = b + w * axis - np.array([w, 0.0, 0.0])
+        axis = aim / np.linalg.norm(aim)
     angles = np.arange(int(key_positions)) * (360.0 / int(key_positions))
     beta = np.radians(angles)
     a = ring.taper_angle_rad

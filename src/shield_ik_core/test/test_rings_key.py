@@ -182,3 +182,25 @@ def test_the_docstring_example_holds():
                             globs=vars(shield_ik_core.rings)):
         runner.run(test)
     assert runner.failures == 0 and runner.tries >= 4
+
+
+def test_aim_follows_the_shields_lateral_offset():
+    """With position, the new ring's axis aims at B after one more push along its axis."""
+    ring = Ring(1.5, 0.04, 0.0, 6.3)
+    square = np.eye(3)
+    # Square to the ring and centred: 0 either way (the tie goes to 0 deg).
+    assert key_position(ring, square, 16, position=[4.2, 0.0, 0.0])[0] == \
+        key_position(ring, square, 16)[0]
+    # Square to the ring but 20 mm to its left: the attitude rule sees nothing to take out
+    # (every candidate leans the same), the aim turns the new ring left (widest side right).
+    angle, residual = key_position(ring, square, 16, position=[4.2, 0.02, 0.0])
+    assert angle == 270.0
+    # Independently: the aim direction from the new ring's origin, against every candidate.
+    aim = np.array([4.2 + 1.5 - 1.5, 0.02, 0.0])
+    aim /= np.linalg.norm(aim)
+    o, r = Ring(1.5, 0.04, 270.0, 6.3).transform()
+    assert residual == pytest.approx(np.arccos(np.clip(r[:, 0] @ aim, -1, 1)), abs=1e-9)
+    # 20 mm low instead: the widest side at the crown turns it down (0 deg: nose-down lean).
+    assert key_position(ring, square, 16, position=[4.2, 0.0, -0.02])[0] == 0.0
+    with pytest.raises(ValueError, match='position'):
+        key_position(ring, square, 16, position=[4.2, np.nan, 0.0])

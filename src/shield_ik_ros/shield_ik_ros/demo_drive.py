@@ -130,15 +130,19 @@ def summarize(run, alignment, converged_after_rings=5, width_m=1.5):
     skip = min(converged_after_rings, 0.5 * (dev[-1, 0] - start) / width_m)
     after = dev[:, 0] >= start + skip * width_m
     front_h, front_v = dev[after, 1], dev[after, 2]
-    both_h, both_v = np.r_[dev[after, 1], dev[after, 3]], np.r_[dev[after, 2], dev[after, 4]]
+    # The rear: on a curve of radius R a straight shield with B on the DTA has its tail end
+    # 6.2^2 / (2 R) outside it (55 mm at 350 m): geometry, not a steering error.
+    rear_h, rear_v = dev[after, 3], dev[after, 4]
     figures = {
         'rings built': len(run.changes), 'chainage from': float(start),
         'chainage to': float(dev[-1, 0]), 'fixes': len(run.fix_t),
         'fixes refused': run.refusals,
         'start front h / v (mm)': (1e3 * dev[0, 1], 1e3 * dev[0, 2]),
         'converged from chainage': float(start + skip * width_m),
-        'largest |h| / |v| after convergence (mm), front and rear':
-            (1e3 * np.max(np.abs(both_h)), 1e3 * np.max(np.abs(both_v))),
+        'largest |h| / |v| after convergence (mm), front':
+            (1e3 * np.max(np.abs(front_h)), 1e3 * np.max(np.abs(front_v))),
+        'largest |h| / |v| after convergence (mm), rear':
+            (1e3 * np.max(np.abs(rear_h)), 1e3 * np.max(np.abs(rear_v))),
         'mean |h| / |v| after convergence (mm), front':
             (1e3 * np.mean(np.abs(front_h)), 1e3 * np.mean(np.abs(front_v))),
         'smallest tail gap (mm)': 1e3 * float(np.min(run.gaps)) if len(run.gaps) else np.nan,

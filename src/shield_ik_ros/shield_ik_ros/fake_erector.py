@@ -40,11 +40,9 @@ __all__ = ['FakeErector', 'PARAMETERS', 'main']
 
 NODE_NAME = 'fake_erector'
 STEPS = ('start', 'release_next', 'segment_placed', 'abort')
-TAPER_RULES = ('', 'attitude')
+TAPER_RULES = ('', 'attitude', 'aim')
 #: The node parameter a key sets.
 KEY_PARAMETER = 'ring.widest_angle_deg'
-#: The key does not depend on the ring's width; Ring wants one larger than the taper.
-_KEY_RING_WIDTH_M = 2.0
 
 #: The parameter schema (read at start-up).
 PARAMETERS = {
@@ -65,10 +63,13 @@ PARAMETERS = {
     'taper_rule': ParameterSpec('', "the widest side of each ring: '' keeps the node's "
                                 "ring.widest_angle_deg; 'attitude' sets it before each build, at "
                                 'rest, to the key position that squares the ring to the '
-                                "shield's axis (shield_ik_core.key_position)",
+                                "shield's axis; 'aim' to the one that aims the ring at where "
+                                'the shield gets in the next push (shield_ik_core.key_position)',
                                 choices=TAPER_RULES),
     'key_positions': ParameterSpec(16, 'attitude: equally spaced clock angles the widest side '
                                    'can take, the first at 12 o\'clock', 1, 360),
+    'ring_width_m': ParameterSpec(1.5, "aim: the rings' width, m (must match the node's "
+                                  'ring.width_m)', 0.1, 100.0),
     'ring_taper_m': ParameterSpec(0.04, "attitude: the rings' taper, m (must match the node's "
                                   'ring.taper_m)', 0.0, 1.0),
     'ring_outer_diameter_m': ParameterSpec(6.3, "attitude: the rings' outer diameter, m (must "
@@ -98,15 +99,19 @@ class FakeErector(Node):
         self._clock = self.get_clock()
         self._target = values['node']
         self._fqn = _node_fqn(self.get_namespace(), self._target)
-        keyed = values['taper_rule'] == 'attitude'
+        keyed = values['taper_rule'] != ''
         key_rule = None
+        self._position = None          # the latest estimated B in the ring ('aim')
         if keyed:
-            ring = Ring(_KEY_RING_WIDTH_M, values['ring_taper_m'], 0.0,
+            ring = Ring(values['ring_width_m'], values['ring_taper_m'], 0.0,
                         values['ring_outer_diameter_m'])
             positions = values['key_positions']
+            aim = values['taper_rule'] == 'aim'
 
             def key_rule(rotation):
-                return key_position(ring, rotation, positions)
+                # At rest the latest position is the rest's (ErectorLogic keys only at rest).
+                return key_position(ring, rotation, positions,
+                                    self._position if aim else None)
         self.logic = ErectorLogic(values['rings'], values['place_time_s'],
                                   values['poll_period_s'], values['timeout_s'],
                                   wait_retracted=values['wait_retracted'], keyed=keyed,
@@ -208,6 +213,7 @@ class FakeErector(Node):
                 self._logger.warning(f'estimated_pose ignored: {exc}')
                 self._bad_estimate_logged = str(exc)
             return
+        self._position = [p.x, p.y, p.z]
         self.logic.on_estimate([p.x, p.y, p.z], rotation, stamp_ns(msg.header.stamp) * 1e-9)
 
     def on_diagnostics(self, msg):

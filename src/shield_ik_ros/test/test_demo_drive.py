@@ -94,8 +94,12 @@ def test_the_report_finds_the_deviations_the_path_was_built_with(run):
     # (up to the offsets' slope over 1.8 m, 1.8 x 28/6000 rad, before B gets there).
     mean_h, mean_v = figures['mean |h| / |v| after convergence (mm), front']
     assert mean_h == pytest.approx(2.0, abs=0.2) and mean_v == pytest.approx(1.0, abs=0.2)
-    worst_h, worst_v = figures['largest |h| / |v| after convergence (mm), front and rear']
-    assert 2.0 <= worst_h < 8.0 and 1.0 <= worst_v < 8.0
+    worst_h, worst_v = figures['largest |h| / |v| after convergence (mm), front']
+    assert 2.0 <= worst_h < 2.2 and 1.0 <= worst_v < 1.2
+    rear_h, rear_v = figures['largest |h| / |v| after convergence (mm), rear']
+    # The shield is straight along the DTA frame at B: on a straight DTA its rear is offset as
+    # much as its front.
+    assert (rear_h, rear_v) == pytest.approx((worst_h, worst_v), abs=1e-3)
     # The smallest gap is the last row's cylinder 1: 70 - 10 * s_last / 7.5 mm.
     s_last = 10 * W - 0.05
     assert figures['smallest tail gap (mm)'] == pytest.approx(70.0 - 10.0 * s_last / 7.5)
