@@ -167,7 +167,7 @@ drive() {
   first=$(python -m shield_ik_ros.demo_drive first-ring-pose --chainage $chainage \
     --right $right --up $up)
   echo "== drive: $rings rings along the demo drive from chainage $chainage, starting"
-  echo "  $(python -c "print(round($right*1000), 'mm right,', round(-$up*1000), 'mm low')"); advance 0.2 m/s (time-compressed), guidance 10 Hz"
+  echo "  $(python -c "print(round($right*1000), 'mm right,', round(-$up*1000), 'mm low')"); advance 0.2 m/s (time-compressed), guidance 10 Hz, targets 20 Hz"
   echo "  with 1 mm noise, ground drift, an outage in ring $outage (logs in $out/demo_drive_*.log)"
   rm -f "$out/demo_drive.mcap"
   "$lib/record_bag" --ros-args -p output:="$out/demo_drive.mcap" \
@@ -185,7 +185,7 @@ drive() {
   # target at up to the 1 m/s limit for a moment, so a jump is 0.15 m beyond the advance.
   "$lib/shield_steering" --ros-args -p steering.first_ring_pose:="$first" \
     -p steering.max_guidance_jump_m:=0.15 -p steering.advance_speed_m_s:=0.2 -p steering.push_end_x_m:=$push_end \
-    -p steering.guidance_timeout_s:=1.0 -p rate_hz:=50.0 -p diagnostics_period_s:=0.5 \
+    -p steering.guidance_timeout_s:=1.0 -p rate_hz:=20.0 -p diagnostics_period_s:=0.5 \
     >"$out/demo_drive_steering.log" 2>&1 & pids+=($!)
   wait_for "$out/demo_drive_record.log" 'first message on .*cylinder_setpoints'
   "$lib/fake_erector" --ros-args -p rings:=$rings -p place_time_s:=0.2 -p poll_period_s:=0.1 \

@@ -2,7 +2,7 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['INPUT_QOS', 'SETPOINT_QOS', 'RING_QOS']
+__all__ = ['INPUT_QOS', 'SETPOINT_QOS', 'RING_QOS', 'GUIDANCE_QOS']
 
 #: Inputs: best effort accepts publishers of either reliability; guidance is a stream where the
 #: newest sample matters, so a lost one is replaced by the next.
@@ -17,3 +17,9 @@ SETPOINT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 #: recorder started mid-drive must know every ring), reliable.
 RING_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: shield_steering's guidance fixes: best effort, only the newest (each fix replans; one that
+#: waited behind a slow replan is stale).
+GUIDANCE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                          history=HistoryPolicy.KEEP_LAST, depth=1,
+                          durability=DurabilityPolicy.VOLATILE)

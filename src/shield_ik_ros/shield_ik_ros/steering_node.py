@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .declare import declare_schema
 from .process import EXIT_CONFIG_ERROR, run_node, stamp_ns
-from .qos import INPUT_QOS, RING_QOS, SETPOINT_QOS
+from .qos import GUIDANCE_QOS, INPUT_QOS, RING_QOS, SETPOINT_QOS
 from .steering_logic import DEVIATION_LABELS, NODE_STEERING_PARAMETERS, SteeringController
 from .throttle import LogThrottle, suppressed_text
 
@@ -67,7 +67,9 @@ class SteeringNode(Node):
         self._pub_accel = self.create_publisher(Accel, 'target_accel', SETPOINT_QOS)
         self._pub_dev = self.create_publisher(Float64MultiArray, 'steering/deviations', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(PoseStamped, 'guidance_pose', self.on_guidance, INPUT_QOS)
+        # Only the newest fix: each one replans, and a fix queued behind a slow replan is
+        # already old (a deeper queue kept the steering up to a queue's length behind).
+        self.create_subscription(PoseStamped, 'guidance_pose', self.on_guidance, GUIDANCE_QOS)
         self.create_subscription(TransformStamped, 'ring_transforms', self.on_ring, RING_QOS)
         self.create_subscription(PoseWithCovarianceStamped, 'estimated_pose', self.on_estimate,
                                  INPUT_QOS)
