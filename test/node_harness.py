@@ -303,6 +303,50 @@ class Probe:
         self.node.destroy_node()
 
 
+def call_service(probe, srv_type, name, request):
+    """Call the node's service ``<node>/name`` (waiting for it); returns the response."""
+    client = probe.node.create_client(srv_type, f'{probe.fqn}/{name}')
+    try:
+        assert probe.spin_until(client.service_is_ready), f'no {name} service'
+        future = client.call_async(request)
+        assert probe.spin_until(future.done), f'{name} did not answer'
+        return future.result()
+    finally:
+        probe.node.destroy_client(client)
+
+
+def set_parameters(probe, parameters):
+    """Call the node's set_parameters service with rclpy Parameters; returns the list of
+    SetParametersResult."""
+    from rcl_interfaces.srv import SetParameters
+    request = SetParameters.Request(parameters=[p.to_parameter_msg() for p in parameters])
+    return call_service(probe, SetParameters, 'set_parameters', request).results
+
+
+def get_parameter(probe, name):
+    """The node's current value of ``name`` (get_parameters service)."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import Parameter
+    response = call_service(probe, GetParameters, 'get_parameters',
+                            GetParameters.Request(names=[name]))
+    return Parameter.from_parameter_msg(ParameterMsg(name=name, value=response.values[0])).value
+
+
+def change_state(probe, transition_id):
+    """Request a lifecycle transition (lifecycle_msgs Transition id); returns its success."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    return call_service(probe, ChangeState, 'change_state', ChangeState.Request(
+        transition=Transition(id=transition_id))).success
+
+
+def lifecycle_state(probe):
+    """The node's lifecycle state label ('unconfigured', 'inactive', 'active', ...)."""
+    from lifecycle_msgs.srv import GetState
+    return call_service(probe, GetState, 'get_state', GetState.Request()).current_state.label
+
+
 def values(status):
     """KeyValues of a DiagnosticStatus as a dict."""
     return {kv.key: kv.value for kv in status.values}

@@ -1,46 +1,32 @@
-"""Each bad input is rejected with its reason; the held target and the setpoints are unchanged."""
+"""Bad and hostile inputs on the wire: each reaches its rejection counter, named, and the log.
+
+One bad message per reason and per topic (the fields each reason reads: position,
+orientation, frame_id and stamp of a PoseStamped, the linear and angular parts of a Twist and
+an Accel) is counted under its reason with 'last rejected' naming the topic, while the node
+keeps publishing; a rejection is logged with its reason. Then a burst of 10,000 mixed messages
+at 10 kHz: the node keeps ticking through it (the tick does not wait on the subscriptions),
+counts every reason and logs each once a second with the count of those it did not log.
+
+That a rejected input changes nothing (the held target, twist and accel stay; the setpoints
+unchanged), every variant of each reason, and absurd values (1e308, huge rates, a 100,000
+character frame) are tested without DDS (src/shield_ik_ros/test/test_inputs.py,
+test_controller_holds.py, test_fuzz.py).
+"""
 
 import math
+import time
 
-from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Accel, Twist
 import numpy as np
-import pytest
-from shield_ik_core import default_machine, extrapolate, solve, Target
+from shield_ik_core import default_machine, solve
 
-from node_harness import arrays, pose_msg, setpoint_time_ns, stamp_ns, values, vector_msg
+from node_harness import arrays, pose_msg, stamp_ns, values, vector_msg
 
 MACHINE = default_machine()
-POSITION = MACHINE.retracted_position() + np.array([0.6, 0.0, 0.0])
+START = MACHINE.retracted_position() + np.array([0.6, 0.0, 0.0])
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
+ZERO = (0.0, 0.0, 0.0)
 NAN, INF = math.nan, math.inf
-
-
-def bad_poses(now_ns):
-    """(reason counter, message): one bad target_pose per reason, the wiring of each counter.
-
-    Every variant of each reason (NaN and inf in each field, zero and non-unit quaternions, an
-    empty frame_id, ...) is covered without DDS in src/shield_ik_ros/test/test_inputs.py.
-    """
-    far = POSITION + [0.3, 0.0, 0.0]     # valid geometry: only the defect may cause rejection
-    return [
-        ('non_finite', pose_msg(far, (0.0, 0.0, NAN, 1.0), now_ns)),
-        ('bad_quaternion', pose_msg(far, (0.0, 0.0, 0.0, 1.5), now_ns)),
-        ('wrong_frame_id', pose_msg(far, IDENTITY, now_ns, frame_id='map')),
-        ('future_stamp', pose_msg(far, IDENTITY, now_ns + int(10e9))),
-        ('older_than_held', pose_msg(far, IDENTITY, now_ns - int(1e9))),
-    ]
-
-
-@pytest.fixture
-def tracking(launch):
-    """A node holding a valid static target (zero twist), setpoints flowing."""
-    proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 30.0,
-                          'max_future_stamp_s': 1.0})
-    held_stamp = probe.now_ns() - int(0.5e9)
-    msg = pose_msg(POSITION, IDENTITY, held_stamp)
-    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
-    return proc, probe, held_stamp + int(0.5e9)
 
 
 def rejected(probe, reason):
@@ -57,83 +43,128 @@ def send_bad(probe, publisher, msg, reason):
     return probe.latest_status('inputs')
 
 
-def assert_setpoints_unchanged(probe, count=5):
-    expected = solve(MACHINE, POSITION, IDENTITY)
-    for msg in probe.spin_for_messages(probe.setpoints, count):
-        strokes, velocities, accelerations = arrays(msg)
-        np.testing.assert_allclose(strokes, expected.strokes, atol=1e-9)
-        assert np.all(velocities == 0.0) and np.all(accelerations == 0.0)
+def track(probe, position):
+    """Publish a valid target until the setpoints are its exact strokes; returns them."""
+    expected = solve(MACHINE, position, IDENTITY).strokes
+
+    def publish():
+        probe.pose_pub.publish(pose_msg(position, IDENTITY, probe.now_ns()))
+        probe.twist_pub.publish(vector_msg(Twist, ZERO, ZERO))
+        probe.accel_pub.publish(vector_msg(Accel, ZERO, ZERO))
+    ok = probe.spin_until(lambda: probe.setpoints and np.allclose(
+        arrays(probe.setpoints[-1])[0], expected, atol=1e-9), every=publish, period_s=0.05)
+    assert ok, 'the valid target was not tracked'
+    return expected
 
 
-def test_each_bad_pose_is_rejected_and_setpoints_stay(tracking):
-    proc, probe, now_ns = tracking
-    assert_setpoints_unchanged(probe)
-    for reason, msg in bad_poses(probe.now_ns()):
-        if reason == 'older_than_held':
-            # Older than the held stamp, yet younger than input_timeout_s.
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now_ns - int(1.5e9),
-                                                                    1_000_000_000)
-        status = send_bad(probe, probe.pose_pub, msg, reason)
-        assert status.level == DiagnosticStatus.WARN, status.message
-        assert f'target_pose: {reason}' in values(status)['last rejected']
-        assert_setpoints_unchanged(probe)
-
-
-def test_non_finite_twist_and_accel_are_rejected_and_the_held_ones_stay(launch):
-    # One pose, extrapolated with the held twist and accel (a long horizon): once the stream
-    # tracks it, every setpoint is the exact solution of that extrapolation, which shows which
-    # twist and accel are held (a zeroed or non-finite one would make it something else).
+def test_one_bad_input_per_reason_and_topic_is_counted_named_and_logged(launch):
     proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 30.0,
-                          'max_extrapolation_s': 30.0})
-    stamp = probe.now_ns()
-    twist, accel = ((0.01, 0.0, 0.0), (0.0, 0.0, 0.002)), ((0.001, 0.0, 0.0), (0.0, 0.0, 0.0))
-    target = Target(POSITION, np.eye(3), *(np.array(v, dtype=float) for v in twist + accel))
-
-    def valid_inputs():
-        probe.twist_pub.publish(vector_msg(Twist, *twist))
-        probe.accel_pub.publish(vector_msg(Accel, *accel))
-        probe.pose_pub.publish(pose_msg(POSITION, IDENTITY, stamp))
-
-    def as_expected(msg):
-        expected = solve(MACHINE, extrapolate(target, (setpoint_time_ns(msg) - stamp) * 1e-9))
-        strokes, velocities, accelerations = arrays(msg)
-        return (np.allclose(strokes, expected.strokes, rtol=0, atol=1e-9)
-                and np.allclose(velocities, expected.velocities, rtol=0, atol=1e-12)
-                and np.allclose(accelerations, expected.accelerations, rtol=0, atol=1e-12))
-    # The pose, twist and accel arrive separately, and the stream starts at rest: wait until
-    # it is on the target.
-    assert probe.spin_until(lambda: probe.setpoints and as_expected(probe.setpoints[-1]),
-                            every=valid_inputs)
-    status = send_bad(probe, probe.twist_pub,
-                      vector_msg(Twist, (0.01, NAN, 0.0), (0.0, 0.0, 0.0)), 'non_finite')
-    assert 'target_twist: non_finite' in values(status)['last rejected']
-    status = send_bad(probe, probe.accel_pub,
-                      vector_msg(Accel, (0.0, 0.0, 0.0), (INF, 0.0, 0.0)), 'non_finite')
-    assert 'target_accel: non_finite' in values(status)['last rejected']
-    since = probe.now_ns()
-    assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= 5)
-    late = [m for m in probe.setpoints if stamp_ns(m) > since]
-    for msg in late:
-        assert as_expected(msg), arrays(msg)
-    # The held rates moved the strokes along.
-    assert np.max(np.abs(arrays(late[-1])[0] - solve(MACHINE, target).strokes)) > 1e-3
-
-
-def test_rejection_is_logged_with_its_reason(tracking):
-    proc, probe, _ = tracking
-    send_bad(probe, probe.pose_pub, pose_msg(POSITION, IDENTITY, probe.now_ns(), 'map'),
-             'wrong_frame_id')
+                          'max_future_stamp_s': 1.0})
+    now = probe.now_ns()
+    # Before any target: too old, and unstamped (stamp 0, a common driver mistake).
+    for reason, msg in (('too_old', pose_msg(START, IDENTITY, now - int(3600e9))),
+                        ('zero_stamp', pose_msg(START, IDENTITY, 0))):
+        status = send_bad(probe, probe.pose_pub, msg, reason)
+        assert f'target_pose: {reason}' in values(status)['last rejected']
+    assert probe.setpoints == []
+    held_stamp = probe.now_ns() - int(0.5e9)
+    held = pose_msg(START, IDENTITY, held_stamp)
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(held))
+    now = probe.now_ns()
+    far = START + [0.3, 0.0, 0.0]         # valid geometry: only the defect may cause rejection
+    cases = [
+        (probe.pose_pub, 'non_finite', pose_msg(far, (0.0, 0.0, NAN, 1.0), now)),
+        (probe.pose_pub, 'bad_quaternion', pose_msg(far, (0.0, 0.0, 0.0, 1.5), now)),
+        (probe.pose_pub, 'wrong_frame_id', pose_msg(far, IDENTITY, now, frame_id='map')),
+        (probe.pose_pub, 'future_stamp', pose_msg(far, IDENTITY, now + int(10e9))),
+        # Older than the held stamp, yet younger than input_timeout_s.
+        (probe.pose_pub, 'older_than_held', pose_msg(far, IDENTITY, held_stamp - int(1e9))),
+        (probe.pose_pub, 'out_of_bounds', pose_msg((1e300, 0.0, 0.0), IDENTITY, now)),
+        (probe.twist_pub, 'non_finite', vector_msg(Twist, (0.01, NAN, 0.0), ZERO)),
+        (probe.twist_pub, 'out_of_bounds', vector_msg(Twist, ZERO, (0.0, 0.0, 1e160))),
+        (probe.accel_pub, 'non_finite', vector_msg(Accel, ZERO, (INF, 0.0, 0.0))),
+        (probe.accel_pub, 'out_of_bounds', vector_msg(Accel, (-1e308, 0.0, 0.0), ZERO)),
+    ]
+    for publisher, reason, msg in cases:
+        topic = publisher.topic_name.rsplit('/', 1)[-1]
+        status = send_bad(probe, publisher, msg, reason)
+        assert f'{topic}: {reason}' in values(status)['last rejected'], (topic, reason)
+        count = len(probe.setpoints)
+        probe.spin_for_messages(probe.setpoints, 5)     # still publishing, finite
+        assert all(np.all(np.isfinite(arrays(m)[k])) for m in probe.setpoints[count:]
+                   for k in range(3))
     assert probe.spin_until(lambda: "rejected target_pose: wrong_frame_id: frame_id 'map'"
                             in proc.output())
+    assert proc.proc.poll() is None and 'Traceback' not in proc.output()
 
 
-def test_pose_older_than_input_timeout_is_rejected_before_any_target(launch):
-    proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 0.5})
-    status = send_bad(probe, probe.pose_pub,
-                      pose_msg(POSITION, IDENTITY, probe.now_ns() - int(3e9)), 'too_old')
-    assert 'target_pose: too_old' in values(status)['last rejected']
-    # An unstamped message (stamp 0, a common driver mistake) has its own reason.
-    status = send_bad(probe, probe.pose_pub, pose_msg(POSITION, IDENTITY, 0), 'zero_stamp')
-    assert 'target_pose: zero_stamp' in values(status)['last rejected']
-    probe.spin_for_messages(probe.diagnostics, 2)
-    assert probe.setpoints == []
+#: What the burst sends, one kind in five each: (reason counted, the node's log line for it).
+BURST_REFUSALS = (('bad_quaternion', 'rejected target_pose: bad_quaternion'),
+                  ('out_of_bounds', 'rejected target_twist: out_of_bounds'),
+                  ('wrong_frame_id', 'rejected target_pose: wrong_frame_id'))
+
+
+def test_a_10khz_burst_of_mixed_inputs_is_ticked_through_counted_and_logged_once(launch):
+    proc, probe = launch({'diagnostics_period_s': 0.2, 'input_timeout_s': 2.0},
+                         reliable_inputs=False)
+    track(probe, START)
+    rng = np.random.default_rng(11)
+
+    def refused(kind):
+        if kind == 'bad_quaternion':
+            return probe.pose_pub, pose_msg(START, (0.0, 0.0, 0.0, 0.0), probe.now_ns())
+        if kind == 'out_of_bounds':
+            return probe.twist_pub, vector_msg(Twist, ZERO, (0.0, 0.0, 1e160))
+        return probe.pose_pub, pose_msg(START, IDENTITY, probe.now_ns(), frame_id='map')
+    messages = []
+    for i in range(10_000):
+        kind = i % 5
+        if kind == 0:
+            messages.append((probe.pose_pub, pose_msg(START + [1e-4 * rng.random(), 0, 0],
+                                                      IDENTITY, probe.now_ns())))
+        elif kind < 4:
+            messages.append(refused(BURST_REFUSALS[kind - 1][0]))
+        else:
+            messages.append((probe.accel_pub, vector_msg(Accel, ZERO, ZERO)))
+    start = time.monotonic()
+    burst_start_ns = probe.now_ns()
+    for i, (publisher, msg) in enumerate(messages):
+        publisher.publish(msg)
+        while time.monotonic() < start + (i + 1) * 1e-4:    # 10 kHz pacing
+            pass
+    burst_end_ns = probe.now_ns()
+    assert proc.proc.poll() is None, proc.output()
+    # The node ticked and reported through the burst: setpoints and timing reports stamped
+    # during it (queued while this process was busy publishing), every stamp on the tick grid
+    # (the launch fixture). How many it managed is bench/bench_node.py's (the flood rows).
+    assert probe.spin_until(lambda: probe.setpoints
+                            and stamp_ns(probe.setpoints[-1]) > burst_end_ns)
+    assert any(burst_start_ns < stamp_ns(m) < burst_end_ns for m in probe.setpoints)
+    assert probe.spin_until(lambda: probe.diagnostics_ns
+                            and probe.diagnostics_ns[-1] > burst_end_ns)
+    assert any(burst_start_ns < t < burst_end_ns and any(s.name.endswith(': timing') for s in r)
+               for r, t in zip(probe.diagnostics, probe.diagnostics_ns))
+    # Each reason counted, never more often than sent (2,000 each; best effort may lose some).
+    status = probe.wait_for_status('inputs', lambda s: all(
+        int(values(s)[f'rejected {r}']) > 0 for r, _ in BURST_REFUSALS))
+    assert status is not None, probe.latest_status('inputs')
+    assert all(int(values(status)[f'rejected {r}']) <= 2000 for r, _ in BURST_REFUSALS), status
+    assert int(values(status)['received target_pose']) > 100
+    track(probe, START + [0.01, 0.0, 0.0])
+    # Each reason is logged at most once a second, saying how many it did not log: a flood
+    # of refused inputs must not cost the tick a log call each (docs/node.md, Bad input; the
+    # throttle itself: src/shield_ik_ros/test/test_throttle.py). A second later one more of
+    # each is logged, with the count of the burst's.
+    def lines(needle):
+        return [line for line in proc.output().splitlines() if needle in line]
+
+    def one_of_each():
+        for kind, _ in BURST_REFUSALS:
+            publisher, msg = refused(kind)
+            publisher.publish(msg)
+    assert probe.spin_until(lambda: all(len(lines(n)) >= 2 for _, n in BURST_REFUSALS),
+                            every=one_of_each, period_s=0.2)
+    for _, needle in BURST_REFUSALS:
+        # Unthrottled, the second line would be the burst's second refusal, without a count.
+        logged = lines(needle)
+        assert 'more not logged since the last such line' in logged[1], logged[:2]

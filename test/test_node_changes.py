@@ -1,15 +1,16 @@
-"""Every accepted change takes effect on the running node: requests in order, a multi-parameter
-request at once, a rate or report period from the change, no clock change under a running
-stream, an open-loop restart where the cylinders were left, one node in the graph."""
+"""Changes on the running node that only the node shows: the tick thread woken by a rate change
+(and the request after it kept), a multi-parameter request logged once, use_sim_time refused,
+a report period from the change, one node in the graph.
 
-from lifecycle_msgs.msg import Transition
+What each change does to the tick (in order, together, the stream after it) is tested on the
+controller without DDS (src/shield_ik_ros/test/test_controller.py).
+"""
+
 import numpy as np
 from rclpy.parameter import Parameter
 
-from node_harness import (arrays, NODE_EXE, pose_msg, Process, Probe, stamp_ns, TIMEOUT_S,
-                          values)
-from test_node_parameters import get_parameter, set_parameters
-from test_node_stream import _lifecycle
+from node_harness import (get_parameter, NODE_EXE, pose_msg, Process, Probe, set_parameters,
+                          stamp_ns, TIMEOUT_S, values)
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
@@ -28,40 +29,31 @@ def _feed(probe, position):
     probe.pose_pub.publish(pose_msg(position, IDENTITY, probe.now_ns()))
 
 
-def test_a_rate_change_followed_by_another_change_is_not_lost(launch):
-    """rate 1 -> 100 Hz, then input_timeout_s: the node ticks at 100 Hz (it sat at 1 Hz)."""
-    _, probe = launch(params={'rate_hz': 1.0})
-    probe.expect_rate(100.0)
-    assert all(r.successful for r in set_parameters(probe, [Parameter('rate_hz', value=100.0)]))
-    assert all(r.successful for r in set_parameters(probe, [
-        Parameter('input_timeout_s', value=0.6)]))
-    assert get_parameter(probe, 'rate_hz') == 100.0
-    position = _retracted(0.5)
-    assert probe.spin_until(lambda: len(probe.setpoints) > 30,
-                            every=lambda: _feed(probe, position))
-    stamps = np.array([stamp_ns(m) for m in probe.setpoints[-20:]])
-    assert np.diff(stamps).min() == 10_000_000          # the 100 Hz grid
-    timing = _timing_values(probe)
-    assert timing['parameter rate_hz'] == '100.0'
-    assert timing['parameter input_timeout_s'] == '0.6'
-
-
-def test_a_rate_change_takes_effect_from_the_change(launch):
+def test_a_rate_change_takes_effect_from_the_change_and_the_next_request_is_kept(launch):
     """At 1 Hz a change to 100 Hz brings the next setpoint within a fraction of the old
-    period (deadline tick: the change wakes the tick thread)."""
+    period (deadline tick: the change wakes the tick thread); a request right after it
+    (input_timeout_s) is applied too, not lost to it."""
     _, probe = launch(params={'rate_hz': 1.0})
     position = _retracted(0.5)
     assert probe.spin_until(lambda: len(probe.setpoints) >= 2,
                             every=lambda: _feed(probe, position))
     last = stamp_ns(probe.setpoints[-1])
     probe.expect_rate(100.0)
-    set_parameters(probe, [Parameter('rate_hz', value=100.0)])
-    assert probe.spin_until(lambda: len(probe.setpoints) >= 3,
+    assert all(r.successful for r in set_parameters(probe, [Parameter('rate_hz', value=100.0)]))
+    assert all(r.successful for r in set_parameters(probe, [
+        Parameter('input_timeout_s', value=0.6)]))
+    assert probe.spin_until(lambda: len(probe.setpoints) > 30,
                             every=lambda: _feed(probe, position))
     first_new = min(stamp_ns(m) for m in probe.setpoints if stamp_ns(m) > last)
     # Within one old period (1 s) of the last 1 Hz stamp is what a lost wake-up would give
     # at best; the change itself came within a fraction of it.
     assert first_new - last < 1_000_000_000
+    stamps = np.array([stamp_ns(m) for m in probe.setpoints[-20:]])
+    assert np.diff(stamps).min() == 10_000_000          # the 100 Hz grid
+    assert get_parameter(probe, 'rate_hz') == 100.0
+    timing = _timing_values(probe)
+    assert timing['parameter rate_hz'] == '100.0'
+    assert timing['parameter input_timeout_s'] == '0.6'
 
 
 def test_a_rate_change_from_a_fast_rate_is_never_stamped_early(launch):
@@ -84,23 +76,17 @@ def test_a_rate_change_from_a_fast_rate_is_never_stamped_early(launch):
     assert np.diff(stamps).min() == 1_000_000_000
 
 
-def test_two_parameters_in_one_request_take_effect_together(launch):
+def test_two_parameters_in_one_request_are_one_change_logged_once(launch):
     proc, probe = launch()
     position = _retracted(0.5)
     probe.wait_for_tracking(every=lambda: _feed(probe, position))
     results = set_parameters(probe, [Parameter('max_target_distance_m', value=0.1),
                                      Parameter('input_timeout_s', value=0.6)])
     assert all(r.successful for r in results), results
-    # 3.x m from the ring: now too far. (Fed until counted: the change takes effect at the
-    # node's next tick, not before a message that crosses the service's answer.)
-    status = probe.wait_for_status(
-        'inputs', lambda s: int(values(s).get('rejected out_of_bounds', 0)) >= 5,
-        every=lambda: _feed(probe, position))
-    assert status is not None
-    timing = _timing_values(probe)
-    assert timing['parameter max_target_distance_m'] == '0.1'
-    assert timing['parameter input_timeout_s'] == '0.6'
-    # One change for the request: one log line naming both.
+    # Both in force, from one change: one log line naming both.
+    timing = probe.wait_for_status('timing', lambda s: values(s).get(
+        'parameter max_target_distance_m') == '0.1')
+    assert timing is not None and values(timing)['parameter input_timeout_s'] == '0.6'
     assert probe.spin_until(lambda: 'parameters changed: input_timeout_s, '
                             'max_target_distance_m' in proc.output())
 
@@ -133,33 +119,6 @@ def test_a_shorter_diagnostics_period_takes_effect_from_the_change(launch):
     # Generous, but far from the 30 s that a change taking effect at the end of the old
     # period would take.
     assert probe.spin_until(lambda: len(probe.diagnostics) > count, timeout=10.0)
-
-
-def test_open_loop_reactivation_starts_where_the_cylinders_were_left(launch):
-    """require_feedback false: deactivated mid-move, re-activated, the first setpoint is the
-    last one published, at rest (it jumped 31-37 mm to the target's strokes)."""
-    _, probe = launch(params={'require_feedback': False})
-    near, far = _retracted(0.5), _retracted(0.8)
-    probe.wait_for_tracking(every=lambda: _feed(probe, near))
-    assert probe.spin_until(lambda: np.max(np.abs(arrays(probe.setpoints[-1])[1])) > 0.005,
-                            every=lambda: _feed(probe, far))     # moving toward far
-    assert _lifecycle(probe, Transition.TRANSITION_DEACTIVATE)
-    assert probe.spin_until(lambda: _silent(probe), timeout=TIMEOUT_S)
-    left = arrays(probe.setpoints[-1])
-    assert np.max(np.abs(left[1])) < 1e-9                        # stopped, at rest
-    before = len(probe.setpoints)
-    assert _lifecycle(probe, Transition.TRANSITION_ACTIVATE)
-    assert probe.spin_until(lambda: len(probe.setpoints) > before,
-                            every=lambda: _feed(probe, far))
-    first = arrays(probe.setpoints[before])
-    np.testing.assert_array_equal(first[0], left[0])
-    np.testing.assert_array_equal(first[1], 0.0)
-
-
-def _silent(probe):
-    n = len(probe.setpoints)
-    probe.spin_until(lambda: False, timeout=0.3)
-    return len(probe.setpoints) == n
 
 
 def test_one_node_in_the_graph_owns_every_topic_under_a_remapped_name(ros, tmp_path):

@@ -12,9 +12,8 @@ import pytest
 from rclpy.parameter import Parameter
 from shield_ik_core import default_machine, extrapolate, solve, Target
 
-from node_harness import (arrays, pose_msg, setpoint_time_ns, stamp_ns, stream_faults, values,
-                          vector_msg)
-from test_node_parameters import set_parameters
+from node_harness import (arrays, pose_msg, set_parameters, setpoint_time_ns, stamp_ns,
+                          stream_faults, values, vector_msg)
 
 MACHINE = default_machine()
 POSITION = MACHINE.retracted_position() + np.array([0.5, 0.0, 0.0])

@@ -1,9 +1,11 @@
 """The pose estimated from measured strokes (joint_states) on a live node, against the core.
 
 The probe publishes joint_states as a ros2_control joint_state_broadcaster would (joints in its
-own order, an extra joint) and a guidance pose; the node publishes estimated_pose and a
-'stroke sensors' status: consistent, a disagreement with guidance, an isolated sensor bias, two
-faults that cannot be isolated, and refused measurements.
+own order, an extra joint) and a guidance pose; the node publishes estimated_pose (values,
+covariance, frame) and a 'stroke sensors' status: a disagreement with guidance, consistent,
+and a refused measurement. Sensor faults (an isolated bias, two that cannot be isolated) and
+every refusal reason are tested without DDS (src/shield_ik_ros/test/test_feedback.py,
+test_diagnostics.py).
 """
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -35,7 +37,7 @@ def quaternion(rotation):
     return quaternion_from_matrix(rotation)
 
 
-def test_estimated_pose_matches_the_core_and_faults_are_named(launch):
+def test_estimated_pose_matches_the_core_and_the_sensor_status_follows(launch):
     proc, probe = launch({'diagnostics_period_s': 0.1, 'input_timeout_s': 60.0})
     estimates = []
     probe.node.create_subscription(PoseWithCovarianceStamped, 'estimated_pose', estimates.append,
@@ -67,24 +69,6 @@ def test_estimated_pose_matches_the_core_and_faults_are_named(launch):
     probe.pose_pub.publish(guide)
     assert probe.spin_until(lambda: (s := probe.latest_status('stroke sensors'))
                             and s.level == DiagnosticStatus.OK, every=measure(STROKES))
-
-    # A 2 mm bias on cylinder 7's sensor: isolated and named with its bias.
-    biased = STROKES.copy()
-    biased[6] += 0.002
-    # (The test runs over a window of sensor_window messages: once it is full of biased
-    # ones, the bias estimate is the whole 2 mm.)
-    status = probe.spin_until(lambda: (s := probe.latest_status('stroke sensors'))
-                              and 'cylinder 7' in s.message
-                              and abs(float(values(s)['fault bias m']) - 0.002) < 2e-4 and s,
-                              every=measure(biased))
-    assert status and status.level == DiagnosticStatus.WARN, probe.latest_status(
-        'stroke sensors')
-
-    # Two biased sensors: detected, not isolated, ERROR.
-    biased[19] -= 0.003
-    status = probe.spin_until(lambda: (s := probe.latest_status('stroke sensors'))
-                              and s.level == DiagnosticStatus.ERROR and s, every=measure(biased))
-    assert 'not isolated' in status.message
 
     # A message without cylinder 5 is refused, counted, named.
     missing = joint_state(probe, STROKES)

@@ -2,7 +2,10 @@
 
 The node sleeps inside every 7th tick (test-only parameter), between its clock read and its
 publish, where a preemption by another process would hit. Every stamp received must still be
-origin + k * period; the ticks the pause swallowed are gaps in k, counted as missed.
+origin + k * period; the ticks the pause swallowed are gaps in k, counted as missed. A pause
+beyond trajectory_lead_s makes that tick's setpoint overdue: counted per setpoint, and the
+receiver sees it late too. (How the counts become the 'timing' report, e.g. every setpoint
+overdue with a lead of 0: src/shield_ik_ros/test/test_diagnostics.py, test_timing.py.)
 """
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -37,24 +40,6 @@ def test_stamps_stay_on_the_grid_through_injected_pauses(launch):
     status = probe.wait_for_status('timing', lambda s: int(values(s)['missed ticks total']) > 0)
     assert status is not None and status.level == DiagnosticStatus.WARN
     assert not probe.stamp_faults()
-
-
-def test_setpoints_written_after_stamp_plus_lead_are_counted_and_warned(launch):
-    # A lead of 0: every setpoint is due at its stamp, so it is written after it is due, and a
-    # joint_trajectory_controller would refuse it. The node says so, naming the parameter.
-    proc, probe = launch({'trajectory_lead_s': 0.0, 'input_timeout_s': 60.0,
-                          'diagnostics_period_s': 0.2})
-    publish_until_setpoints(probe)
-    # A window after one that already had overdue setpoints: it lies wholly after the start.
-    status = probe.wait_for_status(
-        'timing', lambda s: 'ticks in window' in values(s)
-        and 0 < int(values(s)['overdue setpoints in window'])
-        < int(values(s)['overdue setpoints total']))
-    assert status is not None and status.level == DiagnosticStatus.WARN
-    assert 'setpoints written after stamp + trajectory_lead_s (0 s)' in status.message
-    # Every setpoint of the window was (each tick published one, after its stamp).
-    v = values(status)
-    assert int(v['overdue setpoints in window']) >= int(v['ticks in window']) - 1, v
 
 
 def test_a_tick_paused_beyond_the_lead_writes_overdue_setpoints_counted(launch):

@@ -1,11 +1,18 @@
-"""A bad start-up configuration exits non-zero naming the parameter; signals stop it cleanly."""
+"""The installed executable: a bad start-up configuration exits 2 naming the parameter, integer
+values for doubles are taken, a parameters file builds the machine, signals stop it cleanly.
+
+One bad value per path that reaches the exit (rclpy's declaration: an unknown name, a wrong
+type; the node's ranges; the core's machine; the groups): every reason of each is tested
+without DDS (src/shield_ik_ros/test/test_settings.py, src/shield_ik_core/test/test_config.py).
+"""
 
 from pathlib import Path
 import signal
 
 import pytest
 
-from node_harness import DEFAULT_PARAMS, NODE_EXE, params_for_any_namespace, pose_msg, Process
+from node_harness import (DEFAULT_PARAMS, get_parameter, NODE_EXE, params_for_any_namespace,
+                          pose_msg, Process)
 
 EXIT_CONFIG_ERROR = 2
 
@@ -32,7 +39,6 @@ def write_params(path, **overrides):
 
 @pytest.mark.parametrize('overrides, needle', [
     ({'limits.stroke_max_m': -1.0}, 'limits.stroke_max_m'),
-    ({'geometry.cylinder_count': 2}, 'geometry.cylinder_count'),
     ({'geometry.numbering': 'sideways'}, 'geometry.numbering'),
     ({'geometry.ring_radius_m': 'big'}, 'geometry.ring_radius_m'),
     ({'limits.max_sped_m_s': 0.2}, 'limits.max_sped_m_s'),
@@ -40,8 +46,6 @@ def write_params(path, **overrides):
     ({'rate_hz': 0.0}, 'rate_hz'),
     # 0 is the core's "no limit"; the node's stream needs finite limits.
     ({'limits.max_speed_m_s': 0.0}, 'limits.max_speed_m_s = 0'),
-    ({'limits.max_accel_m_s2': 0.0}, 'limits.max_accel_m_s2 = 0'),
-    ({'twist_frame': 'body'}, 'twist_frame'),
 ])
 def test_bad_startup_configuration_exits_nonzero_naming_the_parameter(ros, tmp_path, overrides,
                                                                       needle):
@@ -57,7 +61,6 @@ def test_bad_startup_configuration_exits_nonzero_naming_the_parameter(ros, tmp_p
 
 
 def test_integer_values_for_float_parameters_are_accepted(launch):
-    from test_node_parameters import get_parameter
     proc, probe = launch({'rate_hz': 50, 'limits.max_speed_m_s': 1})
     assert probe.spin_for_messages(probe.diagnostics, 1)
     assert proc.proc.poll() is None, proc.output()
@@ -67,9 +70,10 @@ def test_integer_values_for_float_parameters_are_accepted(launch):
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_the_node_cleanly(launch, sig):
+def test_signal_stops_the_node_cleanly_in_the_timer_tick(launch, sig):
+    """The timer tick's stop (test_node_deadline.py stops the deadline tick)."""
     from shield_ik_core import default_machine
-    proc, probe = launch({'rate_hz': 1000.0})
+    proc, probe = launch({'rate_hz': 1000.0, 'tick_mode': 'timer'})
     position = default_machine().retracted_position() + [0.5, 0.0, 0.0]
 
     def publish():

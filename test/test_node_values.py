@@ -1,4 +1,9 @@
-"""The node's setpoints are the core's solution for the extrapolated target (1e-9 m).
+"""The node's messages: target_pose, target_twist and target_accel in, the setpoints out (the
+core's solution for the extrapolated target, 1e-9 m, in a JointTrajectory as docs/node.md
+describes it), joint states for the same times, reliable and best-effort subscribers and
+publishers. How the target is extrapolated, bounded, rotated or derived is tested on the
+controller without DDS (src/shield_ik_ros/test/test_setpoints.py, test_inputs.py,
+test_controller.py).
 
 Without feedback (the launch fixture's require_feedback false) the stream starts at rest at the
 first target's strokes: a moving target is reached after a limited transition, so the values are
@@ -10,10 +15,8 @@ import math
 
 from geometry_msgs.msg import Accel, Twist
 import numpy as np
-import pytest
 from shield_ik_core import (default_machine, extrapolate, matrix_from_euler_zyx,
-                            matrix_from_quaternion, quaternion_from_matrix, ring_from_shield,
-                            solve, Target, twist_from_poses)
+                            matrix_from_quaternion, quaternion_from_matrix, solve, Target)
 
 from node_harness import (arrays, pose_msg, setpoint_time_ns, stamp_ns, stream_faults, values,
                           vector_msg)
@@ -112,28 +115,6 @@ def test_setpoints_equal_core_solution_of_extrapolated_target(launch):
         divmod(LEAD_NS, 1_000_000_000)
 
 
-def test_extrapolation_horizon_is_bounded(launch):
-    # Beyond max_extrapolation_s the target stops at the horizon pose: the stream comes to rest
-    # there (a limited transition) and holds that pose's exact strokes, not the pose
-    # extrapolated any further (nor strokes frozen with the target's velocities, which no
-    # stream can follow).
-    proc, probe = launch({**PARAMS, 'max_extrapolation_s': 0.05})
-    send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY), (np.zeros(3), np.zeros(3)))
-    stamp = probe.now_ns()
-    received = send_pose_until_tracking(probe, pose_msg(POSITION, QUATERNION, stamp), count=20)
-    target = Target(POSITION, matrix_from_quaternion(QUATERNION), VELOCITY, ANGULAR_VELOCITY,
-                    np.zeros(3), np.zeros(3))
-    at_horizon = extrapolate(target, 0.05)
-    rest = solve(MACHINE, at_horizon.position, at_horizon.rotation)
-    for msg in received:
-        assert setpoint_time_ns(msg) - stamp > 0.1e9, 'a tick within the horizon'
-        assert_matches(msg, rest)
-    # Not where the pose extrapolated to the setpoint's time would be.
-    beyond = expected(target, received[-1], stamp, 60.0)
-    assert np.max(np.abs(arrays(received[-1])[0] - beyond.strokes)) > 1e-3
-    assert not stream_faults(probe.setpoints, MACHINE)
-
-
 def test_joint_states_carry_the_setpoint_strokes_and_velocities(launch):
     proc, probe = launch(LONG)
     send_twist_and_accel(probe, (VELOCITY, ANGULAR_VELOCITY), (np.zeros(3), np.zeros(3)))
@@ -158,61 +139,6 @@ def test_joint_states_carry_the_setpoint_strokes_and_velocities(launch):
     assert np.max(np.abs(np.diff([arrays(m)[1] for m in matched], axis=0))) > 1e-5
     # A best-effort subscriber receives the reliable setpoints too.
     assert probe.setpoints_best_effort
-
-
-def test_shield_frame_twist_is_rotated_into_the_ring_frame(launch):
-    proc, probe = launch({**LONG, 'twist_frame': 'shield'})
-    rotation = matrix_from_euler_zyx(0.0, math.radians(-2.0), math.radians(3.0))
-    body_v, body_w = np.array([0.05, 0.0, 0.0]), np.array([0.0, 0.0, 0.001])
-    send_twist_and_accel(probe, (body_v, body_w), (np.zeros(3), np.zeros(3)))
-    stamp = probe.now_ns()
-    received = send_pose_until_tracking(
-        probe, pose_msg(POSITION, quaternion_from_matrix(rotation), stamp))
-    r = matrix_from_quaternion(quaternion_from_matrix(rotation))
-    target = Target(POSITION, r, ring_from_shield(r, body_v), ring_from_shield(r, body_w),
-                    np.zeros(3), np.zeros(3))
-    for msg in received:
-        assert_matches(msg, expected(target, msg, stamp, LONG['max_extrapolation_s']))
-    # And it differs from reading the same numbers as ring-frame vectors (by far more than the
-    # 1e-9 the setpoints agree to).
-    ring_reading = Target(POSITION, r, body_v, body_w, np.zeros(3), np.zeros(3))
-    other = expected(ring_reading, received[0], stamp, LONG['max_extrapolation_s'])
-    assert np.max(np.abs(arrays(received[0])[1] - other.velocities)) > 1e-5
-
-
-@pytest.mark.parametrize('twist_frame', ['ring', 'shield'])
-def test_twist_derived_from_successive_poses(launch, twist_frame):
-    # Derived from ring-frame poses, the twist is in {A} whatever twist_frame says.
-    proc, probe = launch({**LONG, 'derive_twist_from_poses': True, 'twist_frame': twist_frame})
-    r0 = matrix_from_euler_zyx(0.0, 0.0, 0.0)
-    r1 = matrix_from_euler_zyx(0.0, math.radians(-0.01), math.radians(0.02))
-    p1 = POSITION + np.array([0.004, 0.0001, 0.0])
-    stamp0 = probe.now_ns()
-    stamp1 = stamp0 + int(0.1e9)
-    first = send_pose_until_setpoints(probe, pose_msg(POSITION, quaternion_from_matrix(r0),
-                                                      stamp0), count=5)
-    # Only one pose so far: zero twist.
-    assert np.all(arrays(first[-1])[1] == 0.0)
-    q1 = quaternion_from_matrix(r1)
-    r0q = matrix_from_quaternion(quaternion_from_matrix(r0))
-    r1q = matrix_from_quaternion(q1)
-    v, w = twist_from_poses(POSITION, r0q, p1, r1q, 0.1)
-    target1 = Target(p1, r1q, v, w, np.zeros(3), np.zeros(3))
-    probe.clear_setpoints()
-    msg1 = pose_msg(p1, q1, stamp1)
-    horizon = LONG['max_extrapolation_s']
-    # The second pose sets the stream moving (a transition from rest); from the first tracking
-    # report after that on, every setpoint equals the core's value with the derived twist.
-    assert probe.spin_until(lambda: any(np.any(arrays(m)[1] != 0.0) for m in probe.setpoints),
-                            every=lambda: probe.pose_pub.publish(msg1))
-    since = probe.wait_for_tracking(every=lambda: probe.pose_pub.publish(msg1))
-    assert since, 'the node never reported tracking'
-    assert probe.spin_until(lambda: sum(stamp_ns(m) > since for m in probe.setpoints) >= 20)
-    use = [m for m in probe.setpoints if stamp_ns(m) > since]
-    for msg in use:
-        assert_matches(msg, expected(target1, msg, stamp1, horizon))
-    assert np.linalg.norm(v) > 0.03
-    assert not stream_faults(probe.setpoints, MACHINE)
 
 
 def test_best_effort_publisher_feeds_the_inputs(launch):

@@ -2,6 +2,7 @@
 parameter's effect at run time. No rclpy, no DDS."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -407,10 +408,12 @@ EFFECTS = {
 #: the process test that checks it.
 NODE_EFFECTS = {
     'rate_hz': 'test/test_node_parameters.py::test_ticks_follow_the_rate_and_a_rate_change_at_'
-               'run_time, test_node_changes.py::test_a_rate_change_takes_effect_from_the_change',
+               'run_time, test/test_node_changes.py::test_a_rate_change_takes_effect_from_the_'
+               'change_and_the_next_request_is_kept',
     'diagnostics_period_s': 'test/test_node_changes.py::test_a_shorter_diagnostics_period_'
                             'takes_effect_from_the_change',
-    'markers_period_s': 'test/test_node_ring_build.py::test_markers_period_takes_effect',
+    'markers_period_s': 'test/test_node_ring_build.py::test_markers_period_takes_effect_from_'
+                        'the_change_and_0_stops_them',
 }
 
 
@@ -418,6 +421,15 @@ def test_every_writable_parameter_has_a_run_time_effect_test():
     writable = {n for n, spec in {**PARAMETERS, **CLOCK_PARAMETERS}.items()
                 if not spec.read_only}
     assert writable == set(EFFECTS) | set(NODE_EFFECTS)
+
+
+@pytest.mark.parametrize('name', sorted(NODE_EFFECTS))
+def test_the_process_tests_named_for_node_effects_exist(name):
+    root = Path(__file__).resolve().parents[3]
+    for reference in NODE_EFFECTS[name].split(', '):
+        path, function = reference.split('::')
+        source = (root / path).read_text(encoding='utf-8')
+        assert f'\ndef {function}(' in source, reference
 
 
 @pytest.mark.parametrize('name', sorted(EFFECTS))
