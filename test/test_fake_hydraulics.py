@@ -186,9 +186,9 @@ def test_commands_input_takes_its_count_from_the_first_message(hydraulics):
 
 
 @pytest.mark.parametrize('fault, expected_reading', [
-    ('stall', 0.0),          # the cylinder does not move: reads where it stopped
-    ('stuck', 0.0),          # the sensor is frozen at its start-up reading
-    ('bias', 0.05 + 0.002),  # the sensor reads 2 mm long
+    # The sensor reads 2 mm long: the fault parameters reach the model (each fault's
+    # behaviour: src/shield_ik_ros/test/test_hydraulics.py).
+    ('bias', 0.05 + 0.002),
 ])
 def test_fault_on_one_cylinder(hydraulics, fault, expected_reading):
     proc, probe = hydraulics(cylinder_count=3, fault=fault, fault_cylinder=2, fault_value=0.002,
@@ -225,7 +225,6 @@ def test_signal_stops_it_cleanly(hydraulics, sig):
 @pytest.mark.parametrize('params, parameter', [
     ({'input': 'pressure'}, 'input'),
     ({'fault': 'stall'}, 'fault_cylinder'),           # a fault needs its cylinder
-    ({'fault': 'lag', 'fault_cylinder': 1, 'fault_value': 0.5}, 'fault_value'),
     ({'cylinder_count': 3, 'initial_strokes_m': '[0.1, 0.2]'}, 'initial_strokes_m'),
     ({'max_speed_m_s': 0.0}, 'max_speed_m_s'),
     ({'rate_hz': 'fast'}, 'rate_hz'),

@@ -12,7 +12,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shield_ik_core import default_machine
 from shield_ik_ros.bag import read_bag, summary
 
-from node_harness import INSTALL, Process, TIMEOUT_S
+from node_harness import INSTALL, Process, stamp_ns, TIMEOUT_S
 
 LIB = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
 MACHINE = default_machine()
@@ -87,10 +87,14 @@ def test_one_ring_cycle_builds_the_ring_and_records_the_bag(launch, tmp_path):
     assert counts[f'/{ns}/ring_transforms'] == ('geometry_msgs/msg/TransformStamped', 1)
     for topic in expected - {f'/{ns}/ring_transforms'}:
         assert counts[topic][1] > 0, (topic, counts[topic])
-    # At 100 Hz over the run: hundreds of setpoints and measurements.
-    assert counts[f'/{ns}/cylinder_setpoints'][1] > 500
     (_, type_name, _, change), = read_bag(bag_path, topics=[f'/{ns}/ring_transforms'])
     assert type_name == 'geometry_msgs/msg/TransformStamped'
+    # The setpoints were recorded through the whole cycle: from before the change to after it
+    # (how many a loaded machine delivered is not behaviour), in order.
+    stamps = [stamp_ns(m) for _, _, _, m in read_bag(bag_path, topics=[
+        f'/{ns}/cylinder_setpoints'])]
+    assert stamps[0] < stamp_ns(change) < stamps[-1]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
     assert (change.header.frame_id, change.child_frame_id) == ('ring_1', 'ring_2')
     assert change.transform.translation.x == RING['ring.width_m']
     assert change.transform.rotation.z > 0                 # widest on the right: turns left
