@@ -28,7 +28,7 @@ then the node in each mode at 1 kHz with a reliable subscriber of its setpoints
 (``record_setpoints``), the node in each mode at 100 Hz against a bare timer at 100 Hz, the
 node at 100 Hz as the tests run it (tick_mode 'deadline', normal scheduling) under a flood of
 refused inputs (a child publishing 10,000 a second: zero quaternions, wrong frame ids, absurd
-twists; test_node_hostile_inputs.py's burst, which asserts behaviour only), idle and beside the
+twists; test_node_bad_inputs.py's burst, which asserts behaviour only), idle and beside the
 CPU hog, and the input-to-output latency of each mode at 1 kHz and 100 Hz: this script steps
 the target pose by 10 um (small enough for the node's rate limits to let the next tick move)
 at a random phase of the tick grid and times the first setpoint that moves toward it (seen
@@ -298,7 +298,7 @@ def bare_deadline(rate_hz, seconds, out):
     rclpy.try_shutdown()
 
 
-#: The flood's message rate (test_node_hostile_inputs.py's burst), Hz.
+#: The flood's message rate (test_node_bad_inputs.py's burst), Hz.
 FLOOD_HZ = 10_000.0
 
 

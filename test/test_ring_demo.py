@@ -4,7 +4,8 @@ fake_guidance (ring_cycle) pushes one ring -> shield_ik_node -> fake_hydraulics 
 fake_erector builds the ring through the node's services; record_bag writes the run as MCAP.
 Checked: the erector completed its build and exited 0, ring_transforms carried exactly the one
 change, the guidance followed it, and the bag holds every topic of the loop, readable with
-mcap-ros2-support. (The build itself, stroke by stroke, is test_node_ring_build.py's.)
+mcap-ros2-support. (The build itself, stroke by stroke, is
+src/shield_ik_ros/test/test_ring_build.py's; the services one by one, test_node_ring_build.py's.)
 """
 
 from geometry_msgs.msg import TransformStamped
