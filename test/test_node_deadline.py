@@ -67,9 +67,10 @@ def test_deadline_tick_applies_a_rate_change_on_a_new_grid(launch):
 def test_deadline_tick_stops_cleanly_on_a_signal(launch, sig):
     proc, probe = launch({'tick_mode': 'deadline', 'rate_hz': 1000.0,
                           'realtime_priority': 10, 'lock_memory': True})
-    msg = pose_msg(POSITION, IDENTITY, probe.now_ns())
-    assert probe.spin_until(lambda: len(probe.setpoints) > 100,
-                            every=lambda: probe.pose_pub.publish(msg))
+    # Freshly stamped each time: a pose stamped once ages past input_timeout_s (0.5 s) while a
+    # loaded machine takes its time to deliver the first one, and is then refused for ever.
+    assert probe.spin_until(lambda: len(probe.setpoints) > 100, every=lambda: probe.pose_pub
+                            .publish(pose_msg(POSITION, IDENTITY, probe.now_ns())))
     # By itself, with status 0, through its stop flag (Process.stop kills it after TIMEOUT_S:
     # status -9). How long it takes is bench/bench_node.py's (stop after SIGINT).
     rc, _ = proc.stop(sig)

@@ -116,8 +116,8 @@ def test_explicit_layout_and_groups_from_a_file_build_the_machine(launch, tmp_pa
     machine = load_machine(str(path))
     assert machine.groups == {'upper': [1, 2, 6], 'lower': [3, 4, 5]}
     position = (1.6, 0.0, 0.0)
-    msg = pose_msg(position, (0.0, 0.0, 0.0, 1.0), probe.now_ns())
-    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(msg))
+    assert probe.spin_until(lambda: probe.setpoints, every=lambda: probe.pose_pub.publish(
+        pose_msg(position, (0.0, 0.0, 0.0, 1.0), probe.now_ns())))     # fresh: never too old
     setpoint = probe.setpoints[-1]
     assert list(setpoint.joint_names) == [f'cylinder_{i:02d}' for i in range(1, 7)]
     expected = solve(machine, position, (0.0, 0.0, 0.0, 1.0)).strokes
