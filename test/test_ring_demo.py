@@ -12,6 +12,7 @@ from geometry_msgs.msg import TransformStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shield_ik_core import default_machine
 from shield_ik_ros.bag import read_bag, summary
+from shield_ik_ros.record_bag import TOPICS
 
 from node_harness import INSTALL, Process, stamp_ns, TIMEOUT_S
 
@@ -84,7 +85,8 @@ def test_one_ring_cycle_builds_the_ring_and_records_the_bag(launch, tmp_path):
                                       'cylinder_setpoints', 'cylinder_joint_states',
                                       'joint_states', 'estimated_pose', 'ring_transforms',
                                       'machine_markers')} | {'/diagnostics'}
-    assert set(counts) == expected, counts
+    # Every default topic has its channel (the steering's and the drive's stay empty here).
+    assert set(counts) == {t if t.startswith('/') else f'/{ns}/{t}' for t in TOPICS}, counts
     assert counts[f'/{ns}/ring_transforms'] == ('geometry_msgs/msg/TransformStamped', 1)
     for topic in expected - {f'/{ns}/ring_transforms'}:
         assert counts[topic][1] > 0, (topic, counts[topic])
