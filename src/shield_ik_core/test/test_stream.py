@@ -10,7 +10,7 @@ the oracle of "near-minimal".
 import math
 import os
 
-from hypothesis import assume, given, note, settings, strategies as st
+from hypothesis import assume, example, given, note, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -350,6 +350,25 @@ def test_stop_near_a_stroke_limit_stays_in_range():
 
 
 # ---------------------------------------------------------------- properties
+# Found by hypothesis for test_a_jump_from_rest_takes_ruckigs_time (26 cylinders, 0.25 m/s,
+# 0.0625 m/s^2, from rest): cylinder 13's target, 1.699 + 0.551 m, is beyond stroke_max. The
+# test then waited for TRACKING, which a target out of range never gives.
+OUT_OF_RANGE_X0 = np.array([1.063658538766621, 0.7164393573296873, 0.49127047355964026,
+    1.3623585752408536, 1.4977055218487445, 1.1402545241895812, 1.2563168857761884,
+    0.6284198862766112, 1.1483478629846853, 0.6373461553101949, 1.0838674973845641,
+    0.8617077912575178, 1.6992643380367305, 1.1017095397172336, 0.6731875921222907,
+    0.74736066987089, 1.1430322518122287, 1.545107187820003, 0.8551534132443581,
+    1.620953127623856, 0.7244625898103783, 1.6383218865708642, 1.3841109660701847,
+    1.6581820736371453, 1.6834594335442583, 0.6161483341838866])
+OUT_OF_RANGE_JUMP = np.array([-0.21326266438682764, -0.3629917752153191, 0.3808828129911356,
+    -0.009505721862313781, 0.3644168121790032, -0.04225235383793786, -0.20967947502947087,
+    0.000679023097948456, -0.21932180898607795, 0.008348425874598888, 0.29268600714594506,
+    0.16027204004308168, 0.5514390304034715, 0.06594714863134227, 0.06193713953543445,
+    -0.16054033507110804, -0.16532002933133602, 0.04917653991560851, -0.15787657683027817,
+    -0.05571154576523291, -0.05409580776417863, -0.20545943893208732, 0.41617197318337296,
+    -0.34500782217272496, 0.02777498284585403, 0.17788139181518103])
+
+
 @st.composite
 def scenarios(draw, simple=False):
     """Limits, start strokes and velocities, a target jump and velocity (viable starts)."""
@@ -382,12 +401,16 @@ def transition(scenario, ticks_wanted):
     # The target must stay in range over the transition (a target leaving it is another test).
     assume(np.all(np.abs(vt) * 3 * duration < 0.3))
     dt = min(0.01, max(duration, 1e-6) / ticks_wanted)
+    ticks = int(3.5 * duration / dt) + 10
+    xt0 = x0 + jump
+    # ... and so must the jump: a target out of range is aimed at on the limit and never
+    # tracked (test_a_jump_out_of_range_comes_to_rest_on_the_limit). Its path is a line.
+    for xt in (xt0, xt0 + vt * (ticks * dt)):
+        assume(np.all((xt >= STROKE_MIN) & (xt <= STROKE_MAX)))
     gen = SetpointGenerator(vmax, amax, STROKE_MIN, STROKE_MAX)
     gen.reset(x0, v0)
-    xt0 = x0 + jump
     zero = np.zeros(n)
-    out = run(gen, dt, lambda k: (xt0 + vt * k * dt, vt, zero),
-              int(3.5 * duration / dt) + 10, stop_when_tracking=False)
+    out = run(gen, dt, lambda k: (xt0 + vt * k * dt, vt, zero), ticks, stop_when_tracking=False)
     out['xt'] = xt0 + vt * (dt * np.arange(len(out['t'])))[:, None]
     return gen, out, duration, dt
 
@@ -420,6 +443,8 @@ def test_every_transition_is_safe_rejoins_exactly_and_keeps_its_plan(scenario, t
 
 @settings(max_examples=60, deadline=None)
 @given(scenario=scenarios(simple=True), ticks_wanted=st.sampled_from([30, 200, 1000]))
+@example(scenario=(np.full(26, 0.25), np.full(26, 0.0625), OUT_OF_RANGE_X0, np.zeros(26),
+                   OUT_OF_RANGE_JUMP, np.zeros(26)), ticks_wanted=30)     # rejected: out of range
 def test_a_jump_from_rest_takes_ruckigs_time(scenario, ticks_wanted):
     # Equal limits for all cylinders, from rest to rest: the straight line is time-optimal,
     # and the stream comes within 3 % of Ruckig's time-synchronised duration but for the
@@ -430,6 +455,38 @@ def test_a_jump_from_rest_takes_ruckigs_time(scenario, ticks_wanted):
     assert_safe(gen, out)
     k = tracking_tick(out)
     assert k is not None and k * dt <= 1.03 * duration + 3 * dt
+
+
+def test_a_jump_out_of_range_comes_to_rest_on_the_limit():
+    # The example hypothesis found: the stream reaches the nearest point in range (the target
+    # with cylinder 13 on stroke_max) on one straight line, in Ruckig's time toward that point
+    # but for the ramps, and holds it; with a range that holds the target, it tracks it.
+    n, vmax, amax, dt = 26, 0.25, 0.0625, 0.01
+    target = OUT_OF_RANGE_X0 + OUT_OF_RANGE_JUMP
+    zero = np.zeros(n)
+    for stroke_max in (STROKE_MAX, 2.5):
+        goal = np.minimum(target, stroke_max)
+        assert (goal != target).any() == (stroke_max == STROKE_MAX)
+        duration = ruckig_duration(OUT_OF_RANGE_X0 - goal, zero, np.full(n, vmax),
+                                   np.full(n, amax), zero)
+        gen = SetpointGenerator(vmax, amax, STROKE_MIN, stroke_max, n=n)
+        gen.reset(OUT_OF_RANGE_X0)
+        out = run(gen, dt, lambda k: (target, zero, zero), int(2 * duration / dt),
+                  stop_when_tracking=False)
+        assert stream_violations(out['t'], out['x'], out['v'], out['a'], vmax, amax,
+                                 STROKE_MIN, stroke_max) == []
+        on_goal = np.all(np.abs(out['x'] - goal) <= 1e-9, axis=1)
+        k = int(np.argmax(on_goal))
+        assert on_goal[k] and on_goal[k:].all()
+        assert k * dt <= 1.03 * duration + 3 * dt
+        np.testing.assert_allclose(out['v'][k:], 0.0, atol=1e-12)
+        # A straight line: every cylinder's share of its own way is the same at every tick.
+        share = (out['x'] - OUT_OF_RANGE_X0) / (goal - OUT_OF_RANGE_X0)
+        np.testing.assert_allclose(share, share[:, :1].repeat(n, axis=1), rtol=0, atol=1e-9)
+        if stroke_max == STROKE_MAX:
+            assert all(m is StreamMode.TRANSITION for m in out['modes'][1:])
+        else:
+            assert tracking_tick(out) == k
 
 
 def test_random_jumps_are_within_1_2x_ruckig_almost_always():
