@@ -24,7 +24,8 @@ No rclpy.
 from dataclasses import dataclass
 
 import numpy as np
-from shield_ik_core import forward, matrix_from_quaternion, strokes as stroke_equation
+from shield_ik_core import (forward, ForwardKinematicsError, matrix_from_quaternion,
+                            strokes as stroke_equation)
 from shield_ik_core import tail_gaps
 
 __all__ = ['Ground', 'GuidanceNoise', 'TunnelWorld', 'small_rotation']
@@ -157,8 +158,14 @@ class TunnelWorld:
             pose they give is not ``max_step_m`` or more behind the last).
         """
         measured = np.asarray(measured, dtype=float)
-        fit = forward(self.machine, measured, prior_position=self.position,
-                      prior_orientation=self.rotation)
+        try:
+            fit = forward(self.machine, measured, prior_position=self.position,
+                          prior_orientation=self.rotation)
+        except ForwardKinematicsError:
+            # A stroke outside the range (a released cylinder overshooting while the
+            # hydraulics ride through a stall): no pose of a shield on its ring.
+            self.bearing = False
+            return False
         # Every cylinder against the fitted pose (not the fit's own residuals, which leave out
         # a cylinder its fault test isolated).
         residual = measured - stroke_equation(self.machine, fit.position, fit.rotation)

@@ -84,6 +84,16 @@ def test_a_cylinder_off_the_ring_stops_the_shield():
     np.testing.assert_array_equal(w.rotation, before[1])
 
 
+def test_a_stroke_out_of_range_is_no_pose_and_no_crash():
+    w = world()
+    push(w, 0.2)
+    before = w.position.copy()
+    measured = strokes(MACHINE, w.position, [0.0, 0.0, 0.0, 1.0])
+    measured[3] = -0.05                    # below stroke_min by more than the fit's margin
+    assert not w.on_strokes(measured) and not w.bearing
+    np.testing.assert_array_equal(w.position, before)
+
+
 def test_every_shoe_on_the_next_ring_before_its_change_is_no_move():
     w = world()
     push(w, 1.55)
