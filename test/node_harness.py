@@ -434,3 +434,34 @@ def standstill_from(messages):
         last = strokes
         k -= 1
     return None if k == len(messages) else k
+
+
+def ring_changes(probe):
+    """The list ``ring_transforms`` messages arrive in (reliable, transient local, as the node)."""
+    from geometry_msgs.msg import TransformStamped
+    from rclpy.qos import DurabilityPolicy
+    changes = []
+    probe.node.create_subscription(
+        TransformStamped, 'ring_transforms', changes.append,
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    return changes
+
+
+class Tools:
+    """The installed tools a test starts beside the node, in its namespace; ``close()`` all."""
+
+    def __init__(self, tmp_path, namespace):
+        self.tmp_path, self.namespace, self.started = tmp_path, namespace, {}
+
+    def start(self, name, params):
+        """Start ``lib/shield_ik_ros/<name>`` with ``params`` (no params file); the Process."""
+        self.started[name] = Process(
+            INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros' / name,
+            self.tmp_path / f'{self.namespace}_{name}.log', namespace=self.namespace,
+            params=params, params_file=None)
+        return self.started[name]
+
+    def close(self):
+        for process in self.started.values():
+            process.close()

@@ -9,15 +9,12 @@ of Ring.transform() at 270 deg, the new face square to the shield.
 
 import re
 
-from geometry_msgs.msg import TransformStamped
 import numpy as np
 from rcl_interfaces.srv import GetParameters
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shield_ik_core import matrix_from_quaternion, Ring
 
-from node_harness import INSTALL, Process, TIMEOUT_S
+from node_harness import ring_changes, TIMEOUT_S, Tools
 
-LIB = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
 #: The guidance's rings (the drive's curve) and the node's next ring, keyed wrong on purpose.
 GUIDED = Ring(1.5, 0.04, 270.0, 6.3)
 NODE_RING = {'ring.width_m': 1.5, 'ring.taper_m': 0.04, 'ring.widest_angle_deg': 0.0,
@@ -35,17 +32,9 @@ KEY_LINE = re.compile(r'ring 2: widest side at ([-0-9.e+]+) deg \(([0-9.]+) mrad
 def test_attitude_rule_keys_the_ring_to_the_shield_before_the_build(launch, tmp_path):
     proc, probe = launch(NODE_PARAMS)
     ns = probe.namespace
-    changes = []
-    probe.node.create_subscription(
-        TransformStamped, 'ring_transforms', changes.append,
-        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    started = {}
-
-    def start(name, params):
-        started[name] = Process(LIB / name, tmp_path / f'{ns}_{name}.log', namespace=ns,
-                                params=params, params_file=None)
-        return started[name]
+    changes = ring_changes(probe)
+    tools = Tools(tmp_path, ns)
+    start = tools.start
     try:
         start('fake_hydraulics', {'max_speed_m_s': 1.5, 'max_extrapolation_s': 0.5,
                                   'initial_stroke_m': START_STROKE_M})
@@ -91,5 +80,4 @@ def test_attitude_rule_keys_the_ring_to_the_shield_before_the_build(launch, tmp_
         t = change.transform.translation
         np.testing.assert_allclose([t.x, t.y, t.z], origin, atol=1e-12)
     finally:
-        for process in started.values():
-            process.close()
+        tools.close()

@@ -8,15 +8,12 @@ mcap-ros2-support. (The build itself, stroke by stroke, is
 src/shield_ik_ros/test/test_ring_build.py's; the services one by one, test_node_ring_build.py's.)
 """
 
-from geometry_msgs.msg import TransformStamped
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shield_ik_core import default_machine
 from shield_ik_ros.bag import read_bag, summary
 from shield_ik_ros.record_bag import TOPICS
 
-from node_harness import INSTALL, Process, stamp_ns, TIMEOUT_S
+from node_harness import ring_changes, stamp_ns, TIMEOUT_S, Tools
 
-LIB = INSTALL / 'shield_ik_ros' / 'lib' / 'shield_ik_ros'
 MACHINE = default_machine()
 #: As scripts/demo.sh ring, with four segments and one ring.
 RING = {'ring.width_m': 1.5, 'ring.taper_m': 0.04, 'ring.widest_angle_deg': 270.0,
@@ -35,17 +32,9 @@ def test_one_ring_cycle_builds_the_ring_and_records_the_bag(launch, tmp_path):
     proc, probe = launch(NODE_PARAMS)
     ns = probe.namespace
     bag_path = tmp_path / 'ring.mcap'
-    changes = []
-    probe.node.create_subscription(
-        TransformStamped, 'ring_transforms', changes.append,
-        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    started = {}
-
-    def start(name, params):
-        started[name] = Process(LIB / name, tmp_path / f'{ns}_{name}.log', namespace=ns,
-                                params=params, params_file=None)
-        return started[name]
+    changes = ring_changes(probe)
+    tools = Tools(tmp_path, ns)
+    start = tools.start
     try:
         recorder = start('record_bag', {'output': str(bag_path)})
         start('fake_hydraulics', {'max_speed_m_s': 1.5, 'max_extrapolation_s': 0.5,
@@ -78,8 +67,7 @@ def test_one_ring_cycle_builds_the_ring_and_records_the_bag(launch, tmp_path):
         rc, _ = recorder.stop()
         assert rc == 0, recorder.output()
     finally:
-        for process in started.values():
-            process.close()
+        tools.close()
     counts = summary(bag_path)
     expected = {f'/{ns}/{t}' for t in ('target_pose', 'target_twist', 'target_accel',
                                       'cylinder_setpoints', 'cylinder_joint_states',

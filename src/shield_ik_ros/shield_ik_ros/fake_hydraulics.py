@@ -12,11 +12,8 @@ arrival + ``time_from_start`` (the joint_trajectory_controller's meaning); the c
 the point extrapolated with its velocity and acceleration. Parameters and faults: docs/tools.md.
 """
 
-import sys
 
 import numpy as np
-import rclpy
-import rclpy.logging
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from shield_ik_core.schema import ParameterError, ParameterSpec
@@ -25,15 +22,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .declare import declare_schema
 from .hydraulics import Fault, FaultKind, HydraulicCylinders
-from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns
+from .process import EXIT_CONFIG_ERROR, run_node, stamp_ns as _ns
 from .qos import SETPOINT_QOS
 from .throttle import LogThrottle, suppressed_text
 
 __all__ = ['FakeHydraulics', 'PARAMETERS', 'main', 'EXIT_CONFIG_ERROR']
 
 NODE_NAME = 'fake_hydraulics'
-#: Exit status for an invalid start-up parameter (as shield_ik_node).
-EXIT_CONFIG_ERROR = 2
 INPUTS = ('trajectory', 'commands')
 
 #: The parameter schema (all read at start-up); HydraulicCylinders checks the model's values.
@@ -231,19 +226,7 @@ class FakeHydraulics(Node):
 
 def main(args=None):
     """Run until SIGINT/SIGTERM; exit status 2 for an invalid parameter."""
-    # As shield_ik_node: SIGINT and SIGTERM end the spin loop within 0.1 s, then a clean exit.
-    init_with_stop_signals(args)
-    try:
-        node = FakeHydraulics()
-    except ParameterError as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
-        rclpy.try_shutdown()
-        sys.exit(EXIT_CONFIG_ERROR)
-    try:
-        spin_until_stopped(node)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(FakeHydraulics, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -20,7 +20,7 @@ from shield_ik_core.alignment import (DEFAULT_FRONT_LENGTH_M, DEFAULT_TAIL_LENGT
                                       shield_deviation)
 from shield_ik_core.machine import ConfigError
 from shield_ik_core.schema import ParameterSpec
-from shield_ik_core.steering import (plan_correction, STEERING_PARAMETERS, SteeringError,
+from shield_ik_core.steering import (plan_correction, SteeringError,
                                      SteeringSettings)
 
 from .inputs import Rejection
@@ -345,15 +345,16 @@ class SteeringController:
         if ring is None:
             self.hold_reason = f'pose of ring {self.current_ring} in tunnel not known yet'
             return None
+        if self._rest is not None and self._rest[0] == self.current_ring:
+            self.hold_reason = ''
+            return self._rest[1]
         try:
             s = self.plan.sample([self._chainage_after(max(age, 0) * 1e-9)])
         except ValueError as exc:        # past the alignment's end
             self.hold_reason = str(exc)
             return None
         self.hold_reason = ''
-        if self._rest is not None and self._rest[0] == self.current_ring:
-            return self._rest[1]
-        target = self._in_ring(s, 0, ring)
+        target = self._in_ring(s, ring)
         if self.push_end_x and target.position[0] >= self.push_end_x:
             # The push of this ring ends: rest at the end, unchanged by later fixes (their noise
             # would move a shield that must stand still for the build) until the next ring.
@@ -361,15 +362,15 @@ class SteeringController:
             return self._rest[1]
         return target
 
-    def _in_ring(self, samples, k, ring):
-        """Sample ``k`` of the plan's ``samples`` re-expressed in the ring ``(origin, R)``."""
+    def _in_ring(self, samples, ring):
+        """The plan's (first) sample re-expressed in the ring ``(origin, R)``."""
         origin, rotation = ring
         turn = rotation.T
         # Relative to the alignment's local origin first: survey-size coordinates cancel.
-        position = turn @ (samples.position[k] + (samples.origin - origin))
-        return Target(position, turn @ samples.rotation[k], turn @ samples.velocity[k],
-                      turn @ samples.angular_velocity[k], turn @ samples.acceleration[k],
-                      turn @ samples.angular_acceleration[k])
+        position = turn @ (samples.position[0] + (samples.origin - origin))
+        return Target(position, turn @ samples.rotation[0], turn @ samples.velocity[0],
+                      turn @ samples.angular_velocity[0], turn @ samples.acceleration[0],
+                      turn @ samples.angular_acceleration[0])
 
     def _push_end(self, ring, age_ns):
         """B at rest on the plan where its x in the ring reaches ``steering.push_end_x_m``.
@@ -379,12 +380,12 @@ class SteeringController:
         """
         low = self.plan.start_chainage
         high = self._chainage_after(max(age_ns, 0) * 1e-9)
-        if self._in_ring(self.plan.sample([low]), 0, ring).position[0] < self.push_end_x:
+        if self._in_ring(self.plan.sample([low]), ring).position[0] < self.push_end_x:
             for _ in range(40):
                 mid = 0.5 * (low + high)
-                x = self._in_ring(self.plan.sample([mid]), 0, ring).position[0]
+                x = self._in_ring(self.plan.sample([mid]), ring).position[0]
                 low, high = (mid, high) if x < self.push_end_x else (low, mid)
-        end = self._in_ring(self.plan.sample([low]), 0, ring)
+        end = self._in_ring(self.plan.sample([low]), ring)
         zero = np.zeros(3)
         return Target(end.position, end.rotation, zero, zero, zero, zero)
 
