@@ -12,7 +12,7 @@ from .forward import (chi_square_quantile, chi_square_survival, DOF_NAMES, Fault
                       forward_batch, ForwardBatchResult, ForwardEstimator,
                       ForwardKinematicsError, ForwardResult, ForwardSettings)
 from .kinematics import (as_rotation, IKSolution, paper_stroke_accelerations, ring_from_shield,
-                         solve, strokes, tail_gaps, Violation)
+                         solve, solve_ahead, strokes, tail_gaps, Violation)
 from .machine import ConfigError, Machine, TailClearance
 from .motion import (derivatives_from_samples, extrapolate, rotation_exp, rotation_log, Target,
                      twist_from_poses)
@@ -39,7 +39,7 @@ __all__ = [
     'IKSolution', 'inverse_euler_rate_matrix', 'load_machine', 'load_parameters', 'Machine',
     'MACHINE_PARAMETERS', 'machine_from_parameters', 'matrix_from_euler_zyx',
     'matrix_from_quaternion', 'NODE_NAME', 'paper_stroke_accelerations', 'quaternion_from_matrix',
-    'QuaternionError', 'ring_from_shield', 'solve', 'strokes', 'Violation',
+    'QuaternionError', 'ring_from_shield', 'solve', 'solve_ahead', 'strokes', 'Violation',
     'derivatives_from_samples', 'extrapolate', 'rotation_exp', 'rotation_log', 'Target',
     'twist_from_poses', 'paper_trajectory', 'steering_manoeuvre', 'Trajectory',
     'trajectory_from_samples', 'load_trajectory_csv', 'read_trajectory_csv',

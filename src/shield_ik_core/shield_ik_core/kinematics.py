@@ -34,11 +34,12 @@ from typing import Optional
 import numpy as np
 
 from .machine import RATE_TOLERANCE, STROKE_TOLERANCE_M
-from .motion import Target
+from .motion import extrapolate, rotation_exp_one, Target
 from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
 
 __all__ = ['STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'ROTATION_TOLERANCE', 'IKSolution',
-           'Violation', 'solve', 'paper_stroke_accelerations', 'strokes', 'tail_gaps',
+           'Violation', 'solve', 'solve_ahead', 'paper_stroke_accelerations', 'strokes',
+           'tail_gaps',
            'as_rotation', 'ring_from_shield', 'rotation_entries', 'LIMITS', 'INPUT_LIMIT',
            'MAX_INPUT_MAGNITUDE']
 
@@ -545,6 +546,8 @@ def _build_tables(machine):
         # Bounds equal for all cylinders: the batch path checks min and max over cylinders.
         'uniform': all(np.all(lo[j] == lo[j, 0]) and np.all(hi[j] == hi[j, 0]) for j in checked),
         'closed': closed,
+        # The setpoint block (3, n) is rows _LENGTH.._ACCELERATION minus this (x - 0 is x).
+        'closed3': np.stack([closed, np.zeros(n), np.zeros(n)]),
         'group_T': group_t,
         'group_closed': closed @ group_t,
         'inv_length': 1.0 / der['steering_length'],
@@ -600,6 +603,19 @@ class IKSolution:
     _inputs: np.ndarray = None      # the batch path's inputs (24, N) when some are out of range
     _position: object = None        # P, shape (..., 3): for the tail gaps when not in _rows
     _gap_rows: bool = True          # the gap rows of _rows hold the squared distances
+    _setpoint: np.ndarray = None    # (3, n) strokes, velocities, accelerations (one pose)
+
+    @property
+    def setpoint(self):
+        """Strokes, velocities and accelerations stacked, shape (..., 3, n).
+
+        One array for whole-setpoint checks (the node's guard and stream). For one pose the
+        three attributes are its rows; for a batch it is stacked on first access.
+        """
+        if self._setpoint is None:
+            self._setpoint = np.stack((self.strokes, self.velocities, self.accelerations),
+                                      axis=-2)
+        return self._setpoint
 
     @property
     def group_names(self):
@@ -844,9 +860,10 @@ def _single(machine, tables, p, rot, v, w, a, alpha):
     max_condition = tables['max_condition']
     feasible = within and (condition <= max_condition if max_condition
                            else condition < math.inf)
-    return IKSolution(machine, rows[_LENGTH] - tables['closed'], ldot, rows[_ACCELERATION],
-                      condition, feasible, rows, (r00, r10, r20), None, (px, py, pz),
-                      gap_limit)
+    setpoint = rows[_LENGTH:_ACCELERATION + 1] - tables['closed3']
+    strokes, velocities, accelerations = setpoint
+    return IKSolution(machine, strokes, velocities, accelerations, condition, feasible, rows,
+                      (r00, r10, r20), None, (px, py, pz), gap_limit, setpoint)
 
 
 def _batch(machine, tables, position, rotation, v, w, a, alpha):
@@ -959,6 +976,7 @@ def _batch(machine, tables, position, rotation, v, w, a, alpha):
 
 
 _ZERO3 = (0.0, 0.0, 0.0)
+_FLOAT = np.dtype(float)
 
 
 def rotation_entries(orientation, tolerance):
@@ -1109,6 +1127,49 @@ def solve(machine, position, orientation=None, *, velocity=None, angular_velocit
                 if sol is not None:
                     return sol
     return _batch(machine, tables, *_prepare(position, orientation, twist, quaternion_tolerance))
+
+
+def solve_ahead(machine, target, dt):
+    """``solve(machine, extrapolate(target, dt))`` in one call: the node's per-tick solve.
+
+    The target held from guidance, extrapolated ``dt`` ahead (constant linear and angular
+    acceleration, :func:`~shield_ik_core.extrapolate`) and solved, in Python floats where the
+    two calls would build arrays for each other. Bit for bit the same result as the two calls,
+    on which it falls back for anything but one target of float (3,) fields.
+
+    Parameters
+    ----------
+    machine : Machine
+    target : Target
+        Pose, twist and accel in the ring frame {A}.
+    dt : float
+        Time ahead (s), finite.
+
+    Returns
+    -------
+    IKSolution
+    """
+    p, v, a = target.position, target.velocity, target.acceleration
+    w, alpha = target.angular_velocity, target.angular_acceleration
+    if type(p) is type(v) is type(a) is type(w) is type(alpha) is np.ndarray \
+            and p.shape == v.shape == a.shape == w.shape == alpha.shape == (3,) \
+            and p.dtype == v.dtype == a.dtype == w.dtype == alpha.dtype == _FLOAT:
+        half = 0.5 * dt * dt               # extrapolate's one-target arithmetic, unchanged
+        (px, py, pz), (vx, vy, vz), (ax, ay, az) = p.tolist(), v.tolist(), a.tolist()
+        (wx, wy, wz), (bx, by, bz) = w.tolist(), alpha.tolist()
+        increment = rotation_exp_one(wx * dt + bx * half, wy * dt + by * half,
+                                      wz * dt + bz * half)
+        # (the matrix product stays numpy's: its rounding is extrapolate's)
+        rot = rotation_entries(increment @ target.rotation, QUATERNION_NORM_TOLERANCE)
+        if rot is not None:
+            sol = _single(machine, _tables(machine),
+                          (px + vx * dt + ax * half, py + vy * dt + ay * half,
+                           pz + vz * dt + az * half), rot,
+                          (vx + ax * dt, vy + ay * dt, vz + az * dt),
+                          (wx + bx * dt, wy + by * dt, wz + bz * dt), (ax, ay, az), (bx, by, bz))
+            if sol is not None:
+                return sol
+    return solve(machine, extrapolate(target, dt))
 
 
 def paper_stroke_accelerations(machine, position, orientation=None, *, velocity=None,

@@ -14,8 +14,8 @@ import numpy as np
 
 from .rotations import skew
 
-__all__ = ['Target', 'rotation_exp', 'rotation_log', 'extrapolate', 'twist_from_poses',
-           'derivatives_from_samples']
+__all__ = ['Target', 'rotation_exp', 'rotation_exp_one', 'rotation_log', 'extrapolate',
+           'twist_from_poses', 'derivatives_from_samples']
 
 _FLOAT_MAX = sys.float_info.max
 
@@ -63,7 +63,7 @@ def rotation_exp(rotation_vector):
     """
     th = np.asarray(rotation_vector, dtype=float)
     if th.shape == (3,):
-        return _rotation_exp_one(*th.tolist())
+        return rotation_exp_one(*th.tolist())
     with np.errstate(all='ignore'):             # non-finite vectors: NaN, set below
         angle = np.linalg.norm(th, axis=-1)[..., None, None]
         # Beyond ~1e154 the norm overflows: the angle from the vector scaled by its largest
@@ -88,8 +88,21 @@ def rotation_exp(rotation_vector):
     return out
 
 
-def _rotation_exp_one(x, y, z):
-    """Rodrigues for one vector in Python floats: the node's per-tick extrapolation."""
+def rotation_exp_one(x, y, z):
+    """:func:`rotation_exp` of one rotation vector given as three floats.
+
+    In Python floats, cheaper than numpy's per-call cost: the node's per-tick extrapolation.
+
+    Parameters
+    ----------
+    x, y, z : float
+        The rotation vector theta = angle * unit axis (rad).
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        The rotation matrix; all NaN for a non-finite vector.
+    """
     angle2 = x * x + y * y + z * z
     if angle2 < 1e-16:
         a, b = 1.0 - angle2 / 6.0, 0.5 - angle2 / 24.0
@@ -180,7 +193,7 @@ def extrapolate(target, dt):
         # and float arithmetic overflows to inf without a warning.
         (px, py, pz), (vx, vy, vz), (ax, ay, az) = p.tolist(), v.tolist(), a.tolist()
         (wx, wy, wz), (bx, by, bz) = w.tolist(), alpha.tolist()
-        increment = _rotation_exp_one(wx * dt + bx * half, wy * dt + by * half,
+        increment = rotation_exp_one(wx * dt + bx * half, wy * dt + by * half,
                                       wz * dt + bz * half)
         return Target(
             position=np.array([px + vx * dt + ax * half, py + vy * dt + ay * half,

@@ -76,6 +76,8 @@ _FALLBACK_SPEED_FRACTION = 0.8
 #: A plan without a final phase is accepted if it ends this close to the target (m).
 _END_RESIDUAL_M = 1e-12
 _COARSE = 12          # geometric grid of phase-1 lengths, first pass
+#: ndarray.max() without its Python wrapper (the same reduction, NaN propagates): the tick's path.
+_max = np.maximum.reduce
 _FINE = 8             # second pass, between the neighbours of the best
 
 
@@ -88,7 +90,7 @@ class StreamMode(enum.Enum):
     STOPPED = 'stopped: holding at standstill'
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class StreamSample:
     """One output of the generator.
 
@@ -105,6 +107,9 @@ class StreamSample:
     target_scale : float
         1, or the time-scaling factor k < 1 applied to a target faster than the limits
         (velocities times k, accelerations times k^2) in the plan of this tick.
+    setpoint : ndarray, shape (3, n)
+        The same setpoint as one read-only block whose rows are ``strokes``, ``velocities`` and
+        ``accelerations`` (for whole-setpoint checks); None for a sample made by hand.
     """
 
     strokes: np.ndarray
@@ -113,6 +118,15 @@ class StreamSample:
     mode: StreamMode
     remaining_s: float = 0.0
     target_scale: float = 1.0
+    setpoint: np.ndarray = None
+
+    def __init__(self, strokes, velocities, accelerations, mode, remaining_s=0.0,
+                 target_scale=1.0, setpoint=None):
+        # One dict update, not the frozen dataclass's object.__setattr__ per field (a sample
+        # per tick).
+        self.__dict__.update(strokes=strokes, velocities=velocities, accelerations=accelerations,
+                             mode=mode, remaining_s=remaining_s, target_scale=target_scale,
+                             setpoint=setpoint)
 
 
 def consistency_tolerances(dt, max_accel):
@@ -413,6 +427,7 @@ class SetpointGenerator:
         self.n = n
         limits = self._validated(max_speed, max_accel, stroke_min, stroke_max)
         self._x = self._v = self._a = None
+        self._block = None       # the last output (3, n); _x, _v, _a are its rows
         self._mode = StreamMode.STOPPED
         self._plan = None        # the remainder (n1, n2, n3) of the last tick's plan
         self._plan_dt = None     # its tick
@@ -451,6 +466,9 @@ class SetpointGenerator:
         self._vmax, self._amax, self._lo, self._hi = work
         self._neg_speed = self._f_neg_vmax if work is force else _frozen(-work.max_speed)
         self._neg_accel = _frozen(-work.max_accel)
+        # The tracking output's clip, all three rows at once: (3, n) lower and upper bounds.
+        self._clip3 = (_frozen(np.stack([work.stroke_min, self._neg_speed, self._neg_accel])),
+                       _frozen(np.stack([work.stroke_max, work.max_speed, work.max_accel])))
         self._mid = (work.stroke_min + work.stroke_max) / 2
         self._half = (work.stroke_max - work.stroke_min) / 2
         self._inv_speed = 1.0 / (work.max_speed * (1 + _PLAN_TOL))
@@ -507,11 +525,15 @@ class SetpointGenerator:
         return self._new is not None
 
     def _set(self, x, v, a, mode, remaining=0.0, scale=1.0):
-        x.flags.writeable = False
-        v.flags.writeable = False
-        a.flags.writeable = False
-        self._x, self._v, self._a, self._mode = x, v, a, mode
-        return StreamSample(x, v, a, mode, remaining, scale)
+        return self._set_block(np.array((x, v, a)), mode, remaining, scale)
+
+    def _set_block(self, block, mode, remaining=0.0, scale=1.0):
+        """Make a new (3, n) block (shared with nothing) the output; read-only from now on."""
+        block.flags.writeable = False
+        self._block = block
+        self._x, self._v, self._a = x, v, a = block
+        self._mode = mode
+        return StreamSample(x, v, a, mode, remaining, scale, block)
 
     # ------------------------------------------------------------------ public API
     def set_limits(self, max_speed, max_accel, stroke_min=None, stroke_max=None):
@@ -674,10 +696,7 @@ class SetpointGenerator:
         RuntimeError
             Before :meth:`reset`.
         """
-        if self._x is None:
-            raise RuntimeError('SetpointGenerator: call reset(strokes) before step() or stop()')
-        if not 0.0 < dt < math.inf:
-            raise ValueError(f'dt = {dt!r}: expected a positive finite time step (s)')
+        self._check_step(dt)
         xt = np.asarray(target_strokes, dtype=float)
         vt = np.asarray(target_velocities, dtype=float)
         at = np.asarray(target_accelerations, dtype=float)
@@ -686,35 +705,54 @@ class SetpointGenerator:
             xt = self._checked('target_strokes', xt)
             vt = self._checked('target_velocities', vt)
             at = self._checked('target_accelerations', at)
+        return self._step(dt, np.array((xt, vt, at)))
+
+    def step_setpoint(self, dt, setpoint):
+        """:meth:`step` toward a target given as one block, the node's per-tick call.
+
+        ``setpoint`` (3, n) holds the target strokes, velocities and accelerations as its rows
+        (e.g. ``solve(...).setpoint``). The same result as ``step(dt, *setpoint)``, with fewer
+        numpy calls. The block is read, never kept or modified.
+        """
+        self._check_step(dt)
+        target = np.asarray(setpoint, dtype=float)
+        if target.shape != (3, self.n):
+            raise ValueError(f'setpoint: expected shape (3, {self.n}), got {target.shape}')
+        return self._step(dt, target)
+
+    def _check_step(self, dt):
+        if self._x is None:
+            raise RuntimeError('SetpointGenerator: call reset(strokes) before step() or stop()')
+        if not 0.0 < dt < math.inf:
+            raise ValueError(f'dt = {dt!r}: expected a positive finite time step (s)')
+
+    def _step(self, dt, target):
+        """The step toward ``target`` (3, n), its shape checked by the callers."""
         # Every rule for the target as the next output, in one (7, n) buffer of
         # |value| / bound: steps, consistency (docs/stream.md), speed, accel, range. A
         # non-finite input fails it too, and is then named by _checked.
         b, inv = self._buf, self._bounds(dt)
-        x0, v0, a0 = self._x, self._v, self._a
+        state = self._block
         with np.errstate(all='ignore'):
-            np.subtract(xt, x0, out=b[0])
-            np.subtract(vt, v0, out=b[1])
-            np.add(v0, vt, out=b[2])
-            b[2] *= -0.5 * dt
-            b[2] += b[0]
-            np.add(a0, at, out=b[3])
-            b[3] *= -0.5 * dt
-            b[3] += b[1]
-            b[4] = vt
-            b[5] = at
-            np.subtract(xt, self._mid, out=b[6])
+            np.subtract(target[0:2], state[0:2], out=b[0:2])          # x and v steps
+            # rows 2, 3: (v0 + vt) (-dt / 2) + (xt - x0) and (a0 + at) (-dt / 2) + (vt - v0)
+            np.add(state[1:3], target[1:3], out=b[2:4])
+            b[2:4] *= -0.5 * dt
+            b[2:4] += b[0:2]
+            b[4:6] = target[1:3]
+            np.subtract(target[0], self._mid, out=b[6])
             np.abs(b, out=b)
             b *= inv
-            if b.max() <= 1.0:
+            if _max(b, axis=None) <= 1.0:
                 self._plan = None
-                sample = self._set(np.minimum(np.maximum(xt, self._lo), self._hi),
-                                   np.minimum(np.maximum(vt, self._neg_speed), self._vmax),
-                                   np.minimum(np.maximum(at, self._neg_accel), self._amax),
-                                   StreamMode.TRACKING)
+                lo3, hi3 = self._clip3
+                sample = self._set_block(np.minimum(np.maximum(target, lo3), hi3),
+                                         StreamMode.TRACKING)
                 if self._new is not None:
                     self._settle(dt)
                 return sample
-            in_limits = b[4:].max() <= 1.0
+            in_limits = _max(b[4:], axis=None) <= 1.0
+        xt, vt, at = target
         if not in_limits:
             self._checked('target_strokes', xt)
             self._checked('target_velocities', vt)

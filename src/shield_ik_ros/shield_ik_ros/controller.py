@@ -105,13 +105,13 @@ class TickController:
     ----------
     machine : shield_ik_core.Machine
     settings : NodeSettings
-    strokes, velocities, accelerations : ndarray, shape (n,)
-        Output arrays (m, m/s, m/s^2), written by :meth:`step` when it says publish (the node
-        passes the rows of one (3, n) array, which it copies into its serialized messages).
+    setpoint : ndarray, shape (3, n)
+        The output block, strokes (m), velocities (m/s) and accelerations (m/s^2) as its rows,
+        written by :meth:`step` when it says publish (the node's, which it copies into its
+        serialized messages).
     """
 
-    def __init__(self, machine, settings, strokes, velocities, accelerations, build=None,
-                 ring_number=1):
+    def __init__(self, machine, settings, setpoint, build=None, ring_number=1):
         self.machine, self.settings = machine, settings
         self.inputs = GuidanceInputs(settings)
         self.inputs.frames = RingFrames(settings.ring_frame_id, ring_number)
@@ -127,7 +127,7 @@ class TickController:
             window=settings.sensor_window) if settings.estimate_pose else None
         self.history = SetpointHistory(machine.cylinder_count)
         self.following = FollowingError(machine.cylinder_names)
-        self.decider = SetpointDecider(machine, settings, strokes, velocities, accelerations)
+        self.decider = SetpointDecider(machine, settings, setpoint)
         self.active = False
         self.deactivating = False
         self.expired = ()                 # topics the last tick found stale (zero from then on)

@@ -172,7 +172,7 @@ class ShieldIkNode(LifecycleNode):
         hold_check(machine, machine.retracted_position(), (0.0, 0.0, 0.0, 1.0), [], 0.0,
                    build.settings.max_cylinder_force_n)
         resume = self._controller.decider.held if getattr(self, '_controller', None) else None
-        self._controller = TickController(machine, s, *self._messages.arrays, build=build,
+        self._controller = TickController(machine, s, self._messages.values, build=build,
                                           ring_number=values['ring.number'])
         if resume is not None and len(resume) == machine.cylinder_count:
             self._controller.decider.held = resume    # the cylinders stand there still

@@ -5,14 +5,15 @@ cylinders should do (follow the exact IK solution, or stop), and feeds that to t
 :class:`~shield_ik_core.SetpointGenerator`, which makes the stream safe: every consecutive
 pair of setpoints within max_speed x dt and max_accel x dt, all cylinders on one time scaling,
 the exact IK solution whenever the target is reachable within the limits. It writes the
-setpoint into its three output arrays (the node's, copied into its messages) and says
-why in :attr:`SetpointDecider.state`, a :class:`TickState`. No rclpy.
+setpoint into its output block (strokes, velocities and accelerations as the rows of one
+(3, n) array: the node's, copied into its messages) and says why in
+:attr:`SetpointDecider.state`, a :class:`TickState`. No rclpy.
 """
 
 import enum
 
 import numpy as np
-from shield_ik_core import extrapolate, solve
+from shield_ik_core import extrapolate, solve, solve_ahead
 from shield_ik_core.stream import SetpointGenerator, StreamMode, time_scale
 
 from .guard import OutputGuard
@@ -64,8 +65,9 @@ class SetpointDecider:
     machine : shield_ik_core.Machine
         Its speed and acceleration limits must be finite (the stream needs them).
     settings : NodeSettings
-    strokes, velocities, accelerations : ndarray, shape (n,)
-        Output arrays (m, m/s, m/s^2): the setpoint to publish after a tick that returns True.
+    setpoint : ndarray, shape (3, n)
+        The output block: strokes (m), velocities (m/s) and accelerations (m/s^2) as its rows
+        (also :attr:`strokes` etc.), the setpoint to publish after a tick that returns True.
 
     Notes
     -----
@@ -77,9 +79,10 @@ class SetpointDecider:
     cylinders decelerate within max_accel on one common scaling, then hold at rest.
     """
 
-    def __init__(self, machine, settings, strokes, velocities, accelerations):
+    def __init__(self, machine, settings, setpoint):
         self.settings = settings
-        self.strokes, self.velocities, self.accelerations = strokes, velocities, accelerations
+        self.setpoint = setpoint
+        self.strokes, self.velocities, self.accelerations = setpoint
         self.state = TickState.WAITING_FEEDBACK if settings.require_feedback \
             else TickState.WAITING
         self.held = None              # last published strokes, (n,)
@@ -93,7 +96,7 @@ class SetpointDecider:
         self._last_stamp_ns = None
         self._last_dt = None
         self._start_unsent = False    # the start sample is the next setpoint (bumpless)
-        self._rest = np.zeros(len(strokes))
+        self._rest = np.zeros(setpoint.shape[1])
         self._rest.flags.writeable = False
         self.machine = machine
         self.restart()
@@ -213,14 +216,12 @@ class SetpointDecider:
         # them, forever "moving toward the target"). The limits still judge its twist.
         frozen = horizon > s.max_extrapolation_s
         horizon = 0.0 if horizon < 0.0 else min(horizon, s.max_extrapolation_s)
-        x = extrapolate(target, horizon)
-        sol = solve(self.machine, x)
+        sol = solve_ahead(self.machine, target, horizon)
         if sol.feasible:
-            return self._follow(sol.strokes, sol.velocities, sol.accelerations, dt, None,
-                                frozen)
+            return self._follow(sol.setpoint, dt, None, frozen)
         self.infeasible = sol
         if s.scale_speed and not {v.limit for v in sol.violations} - {'speed', 'acceleration'}:
-            return self._scaled(x, sol, dt, frozen)
+            return self._scaled(extrapolate(target, horizon), sol, dt, frozen)
         return self._stop(TickState.HOLD_UNREACHABLE, dt)
 
     def hold_strokes(self, tick_ns, period_ns, targets, speeds, stop=None):
@@ -239,7 +240,8 @@ class SetpointDecider:
                 gen.set_limits(speeds, self.machine.limit_bounds.max_accel)
             if stop is not None:
                 return self._stop(stop, dt)
-            return self._follow(targets, self._rest, self._rest, dt, TickState.RING_BUILD)
+            return self._follow(np.array((targets, self._rest, self._rest)), dt,
+                                TickState.RING_BUILD)
         except Exception as exc:  # noqa: BLE001 - as tick(): the cylinders get a setpoint
             self.fault = f'{type(exc).__name__}: {exc}'
             self.state = TickState.HOLD_FAULT
@@ -266,20 +268,20 @@ class SetpointDecider:
         if not scaled.feasible:
             return self._stop(TickState.HOLD_UNREACHABLE, dt)
         self.scale = k
-        return self._follow(scaled.strokes, scaled.velocities, scaled.accelerations, dt,
-                            TickState.SCALED, frozen)
+        return self._follow(scaled.setpoint, dt, TickState.SCALED, frozen)
 
-    def _follow(self, strokes, velocities, accelerations, dt, state, frozen=False):
+    def _follow(self, setpoint, dt, state, frozen=False):
+        """Stream toward ``setpoint`` (3, n) (``frozen``: its strokes, at rest)."""
         if frozen:
-            velocities = accelerations = self._rest
+            setpoint = np.array((setpoint[0], self._rest, self._rest))
         guard = self.guard
-        if not guard.admits(strokes, velocities, accelerations):
+        if not guard.admits(setpoint):
             self.infeasible = None
-            self.guard_reason = guard.refusal(strokes, velocities, accelerations)
+            self.guard_reason = guard.refusal(setpoint)
             return self._stop(TickState.HOLD_GUARD, dt)
         if self._start_unsent:
             return self._emit_start(state or TickState.TRANSITION)
-        sample = self.generator.step(dt, strokes, velocities, accelerations)
+        sample = self.generator.step_setpoint(dt, setpoint)
         return self._emit(sample, state or _MOVING[sample.mode])
 
     def _stop(self, state, dt):
@@ -297,14 +299,13 @@ class SetpointDecider:
         self.sample = sample
         self.state = state
         guard = self.guard
-        if not guard.admits(sample.strokes, sample.velocities, sample.accelerations):
+        setpoint = sample.setpoint
+        if not guard.admits(setpoint):
             # The generator's output beyond a limit would be a defect of the generator: never
             # published; the last published strokes are held instead.
-            self.guard_reason = 'stream ' + guard.refusal(sample.strokes, sample.velocities,
-                                                          sample.accelerations)
+            self.guard_reason = 'stream ' + guard.refusal(setpoint)
             return self._hold_last()
-        guard.clip_into(sample.strokes, sample.velocities, sample.accelerations,
-                        self.strokes, self.velocities, self.accelerations)
+        guard.clip_into(setpoint, self.setpoint)
         if self.held is None:
             self.held = self.strokes.copy()
         else:

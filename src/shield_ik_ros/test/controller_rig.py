@@ -36,8 +36,8 @@ class Rig:
         self.parameters = dict(values)          # what get_parameters would report
         self.changes = ParameterChanges()
         self.changes.reset(self.settings, values)
-        self.out = tuple(np.zeros(N) for _ in range(3))
-        self.c = TickController(MACHINE, self.settings, *self.out,
+        self.out = np.zeros((3, N))                 # strokes, velocities, accelerations
+        self.c = TickController(MACHINE, self.settings, self.out,
                                 build=build_config(values, MACHINE),
                                 ring_number=values['ring.number'])
         self.now_ns = T0

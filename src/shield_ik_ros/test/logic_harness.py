@@ -42,10 +42,9 @@ def machine_with(**limits):
 
 
 def make_decider(settings=None, machine=MACHINE):
-    """A SetpointDecider as the node builds it, with zeroed (n,) output arrays."""
-    n = machine.cylinder_count
-    return SetpointDecider(machine, settings or NodeSettings(), np.zeros(n), np.zeros(n),
-                           np.zeros(n))
+    """A SetpointDecider as the node builds it, with a zeroed (3, n) output block."""
+    return SetpointDecider(machine, settings or NodeSettings(),
+                           np.zeros((3, machine.cylinder_count)))
 
 
 def started_decider(settings=None, strokes=None, velocities=None, machine=MACHINE):

@@ -182,9 +182,9 @@ def _stale(d):
 
 def _guard_refuses(patch):
     d = tracking()
-    patch.setattr(setpoints, 'solve', lambda *a, **k: type('S', (), dict(
-        feasible=True, violations=[], strokes=np.full(N, np.inf), velocities=np.zeros(N),
-        accelerations=np.zeros(N)))())
+    patch.setattr(setpoints, 'solve_ahead', lambda *a, **k: type('S', (), dict(
+        feasible=True, violations=[], setpoint=np.array((np.full(N, np.inf), np.zeros(N),
+                                                         np.zeros(N)))))())
     return _moved(d)
 
 
@@ -192,7 +192,7 @@ def _tick_raises(patch):
     def boom(*args, **kwargs):
         raise ValueError('math domain error')
     d = tracking()
-    patch.setattr(setpoints, 'extrapolate', boom)
+    patch.setattr(setpoints, 'solve_ahead', boom)
     return _moved(d)
 
 

@@ -317,7 +317,7 @@ def test_no_input_makes_the_logic_publish_a_bad_value_or_raise():
     settings, machine = SETTINGS[0], MACHINE
     n = machine.cylinder_count
     inputs = GuidanceInputs(settings)
-    decider = SetpointDecider(machine, settings, np.zeros(n), np.zeros(n), np.zeros(n))
+    decider = SetpointDecider(machine, settings, np.zeros((3, n)))
     following = FollowingError(machine.cylinder_names)
     grid = TickGrid(settings.period_ns, T0)
     stats, reporter = TickStats(), DiagnosticsReporter()

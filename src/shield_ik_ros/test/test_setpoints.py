@@ -183,7 +183,7 @@ def test_every_state_is_reached_in_one_walk_and_the_stream_stays_safe(monkeypatc
     monkeypatch.setattr(d, 'guard', OutputGuard(machine_with(max_speed_m_s=1e-4)))
     assert step(target(v=(0.01, 0.0, 0.0), w=ZERO, a=ZERO, alpha=ZERO)) is TickState.HOLD_GUARD
     monkeypatch.undo()
-    monkeypatch.setattr(setpoints, 'solve', lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(setpoints, 'solve_ahead', lambda *a, **k: 1 / 0)
     assert step(at_rest()) is TickState.HOLD_FAULT
     monkeypatch.undo()
     assert step(at_rest(), stop=TickState.HOLD_FEEDBACK) is TickState.HOLD_FEEDBACK
@@ -332,15 +332,15 @@ def test_tracking_publishes_the_core_solution_of_the_extrapolated_target(age_ns)
 
 def test_extrapolation_is_clipped_to_zero_and_to_max_extrapolation_s(monkeypatch):
     horizons = []
-    real = setpoints.extrapolate
+    real = setpoints.solve_ahead
 
-    def recording(tgt, dt):
+    def recording(machine, tgt, dt):
         horizons.append(dt)
-        return real(tgt, dt)
+        return real(machine, tgt, dt)
 
     d = started_decider(NodeSettings(max_extrapolation_s=0.1, input_timeout_s=1.0),
                         strokes=strokes_of(STEADY))
-    monkeypatch.setattr(setpoints, 'extrapolate', recording)
+    monkeypatch.setattr(setpoints, 'solve_ahead', recording)
     d.tick(T0 - 200 * MS, STEADY, T0, PERIOD)        # a stamp ahead of the tick: 0
     d.tick(T0 + 700 * MS, STEADY, T0, PERIOD)        # 0.7 s old: extrapolated by 0.1 s only
     d.tick(T0 + 705 * MS, STEADY, T0 + 700 * MS, PERIOD)
@@ -605,13 +605,14 @@ class _FakeSolution:
 
     def __init__(self, strokes, velocities, accelerations):
         self.feasible, self.violations = True, []
-        self.strokes, self.velocities, self.accelerations = strokes, velocities, accelerations
+        self.setpoint = np.array((strokes, velocities, accelerations))
+        self.strokes, self.velocities, self.accelerations = self.setpoint
 
 
 def test_guard_refusal_stops_and_names_the_value(monkeypatch):
     d, record = tracked(ticks=300)
     first = len(record.rows)
-    real = setpoints.solve
+    real = setpoints.solve_ahead
 
     def nan_velocity(*args, **kwargs):
         sol = real(*args, **kwargs)
@@ -619,7 +620,7 @@ def test_guard_refusal_stops_and_names_the_value(monkeypatch):
         v[6] = np.nan
         return _FakeSolution(sol.strokes, v, sol.accelerations)
 
-    monkeypatch.setattr(setpoints, 'solve', nan_velocity)
+    monkeypatch.setattr(setpoints, 'solve_ahead', nan_velocity)
     run(record, STEADY, 100, start_tick=300)
     assert d.state is TickState.HOLD_GUARD
     check_stop(record, first, TickState.HOLD_GUARD)
@@ -682,16 +683,15 @@ def test_set_machine_refuses_limits_the_stream_cannot_use():
         d.set_machine(machine_with(max_speed_m_s=0.0))       # 0: the core's "no limit"
 
 
-@pytest.mark.parametrize('where', ['solve', 'extrapolate'])
 def test_exception_in_the_tick_stops_with_the_fault_and_the_next_valid_tick_recovers(
-        monkeypatch, where):
+        monkeypatch):
     d, record = tracked(ticks=300)
     first = len(record.rows)
 
     def boom(*args, **kwargs):
         raise RuntimeError('boom')
 
-    monkeypatch.setattr(setpoints, where, boom)
+    monkeypatch.setattr(setpoints, 'solve_ahead', boom)       # extrapolation and IK, one call
     for k in range(300, 400):
         assert record.tick(T0 + k * PERIOD, STEADY, T0 + k * PERIOD, PERIOD) is True  # no raise
     assert d.state is TickState.HOLD_FAULT
@@ -708,7 +708,7 @@ def test_exception_in_the_tick_stops_with_the_fault_and_the_next_valid_tick_reco
 def test_a_fault_on_a_late_tick_steps_over_the_real_gap(monkeypatch):
     """The fault path's stop uses the tick's own dt (3 periods here), not one period."""
     d, record = tracked(ticks=300)
-    monkeypatch.setattr(setpoints, 'solve', lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(setpoints, 'solve_ahead', lambda *a, **k: 1 / 0)
     record.tick(T0 + 302 * PERIOD, STEADY, T0 + 302 * PERIOD, PERIOD)
     assert d.state is TickState.HOLD_FAULT
     assert record.violations() == []
@@ -721,7 +721,7 @@ def test_a_failing_generator_holds_the_last_published_strokes(monkeypatch):
     def broken(*args, **kwargs):
         raise FloatingPointError('generator')
 
-    monkeypatch.setattr(d.generator, 'step', broken)
+    monkeypatch.setattr(d.generator, 'step_setpoint', broken)
     monkeypatch.setattr(d.generator, 'stop', broken)
     assert d.tick(T0 + 200 * PERIOD, STEADY, T0 + 200 * PERIOD, PERIOD) is True
     assert d.state is TickState.HOLD_FAULT and d.fault == 'FloatingPointError: generator'
@@ -752,7 +752,7 @@ def test_published_values_never_lie_beyond_a_limit_even_within_the_tolerance(mon
     def on_the_edge(*args, **kwargs):
         return _FakeSolution(edge_strokes.copy(), np.zeros(N), np.zeros(N))
 
-    monkeypatch.setattr(setpoints, 'solve', on_the_edge)
+    monkeypatch.setattr(setpoints, 'solve_ahead', on_the_edge)
     record = StreamRecord(d)
     run(record, at_rest(), 3)
     assert d.state is TickState.TRACKING
