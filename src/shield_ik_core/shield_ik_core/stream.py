@@ -277,15 +277,43 @@ def _frozen(arr):
     return arr
 
 
-def _stop_point(dt, x, v, a, amax):
-    """Where each cylinder comes to rest from knot (x, v, a), braking alone at ``amax``."""
-    h = v + (0.5 * dt) * a
-    m1 = np.ceil(np.abs(h) / (amax * dt) - 1e-9)
-    d = np.where(m1 > 0, -h / (np.maximum(m1, 1.0) * dt), 0.0)
-    ticks = m1 + 1.0
+def _stop_point(dt, x, v, a, amax, tick=None, amax_dt=None):
+    """Where each cylinder comes to rest from knot (x, v, a), braking alone at ``amax``.
+
+    ``tick`` (:class:`_Tick` of this dt) and ``amax_dt`` (``amax * dt``) are the hot path's
+    cached constants, optional. The result is only compared with the stroke range: it equals
+    the plain knot-model sum but for the sign of a zero.
+    """
+    t = _Tick(dt) if tick is None else tick
+    h = v + t.half_dt * a
+    m1 = np.ceil(np.abs(h) / (amax * t.dt if amax_dt is None else amax_dt) - t.eps)
+    # Braking knot d = -h / (m1 dt); at m1 = 0 its weight below is exactly 0, which makes
+    # the where(m1 > 0, d, 0) of the plain sum unnecessary (d is finite there).
+    d = h / (np.maximum(m1, t.one) * t.neg_dt)
+    ticks = m1 + t.one
     # Knots: a, then m1 knots of d, then 0 (the knot-model sum of docs/stream.md).
-    return x + v * (ticks * dt) + (dt * dt) * (a * (0.5 * (ticks - 1.0 / 3.0))
-                                               + d * (m1 * ticks - 0.5 * m1 * (m1 + 1.0)))
+    return x + v * (ticks * t.dt) + t.dt2 * (a * (t.half * (ticks - t.third))
+                                             + d * (m1 * ticks - (t.half * m1) * ticks))
+
+
+class _Tick:
+    """The hot path's scalars for one dt, as 0-d arrays.
+
+    numpy converts a Python float operand on every call (about 0.25 us of a 0.45 us ufunc on
+    (27,)); a 0-d float64 array of the same value costs nothing extra and gives the same bits.
+    """
+
+    __slots__ = ('key', 'dt', 'neg_dt', 'half_dt', 'dt2', 'dt2_3', 'dt2_6', 'k6', 'half',
+                 'one', 'zero', 'eps', 'third', 'amax_dt', 'check', 'rows', 'scale', 'limit',
+                 'xv', 'x1', 'v1')
+
+    def __init__(self, dt):
+        c = np.array
+        self.dt, self.neg_dt, self.half_dt = c(dt), c(-dt), c(0.5 * dt)
+        self.dt2, self.dt2_3, self.dt2_6 = c(dt * dt), c(dt * dt / 3.0), c(dt * dt / 6.0)
+        self.k6 = c(6.0 / (dt * dt))
+        self.half, self.one, self.zero = c(0.5), c(1.0), c(0.0)
+        self.eps, self.third = c(1e-9), c(1.0 / 3.0)
 
 
 class _Errors:
@@ -814,6 +842,23 @@ class SetpointGenerator:
         return self._inv
 
     # ------------------------------------------------------------------ one knot
+    _tick = None             # the _Tick of the last dt and limits (_ticked); per instance
+
+    def _ticked(self, dt):
+        """The cached :class:`_Tick` of ``dt`` and the limits now (both in force and working)."""
+        t = self._tick
+        if (t is not None and t.key[0] == dt and t.key[1] is self._lim
+                and t.key[2] is self._inv_accel and t.key[3] is self._inv_speed):
+            return t
+        # (_use replaces these arrays, never changes them: their identity is the key)
+        t = _Tick(dt)
+        t.key = (dt, self._lim, self._inv_accel, self._inv_speed)
+        t.amax_dt = self._lim.max_accel * dt
+        t.xv = np.empty((2, self.n))
+        t.x1, t.v1 = t.xv
+        self._tick = t
+        return t
+
     def _advance(self, dt, a1):
         """The next knot (x1, v1, a1) for knot acceleration ``a1``, projected onto the safe set.
 
@@ -821,45 +866,51 @@ class SetpointGenerator:
         ``v1 = v0 + (a0 + a1) dt / 2`` and ``x1 = x0 + v0 dt + (2 a0 + a1) dt^2 / 6``.
         """
         self._bounds(dt)
+        t = self._ticked(dt)
         x0, v0, a0 = self._x, self._v, self._a
-        vmax, amax = self._vmax, self._amax
-        a1 = np.where(np.isfinite(a1), a1, 0.0)
+        vmax, amax, n = self._vmax, self._amax, self.n
+        # (count_nonzero for all() and any() on this path: a third of their cost per call)
+        if np.count_nonzero(np.isfinite(a1)) != n:
+            a1 = np.where(np.isfinite(a1), a1, 0.0)
         # Safe set: |a1| <= A, |v1| <= V and the viability condition |v1 + a1 dt / 2| <= V,
         # from which coasting (a = 0) keeps every rule, so a1 = 0 is inside whenever the
         # current knot is viable. With y = (V - h) / dt, h = v0 + a0 dt / 2: v1 <= V is
         # a1 <= 2 y and viability a1 <= y. (The working limits: while new limits are
         # pending, a cylinder beyond the new speed limit gets a1 = -A until v1 is on it,
         # without a sign change.)
-        h = v0 + (0.5 * dt) * a0
-        y = (vmax - h) / dt
-        z = (self._neg_speed - h) / dt
-        hi = np.minimum(amax, y + np.minimum(y, 0.0))
-        lo = np.maximum(self._neg_accel, z + np.maximum(z, 0.0))
-        a1 = np.minimum(np.maximum(a1, lo), hi)
-        a1 = np.minimum(np.maximum(a1, self._neg_accel), amax)
-        drift = x0 + dt * v0 + (dt * dt / 3.0) * a0
+        h = v0 + t.half_dt * a0
+        y = (vmax - h) / t.dt
+        z = (self._neg_speed - h) / t.dt
+        hi = np.minimum(amax, y + np.minimum(y, t.zero))
+        lo = np.maximum(self._neg_accel, z + np.maximum(z, t.zero))
+        # Then into [-A, A]: lo >= -A and hi <= A already, so only -A can still bind.
+        a1 = np.maximum(np.minimum(np.maximum(a1, lo), hi), self._neg_accel)
+        drift = x0 + t.dt * v0 + t.dt2_3 * a0
         safe_lo, safe_hi = self._safe
         vmax_f, amax_f, lo_f, hi_f = self._lim
-        # (count_nonzero for all() and any() on this path: a third of their cost per call)
-        if np.count_nonzero((x0 >= safe_lo) & (x0 <= safe_hi)) != self.n:
+        x1, v1 = t.x1, t.v1                      # rows of t.xv: one finiteness check
+        if np.count_nonzero((x0 >= safe_lo) & (x0 <= safe_hi)) != n:
             # Near a stroke limit: one tick in range, and still able to stop in range at
             # max_accel; a cylinder that could not takes its own full-braking knot instead
             # (whose stop point is the current one's): safety before the common scaling.
             # (The range and max_accel in force: the working ones may be tighter.)
-            k = 6.0 / (dt * dt)
-            a1 = np.minimum(np.maximum(a1, (lo_f - drift) * k), (hi_f - drift) * k)
-            v1 = v0 + (0.5 * dt) * (a0 + a1)
-            xs = _stop_point(dt, drift + (dt * dt / 6.0) * a1, v1, a1, amax_f)
+            a1 = np.minimum(np.maximum(a1, (lo_f - drift) * t.k6), (hi_f - drift) * t.k6)
+            np.add(v0, t.half_dt * (a0 + a1), out=v1)
+            np.add(drift, t.dt2_6 * a1, out=x1)
+            xs = _stop_point(dt, x1, v1, a1, amax_f, t, t.amax_dt)
             late = (xs < lo_f) | (xs > hi_f)
             if np.count_nonzero(late):
-                m0 = np.ceil(np.abs(h) / (amax_f * dt) - 1e-9)
+                m0 = np.ceil(np.abs(h) / t.amax_dt - 1e-9)
                 brake = np.where(m0 > 0, -h / (np.maximum(m0, 1.0) * dt), 0.0)
                 a1 = np.where(late, brake, a1)
-        v1 = v0 + (0.5 * dt) * (a0 + a1)
-        x1 = drift + (dt * dt / 6.0) * a1
-        if np.count_nonzero(np.isfinite(x1)) + np.count_nonzero(np.isfinite(v1)) != 2 * self.n:
+                np.add(v0, t.half_dt * (a0 + a1), out=v1)
+                np.add(drift, t.dt2_6 * a1, out=x1)
+        else:
+            np.add(v0, t.half_dt * (a0 + a1), out=v1)
+            np.add(drift, t.dt2_6 * a1, out=x1)
+        if np.count_nonzero(np.isfinite(t.xv)) != 2 * n:
             # Overflow at an absurd dt: hold, which a dt that large allows.
-            return x0.copy(), np.zeros(self.n), np.zeros(self.n)
+            return x0.copy(), np.zeros(n), np.zeros(n)
         return (np.minimum(np.maximum(x1, lo_f), hi_f),
                 np.minimum(np.maximum(v1, self._f_neg_vmax), vmax_f), a1)
 
