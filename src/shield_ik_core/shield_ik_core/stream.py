@@ -303,13 +303,14 @@ class _Tick:
     (27,)); a 0-d float64 array of the same value costs nothing extra and gives the same bits.
     """
 
-    __slots__ = ('key', 'dt', 'neg_dt', 'half_dt', 'dt2', 'dt2_3', 'dt2_6', 'k6', 'half',
-                 'one', 'zero', 'eps', 'third', 'amax_dt', 'check', 'rows', 'scale', 'limit',
-                 'xv', 'x1', 'v1')
+    __slots__ = ('key', 'dt', 'neg_dt', 'half_dt', 'half_dt2', 'dt2', 'dt2_3', 'dt2_6', 'k6',
+                 'half', 'one', 'zero', 'eps', 'third', 'amax_dt', 'xv', 'x1', 'v1', 'rows',
+                 'views', 'expect_limit')
 
     def __init__(self, dt):
         c = np.array
         self.dt, self.neg_dt, self.half_dt = c(dt), c(-dt), c(0.5 * dt)
+        self.half_dt2 = c(0.5 * dt * dt)
         self.dt2, self.dt2_3, self.dt2_6 = c(dt * dt), c(dt * dt / 3.0), c(dt * dt / 6.0)
         self.k6 = c(6.0 / (dt * dt))
         self.half, self.one, self.zero = c(0.5), c(1.0), c(0.0)
@@ -856,6 +857,16 @@ class SetpointGenerator:
         t.amax_dt = self._lim.max_accel * dt
         t.xv = np.empty((2, self.n))
         t.x1, t.v1 = t.xv
+        # _warm's checks: rows of values, their |value| times scale against limit.
+        check = np.empty((5, self.n))
+        t.rows = tuple(check)
+        t.expect_limit = 1e-3 * self._accel_min
+        scale = np.array([np.ones(self.n), self._inv_accel, self._inv_accel,
+                          self._inv_speed, self._inv_speed])
+        limit = np.ones((5, self.n))
+        limit[0] = t.expect_limit
+        size, over = np.empty((5, self.n)), np.empty((5, self.n), dtype=bool)
+        t.views = {k: (check[:k], size[:k], scale[:k], limit[:k], over[:k]) for k in (2, 4, 5)}
         self._tick = t
         return t
 
@@ -973,12 +984,15 @@ class SetpointGenerator:
             self._plan = None
             return None
         j = int(np.argmin(np.where(ok, ticks, np.inf)))
-        self._keep(dt, cand[j], p[j], q[j])
+        self._keep(dt, cand[j].tolist(), p[j], q[j])
         return (p[j] + at if accel else p[j]), float(ticks[j])
 
     def _keep(self, dt, plan, p, q):
-        """Store the plan's remainder after this tick and the knot it expects next."""
-        n1, n2, n3 = (float(v) for v in plan)
+        """Store the plan's remainder (n1, n2, n3) after this tick and the knot it expects next.
+
+        ``plan`` holds Python floats (the remainder is their arithmetic, as ever).
+        """
+        n1, n2, n3 = plan
         if n1 >= 2:
             self._plan, self._expect = (n1 - 1.0, n2, n3), p
         elif n2 >= 1:
@@ -1000,38 +1014,57 @@ class SetpointGenerator:
         moved otherwise), or the remainder is no longer feasible, returns None: full search.
         """
         n1, n2, n3 = self._plan
+        t = self._ticked(dt)
         x0, v0, a0 = self._x, self._v, self._a
         if accel:
-            vt0 = vt - dt * at
-            e0 = x0 - (xt - dt * vt + (0.5 * dt * dt) * at)
+            vt0 = vt - t.dt * at
+            e0 = x0 - (xt - t.dt * vt + t.half_dt2 * at)
             al0 = a0 - at
         else:
             vt0, al0 = vt, a0
-            e0 = x0 - (xt - dt * vt)
+            e0 = x0 - (xt - t.dt * vt)
         w0 = v0 - vt0
         pd = e0 + (0.5 * dt * (n1 + 1.0)) * w0 + (dt * dt * (3.0 * n1 + 1.0) / 12.0) * al0
-        p_base = w0 + (0.5 * dt) * al0
+        p_base = w0 + t.half_dt * al0
+        # The bounds, one row each (k rows): the expected knot (0.1 % of max_accel), the knot
+        # accelerations of phases 1 and 3 (max_accel), the velocity at the cruise's start and
+        # end (max_speed); checked at once below.
+        r = t.rows
         if n3 > 0:
             c = pd * (-1.0 / (dt * (n2 + 0.5 * (n1 + n3))))
             q = c * (-1.0 / (n3 * dt))
             p = (c - p_base) * (1.0 / (n1 * dt))
+            if accel:
+                ap = np.add(p, at, out=r[1]).copy()
+                np.add(q, at, out=r[2])
+                np.add(vt0 + ((n1 + 0.5) * dt) * at, c, out=r[3])
+                k = 4
+                if n2 > 0:                   # (else the cruise ends where it starts)
+                    np.add(vt0 + ((n1 + n2 + 0.5) * dt) * at, c, out=r[4])
+                    k = 5
+            else:
+                ap = p
+                np.copyto(r[1], p)
+                np.copyto(r[2], q)
+                np.add(vt0, c, out=r[3])
+                k = 4
         else:
             if np.abs(pd).max() > _END_RESIDUAL_M:
                 return None
             c = q = 0.0
             p = p_base * (-1.0 / (n1 * dt))
-        if np.abs(p - self._expect).max() > 1e-3 * self._accel_min:
-            return None
-        inv = self._inv_accel
-        ap, aq = (p + at, q + at) if accel else (p, q)
-        if max(np.abs(ap * inv).max(), np.abs(aq * inv).max() if n3 > 0 else 0.0) > 1.0:
-            return None
-        if n3 > 0:
-            if accel:
-                for tau in (n1 + 0.5, n1 + n2 + 0.5):
-                    if (np.abs(vt0 + (tau * dt) * at + c) * self._inv_speed).max() > 1.0:
-                        return None
-            elif (np.abs(vt0 + c) * self._inv_speed).max() > 1.0:
+            ap = p + at if accel else p
+            np.copyto(r[1], ap)
+            k = 2
+        np.subtract(p, self._expect, out=r[0])
+        check, size, scale, limit, over = t.views[k]
+        np.abs(check, out=size)
+        size *= scale                        # (|x| s is |x s| to the bit)
+        if np.count_nonzero(np.greater(size, limit, out=over)):
+            # A bound is broken, unless NaN in its row: the row maxima decide, as always.
+            m = size.max(axis=1)
+            if (m[0] > t.expect_limit or max(m[1], m[2] if n3 > 0 else 0.0) > 1.0
+                    or (m[3:] > 1.0).any()):
                 return None
         self._keep(dt, (n1, n2, n3), p, q if n3 > 0 else p)
         return ap, n1 + n2 + n3 + 1.0
