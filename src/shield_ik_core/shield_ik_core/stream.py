@@ -495,9 +495,12 @@ class SetpointGenerator:
         self._vmax, self._amax, self._lo, self._hi = work
         self._neg_speed = self._f_neg_vmax if work is force else _frozen(-work.max_speed)
         self._neg_accel = _frozen(-work.max_accel)
-        # The tracking output's clip, all three rows at once: (3, n) lower and upper bounds.
-        self._clip3 = (_frozen(np.stack([work.stroke_min, self._neg_speed, self._neg_accel])),
-                       _frozen(np.stack([work.stroke_max, work.max_speed, work.max_accel])))
+        # Clips of whole blocks: the tracking output's three rows (the working limits), a
+        # knot's strokes and velocities (the limits in force), (3, n) and (2, n) bounds.
+        self._clips = (_frozen(np.stack([work.stroke_min, self._neg_speed, self._neg_accel])),
+                       _frozen(np.stack([work.stroke_max, work.max_speed, work.max_accel])),
+                       _frozen(np.stack([force.stroke_min, self._f_neg_vmax])),
+                       _frozen(np.stack([force.stroke_max, force.max_speed])))
         self._mid = (work.stroke_min + work.stroke_max) / 2
         self._half = (work.stroke_max - work.stroke_min) / 2
         self._inv_speed = 1.0 / (work.max_speed * (1 + _PLAN_TOL))
@@ -774,22 +777,21 @@ class SetpointGenerator:
             b *= inv
             if _max(b, axis=None) <= 1.0:
                 self._plan = None
-                lo3, hi3 = self._clip3
+                lo3, hi3, _, _ = self._clips
                 sample = self._set_block(np.minimum(np.maximum(target, lo3), hi3),
                                          StreamMode.TRACKING)
                 if self._new is not None:
                     self._settle(dt)
                 return sample
             in_limits = _max(b[4:], axis=None) <= 1.0
-        xt, vt, at = target
-        if not in_limits:
-            self._checked('target_strokes', xt)
-            self._checked('target_velocities', vt)
-            self._checked('target_accelerations', at)
-        with np.errstate(all='ignore'):
+            xt, vt, at = target
+            if not in_limits:
+                self._checked('target_strokes', xt)
+                self._checked('target_velocities', vt)
+                self._checked('target_accelerations', at)
             a1, remaining, scale = self._transition(dt, xt, vt, at, in_limits)
-            x, v, a = self._advance(dt, a1)
-        sample = self._set(x, v, a, StreamMode.TRANSITION, remaining, scale)
+            sample = self._set_block(self._advance(dt, a1), StreamMode.TRANSITION, remaining,
+                                     scale)
         if self._new is not None:
             self._settle(dt)
         return sample
@@ -834,16 +836,17 @@ class SetpointGenerator:
                     # farthest along v0 any knot within max_accel goes without speeding up;
                     # the stop then goes on from there. (In a common-scaled stop v0 and a0
                     # share one direction, and so does a1.)
-                    x, v, a = self._advance(dt, -a0)
+                    block = self._advance(dt, -a0)
                     ticks = -1
                 else:
                     a1, ticks = self._stop_knot(dt)
-                    x, v, a = self._advance(dt, a1)
+                    block = self._advance(dt, a1)
             if ticks == 0:
                 # The last knot (a = 0): v = v0 + a0 dt / 2 = 0 to rounding; at rest now.
-                sample = self._set(x, zero, zero, StreamMode.STOPPED)
+                sample = self._set(block[0], zero, zero, StreamMode.STOPPED)
             else:
-                sample = self._set(x, v, a, StreamMode.STOPPING, dt if ticks < 0 else ticks * dt)
+                sample = self._set_block(block, StreamMode.STOPPING,
+                                         dt if ticks < 0 else ticks * dt)
         if self._new is not None:
             self._settle(dt)
         return sample
@@ -909,7 +912,8 @@ class SetpointGenerator:
         return t
 
     def _advance(self, dt, a1):
-        """The next knot (x1, v1, a1) for knot acceleration ``a1``, projected onto the safe set.
+        """The next knot (x1, v1, a1) for knot acceleration ``a1``, projected onto the safe set,
+        as a new (3, n) block.
 
         Knot model (docs/stream.md): the acceleration is linear within the tick, so
         ``v1 = v0 + (a0 + a1) dt / 2`` and ``x1 = x0 + v0 dt + (2 a0 + a1) dt^2 / 6``.
@@ -957,11 +961,15 @@ class SetpointGenerator:
         else:
             np.add(v0, t.half_dt * (a0 + a1), out=v1)
             np.add(drift, t.dt2_6 * a1, out=x1)
+        block = np.empty((3, n))
         if np.count_nonzero(np.isfinite(t.xv)) != 2 * n:
             # Overflow at an absurd dt: hold, which a dt that large allows.
-            return x0.copy(), np.zeros(n), np.zeros(n)
-        return (np.minimum(np.maximum(x1, lo_f), hi_f),
-                np.minimum(np.maximum(v1, self._f_neg_vmax), vmax_f), a1)
+            block[0], block[1:] = x0, 0.0
+            return block
+        _, _, lo2, hi2 = self._clips
+        np.minimum(np.maximum(t.xv, lo2, out=block[0:2]), hi2, out=block[0:2])
+        block[2] = a1
+        return block
 
     def _stop_knot(self, dt):
         """Knot acceleration of the common-scaled stop, and the ticks to standstill after it."""
