@@ -4,7 +4,7 @@
 feedback, the pose estimate, the setpoint history, the following error, the stops, the stream
 and the output guard (in :class:`~.setpoints.SetpointDecider`). The node converts messages into
 the input handlers' plain numbers, calls :meth:`TickController.step` once per tick and
-publishes the output arrays when the result says so. Settings reach the consumers in one place,
+publishes the output block when the result says so. Settings reach the consumers in one place,
 :meth:`TickController.apply`; changes requested from another thread are queued
 (:meth:`TickController.request`) and applied in order at the start of the next tick. Tested on
 a synthetic clock (src/shield_ik_ros/test/test_controller.py). No rclpy.
@@ -57,7 +57,7 @@ class Status:
 
 @dataclass(frozen=True)
 class StepResult:
-    """One tick's outcome: publish the output arrays (for stamp + lead) or not, and why."""
+    """One tick's outcome: publish the output block (for stamp + lead) or not, and why."""
 
     publish: bool
     status: Status
@@ -397,7 +397,7 @@ class TickController:
 
         The setpoint is for ``stamp_ns + trajectory_lead_s``: a trajectory controller finds it
         ahead on arrival. Returns a :class:`StepResult`; when it says publish, the output
-        arrays hold the setpoint.
+        block holds the setpoint.
         """
         if not (self.active or self.deactivating):
             return self._result(False)                      # inactive: silent

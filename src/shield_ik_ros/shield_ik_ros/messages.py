@@ -113,9 +113,9 @@ def _find(data, pattern, what):
 class SetpointMessages:
     """cylinder_setpoints, cylinder_joint_states and commands, serialized once.
 
-    :attr:`arrays` (strokes, velocities, accelerations) are the rows of one (3, n) array, which
-    the controller writes; :meth:`fill` copies them and the stamps into the bytes of the
-    messages the node publishes (``settings.output``; cylinder_joint_states always).
+    :attr:`values`, shape (3, n), is the setpoint block the controller writes (strokes,
+    velocities, accelerations as its rows); :meth:`fill` copies it and the stamps into the bytes
+    of the messages the node publishes (``settings.output``; cylinder_joint_states always).
     """
 
     def __init__(self, joint_names, settings):
@@ -124,7 +124,6 @@ class SetpointMessages:
         self._trajectory = settings.output in ('trajectory', 'both')
         self._commands = settings.output in ('commands', 'both')
         self.values = np.zeros((3, len(self._names)))
-        self.arrays = tuple(self.values)
         self._position_velocity, self._position = self.values[:2], self.values[:1]
         self._estimate = PoseWithCovarianceStamped()
         self._frame_id = None

@@ -34,8 +34,7 @@ def expected_messages(frame_id, values, stamp_ns, for_ns, lead_ns):
 
 def written(messages, rng, stamp_ns):
     values = rng.normal(size=(3, N))
-    for row, value in zip(messages.arrays, values):
-        row[:] = value                       # as the controller writes its output arrays
+    messages.values[:] = values              # as the controller writes its output block
     for_ns = stamp_ns + messages._lead_ns
     messages.fill(stamp_ns, for_ns)
     return values, for_ns
