@@ -319,9 +319,10 @@ class _Tick:
 
     __slots__ = ('key', 'dt', 'neg_dt', 'half_dt', 'half_dt2', 'dt2', 'dt2_3', 'dt2_6', 'k6',
                  'half', 'one', 'zero', 'eps', 'third', 'amax_dt', 'xv', 'x1', 'v1', 'rows',
-                 'views', 'expect_limit')
+                 'views', 'expect_limit', 'search')
 
     def __init__(self, dt):
+        self.search = None       # the full search's _Search, made on its first use
         c = np.array
         self.dt, self.neg_dt, self.half_dt = c(dt), c(-dt), c(0.5 * dt)
         self.half_dt2 = c(0.5 * dt * dt)
@@ -331,44 +332,101 @@ class _Tick:
         self.eps, self.third = c(1e-9), c(1.0 / 3.0)
 
 
+class _Search:
+    """The full search's constants for one dt and the working limits, kept on their :class:`_Tick`.
+
+    0-d scalars (see :class:`_Tick`), the limits' rows stacked so that one ufunc call serves
+    several, and scratch for :meth:`SetpointGenerator._evaluate`.
+    """
+
+    __slots__ = ('dt8', 'four', 'neg_one', 'neg_zero', 'tol', 'inf', 'two', 'room_min',
+                 'amax2', 'speeds', 'rates', 'qpos', 'accels', 'signs', 'flips', 'kw', 'ka',
+                 'limits', 'coarse', 'scratch')
+
+    def __init__(self, gen, dt):
+        c = np.array
+        vmax, amax = gen._vmax, gen._amax
+        # 8 mu dt as mu (8 dt): the same product, a power of 2 scales exactly.
+        self.dt8, self.four, self.tol, self.inf = c(8.0 * dt), c(4.0), c(1.0 - 1e-12), c(math.inf)
+        self.neg_one, self.neg_zero, self.two = c(-1.0), c(-0.0), c(2.0)
+        self.room_min, self.amax2 = 1e-3 * vmax, 2.0 * amax
+        self.speeds = np.stack([-vmax, vmax])                # minus the drift: vlo, vhi
+        lo_rate = dt * amax                                  # a target without acceleration
+        self.rates = np.stack([-lo_rate, lo_rate])[:, None]  # (2, 1, n), see _Errors
+        self.qpos = 1.0 / lo_rate
+        self.accels = np.stack([amax, amax])
+        self.signs, self.flips = c([[1.0], [-1.0]]), c([[-1.0], [1.0]])
+        # Rows of pd0, base, pd1: kw w0 + ka al0 (and e0 on the first).
+        self.kw = c([[0.5 * dt], [1.0], [0.5 * dt]])
+        self.ka = c([[dt * dt / 12.0], [0.5 * dt], [dt * dt / 4.0]])
+        # _evaluate's bounds of |value| rows, then of -x_end and x_end: (rows, 1, n).
+        vtol, atol = vmax * (1 + _PLAN_TOL), amax * (1 + _PLAN_TOL)
+        self.limits = {True: np.stack([atol, atol, vtol, vtol, vtol, -gen._lo, gen._hi])[:, None],
+                       False: np.stack([atol, atol, vtol, -gen._lo, gen._hi])[:, None]}
+        self.coarse = {}         # grid size -> the coarse pass's n1 (K, 1), n1 dt and its square
+        self.scratch = {}        # (K, accel) -> _evaluate's rows (rows, K, n)
+
+
 class _Errors:
     """One tick's error state against the target model, and the plan's per-cylinder constants.
 
     The target model is ``x_t(tau) = xt + vt (tau - dt) + at (tau - dt)^2 / 2``, tau the time
     since the current knot (knot 0); the new knot is at tau = dt, where the model is the target.
+    The bounds on the cruise error velocity c for phase-1 length n1 are ``offsets + n1 rates``
+    row by row: with a target acceleration, rows base - n1 lo_rate, base + n1 hi_rate
+    (|p + at| <= A) and vlo - n1 vslope, vhi - n1 vslope (|v| <= V at the cruise's start);
+    without, the first two rows with offset base, and vlo, vhi (``speeds``) constant.
     """
 
-    __slots__ = ('dt', 'xt', 'vt', 'at', 'accel', 'moving', 'e0', 'w0', 'al0', 'base', 'pd0',
-                 'pd1', 'vt0', 'vc0', 'vlo', 'vhi', 'vslope', 'qpos', 'qneg', 'lo_rate',
-                 'hi_rate', 'h', 'x_half')
+    __slots__ = ('dt', 'xt', 'vt', 'at', 'accel', 'moving', 'e0', 'w0', 'vt0', 'vc0', 'pd0',
+                 'base', 'pd1', 'speeds', 'rates', 'offsets', 'q', 'h', 'tick', 'srch')
 
     def __init__(self, gen, dt, xt, vt, at, accel):
+        self.tick = t = gen._ticked(dt)
+        s = t.search
+        if s is None:
+            s = t.search = _Search(gen, dt)
+        self.srch = s
         self.dt, self.xt, self.vt, self.at = dt, xt, vt, at
         self.accel = accel
         self.moving = accel or bool(vt.any())
-        vmax, amax = gen._vmax, gen._amax                  # the working limits
-        self.e0 = e0 = gen._x - (xt - dt * vt + (0.5 * dt * dt) * at)
-        self.vt0 = vt0 = vt - dt * at if accel else vt
-        self.w0 = w0 = gen._v - vt0
-        self.al0 = al0 = gen._a - at if accel else gen._a
-        # Error velocity half a tick on (the knot model's "viability" velocity).
-        self.base = w0 + (0.5 * dt) * al0
-        # pd(n1) = e0 + w0 dt (n1 + 1) / 2 + al0 dt^2 (3 n1 + 1) / 12 = pd0 + n1 pd1.
-        self.pd0 = e0 + (0.5 * dt) * w0 + (dt * dt / 12.0) * al0
-        self.pd1 = (0.5 * dt) * w0 + (dt * dt / 4.0) * al0
+        x, v, a = gen._x, gen._v, gen._a
+        self.e0 = e0 = x - (xt - t.dt * vt + t.half_dt2 * at)
+        if accel:
+            vt0, al0 = vt - t.dt * at, a - at
+        else:
+            vt0, al0 = vt, a
+        self.vt0 = vt0
+        self.w0 = w0 = v - vt0
+        # pd(n1) = e0 + w0 dt (n1 + 1) / 2 + al0 dt^2 (3 n1 + 1) / 12 = pd0 + n1 pd1, and the
+        # error velocity half a tick on (the knot model's "viability" velocity), base.
+        z = np.multiply(s.kw, w0)
+        z[0] += e0
+        z += s.ka * al0
+        self.pd0, self.base, self.pd1 = z
+        # The state's velocity half a tick on (turning-point check).
+        self.h = v + t.half_dt * a
         # Cruise velocity bounds at tau = (n1 + 1/2) dt: vlo - n1 vslope <= c <= vhi - n1 vslope.
-        self.vc0 = drift = vt0 + (0.5 * dt) * at if accel else vt0
-        self.vlo, self.vhi = -vmax - drift, vmax - drift
-        # The state's velocity half a tick on, and where it is then (turning-point check).
-        self.h = gen._v + (0.5 * dt) * gen._a
-        self.x_half = gen._x + (0.5 * dt) * gen._v
-        self.vslope = dt * at if accel else None
-        # Phase-1 bounds on c: base - n1 lo_rate <= c <= base + n1 hi_rate (|p + at| <= A).
-        self.lo_rate = dt * (amax + at) if accel else dt * amax
-        self.hi_rate = dt * (amax - at) if accel else self.lo_rate
-        # Phase 3: n3 >= u |pd| qpos (pd >= 0, q > 0) or u |pd| qneg.
-        self.qpos = 1.0 / self.hi_rate
-        self.qneg = 1.0 / self.lo_rate
+        if accel:
+            self.vc0 = drift = vt0 + t.half_dt * at
+            n = len(x)
+            off = self.offsets = np.empty((4, 1, n))
+            off[0:2, 0] = self.base
+            np.subtract(s.speeds, drift, out=off[2:4, 0])
+            # lo_rate = dt (A + at), hi_rate = dt (A - at); vslope = dt at.
+            pair = np.multiply(s.signs, at)
+            pair += s.accels
+            pair *= t.dt
+            rates = self.rates = np.empty((4, 1, n))
+            np.multiply(pair, s.flips, out=rates[0:2, 0])
+            np.multiply(t.neg_dt, at, out=rates[2, 0])
+            rates[3] = rates[2]
+            # Phase 3: n3 >= u |pd| qpos (pd >= 0, q > 0) or u |pd| qneg; q = (qneg, qpos).
+            self.q = 1.0 / pair
+        else:
+            self.vc0 = vt
+            self.speeds = s.speeds - vt
+            self.rates, self.q = s.rates, s.qpos
 
 
 class StreamLimits(NamedTuple):
@@ -1019,18 +1077,31 @@ class SetpointGenerator:
             if result is not None:
                 return result
         err = _Errors(self, dt, xt, vt, at, accel)
-        cand, bracket = self._search(err)
-        if bracket is not None:
+        top, bracket = self._search(err)
+        # The candidates (3, K), rows n1, n2, n3: the short plan, then the best of the coarse
+        # pass (all three, or with a fine pass the best only), each also with n3 + 1, then the
+        # fine pass's best three and the same with n3 + 1. (The coarse grid has at least 4
+        # phase-1 lengths, so three best.)
+        if bracket is None:
+            k = top.shape[1]
+            cand = np.empty((3, 1 + 2 * k))
+            cand[:, 1:k + 1] = top
+        else:
             fine, _ = self._search(err, bracket)
-            # The short plans, the coarse best (and its n3 + 1), the fine candidates.
-            k = len(self._small)
-            cand = np.concatenate([cand[:k + 1], cand[k + 3:k + 4], fine[k:]])
-        ok, p, q, ticks = self._evaluate(err, cand[:, 0:1], cand[:, 1:2], cand[:, 2:3])
+            k = fine.shape[1]
+            cand = np.empty((3, 3 + 2 * k))
+            cand[:, 1:3] = top[:, 0:1]
+            cand[2, 2] += 1.0
+            cand[:, 3:k + 3] = fine
+        cand[:, 0] = self._small[0]
+        cand[:, -k:] = cand[:, -2 * k:-k]
+        cand[2, -k:] += 1.0
+        ok, p, q, ticks = self._evaluate(err, cand)
         if not ok.any():
             self._plan = None
             return None
         j = int(np.argmin(np.where(ok, ticks, np.inf)))
-        self._keep(dt, cand[j].tolist(), p[j], q[j])
+        self._keep(dt, cand[:, j].tolist(), p[j], q[j])
         return (p[j] + at if accel else p[j]), float(ticks[j])
 
     def _keep(self, dt, plan, p, q):
@@ -1115,118 +1186,199 @@ class SetpointGenerator:
         self._keep(dt, (n1, n2, n3), p, q if n3 > 0 else p)
         return ap, n1 + n2 + n3 + 1.0
 
-    def _best(self, err, n1):
-        """For phase-1 lengths n1 (K, 1): the fewest ticks of the closed form, with n2, n3."""
-        dt = err.dt
-        pd = err.pd0 + n1 * err.pd1                          # (K, n)
-        lo = err.base - n1 * err.lo_rate
-        hi = err.base + n1 * err.hi_rate
+    def _best(self, err, n1, b, bb):
+        """For phase-1 lengths n1 (K, 1), b = n1 dt and bb = b b (K,): the fewest ticks of the
+        closed form (K,) and the plans (3, K), rows n1, n2, n3."""
+        t, s = err.tick, err.srch
+        pd = n1 * err.pd1                                    # (K, n)
+        pd += err.pd0
+        bounds = np.empty((2,) + pd.shape)                   # lo, hi
+        y = n1 * err.rates
         if err.accel:
-            shift = n1 * err.vslope
-            lo = np.maximum(lo, err.vlo - shift)
-            hi = np.minimum(hi, err.vhi - shift)
+            y += err.offsets
+            np.maximum(y[0], y[2], out=bounds[0])
+            np.minimum(y[1], y[3], out=bounds[1])
         else:
-            lo = np.maximum(lo, err.vlo)
-            hi = np.minimum(hi, err.vhi)
-        # c = -pd u with u = 1 / S > 0 (S the effective cruise time): u's interval per cylinder.
+            y += err.base
+            np.maximum(y[0], err.speeds[0], out=bounds[0])
+            np.minimum(y[1], err.speeds[1], out=bounds[1])
+        # c = -pd u with u = 1 / S > 0 (S the effective cruise time): u's interval per cylinder,
+        # (-hi, -lo) / |pd| where pd >= 0, else (lo, hi) / |pd|: (hi, lo) times -1 / |pd| there.
         mag = np.abs(pd)
-        r = 1.0 / mag
-        pos = pd >= 0
+        pos = np.greater_equal(pd, t.zero)
+        r = np.divide(t.one, mag)
+        np.negative(r, out=r, where=pos)
+        w = np.where(pos, bounds[::-1], bounds)
+        w *= r
         # (0 * inf = NaN where pd = 0 and c = 0 sits on a bound: no constraint, hence fmax.)
-        u_lo = np.maximum(np.fmax.reduce(np.where(pos, -hi, lo) * r, axis=1), 0.0)
-        u_hi = np.fmin.reduce(np.where(pos, -lo, hi) * r, axis=1)
-        mu = (mag * np.where(pos, err.qpos, err.qneg) if err.accel else mag * err.qpos)
-        mu = mu.max(axis=1)                                  # n3 >= u mu
-        n1 = n1[:, 0]
-        b = n1 * dt
-        u = np.minimum(u_hi, 4.0 / (b + np.sqrt(b * b + 8.0 * mu * dt)))   # n2 >= 0 boundary
-        n3 = np.maximum(1.0, np.ceil(u * mu - 1e-9))
-        cap = np.minimum(u_hi, n3 / mu)
-        n2 = np.maximum(0.0, np.ceil(1.0 / (dt * cap) - 0.5 * (n1 + n3) - 1e-9))
-        s = n2 + 0.5 * (n1 + n3)
-        feasible = (1.0 / (dt * s) >= u_lo * (1.0 - 1e-12)) & (u > 0)
-        return np.where(feasible, n1 + n2 + n3 + 1.0, np.inf), n2, n3
+        u_lo = np.maximum(np.fmax.reduce(w[0], axis=1), t.zero)
+        u_hi = np.fmin.reduce(w[1], axis=1)
+        if err.accel:
+            mu = np.where(pos, err.q[1], err.q[0])
+            mu *= mag
+        else:
+            mu = mag * err.q
+        mu = _max(mu, axis=1)                                # n3 >= u mu
+        plans = np.empty((3, len(mu)))
+        plans[0] = n1[:, 0]
+        n1, n2, n3 = plans
+        # n2 >= 0 boundary: u <= 4 / (b + sqrt(b^2 + 8 mu dt)).
+        u = np.multiply(mu, s.dt8)
+        u += bb
+        np.sqrt(u, out=u)
+        u += b
+        np.divide(s.four, u, out=u)
+        np.minimum(u_hi, u, out=u)
+        np.multiply(u, mu, out=n3)
+        n3 -= t.eps
+        np.ceil(n3, out=n3)
+        np.maximum(t.one, n3, out=n3)
+        cap = np.divide(n3, mu)
+        np.minimum(u_hi, cap, out=cap)
+        half = n1 + n3
+        half *= t.half
+        np.multiply(t.dt, cap, out=n2)
+        np.divide(t.one, n2, out=n2)
+        n2 -= half
+        n2 -= t.eps
+        np.ceil(n2, out=n2)
+        np.maximum(t.zero, n2, out=n2)
+        inv = n2 + half                                      # S / dt
+        inv *= t.dt
+        np.divide(t.one, inv, out=inv)
+        feasible = np.greater_equal(inv, u_lo * s.tol)
+        feasible &= np.greater(u, t.zero)
+        ticks = n1 + n2
+        ticks += n3
+        ticks += t.one
+        return np.where(feasible, ticks, s.inf), plans
 
     def _search(self, err, bracket=None):
-        """Candidate plans (K, 3) and the bracket of phase-1 lengths for the fine pass.
+        """The best three plans (3, 3) of one pass, rows n1, n2, n3, and the bracket of phase-1
+        lengths for the fine pass.
 
         Without a bracket: the coarse pass, a geometric grid of phase-1 lengths up to a bound of
         the transition; with one: the fine pass, evenly between its ends. The best three of
         the closed form (and each with one more tick of phase 3) go to the exact check.
         """
-        dt = err.dt
+        dt, s = err.dt, err.srch
         if bracket is None:
             # Bound of the phase-1 length: a crude bound of the whole transition, in ticks
             # (match the velocity, then make up the distance, including the lag of the
             # matching, at the speed left beside the target's).
             amax = self._amax
-            room = np.maximum(self._vmax - np.abs(err.vt), 1e-3 * self._vmax)
-            gap = np.abs(err.e0) + err.w0 * err.w0 / (2.0 * amax)
-            bound = float(np.max(2.0 * np.abs(err.w0) / amax + 2.0 * np.sqrt(gap / amax)
-                                 + gap / room)) / dt + 4.0
+            room = np.maximum(self._vmax - np.abs(err.vt), s.room_min)
+            gap = np.abs(err.e0) + err.w0 * err.w0 / s.amax2
+            bound = float(_max(s.two * np.abs(err.w0) / amax + s.two * np.sqrt(gap / amax)
+                               + gap / room)) / dt + 4.0
             m = int(np.searchsorted(self._grid, bound)) + 1 if math.isfinite(bound) else 73
             m = min(max(m, 2), len(self._grid))
-            index = self._coarse_index.get(m)
-            if index is None:
-                index = np.unique(np.round(np.linspace(0, m - 1, min(m, _COARSE))).astype(int))
-                self._coarse_index[m] = index
-            n1 = self._grid[index]
+            coarse = s.coarse.get(m)
+            if coarse is None:
+                index = self._coarse_index.get(m)
+                if index is None:
+                    index = np.unique(np.round(np.linspace(0, m - 1, min(m, _COARSE))).astype(int))
+                    self._coarse_index[m] = index
+                n1 = self._grid[index]
+                b = n1 * dt
+                coarse = s.coarse[m] = (n1, n1[:, None], b, b * b)
+            n1, col, b, bb = coarse
         else:
             lo_n, hi_n = max(bracket[0], 1.0), max(bracket[1], 1.0)
             n1 = np.round(lo_n + (hi_n - lo_n) * self._unit[:, 0])
-        ticks, n2, n3 = self._best(err, n1[:, None])
+            col, b = n1[:, None], n1 * dt
+            bb = b * b
+        ticks, plans = self._best(err, col, b, bb)
         top = np.argsort(ticks)[:3]
         refine = None
         if bracket is None and math.isfinite(ticks[top[0]]):
             j = int(top[0])
             refine = (n1[j - 1] if j > 0 else 1.0,
                       n1[j + 1] if j + 1 < len(n1) else n1[j] + 2.0)
-        n1, n2, n3 = n1[top], n2[top], n3[top]
-        cand = np.concatenate([self._small, np.stack([n1, n2, n3], axis=1),
-                               np.stack([n1, n2, n3 + 1.0], axis=1)])
-        return cand, refine
+        return plans[:, top], refine
 
-    def _evaluate(self, err, n1, n2, n3):
-        """Exact feasibility of candidate plans (K, 1) each: ok (K,), p, q (K, n), ticks (K,)."""
-        dt = err.dt
-        vmax, amax = self._vmax * (1 + _PLAN_TOL), self._amax * (1 + _PLAN_TOL)
-        ticks = n1 + n2 + n3 + 1.0                                    # (K, 1)
+    def _evaluate(self, err, cand):
+        """Exact feasibility of candidate plans (3, K), rows n1, n2, n3: ok (K,), p, q (K, n),
+        ticks (K,)."""
+        t, s = err.tick, err.srch
+        n1, n2, n3 = cand[:, :, None]                                 # (K, 1) each
+        n12 = n1 + n2
+        ticks = n12 + n3
+        ticks += t.one
         # Knot model (docs/stream.md): p, q the knot error accelerations of phases 1 and 3,
         # c the cruise error velocity; e_N = w_N = 0 gives them in closed form. A plan without
         # a phase 3 (n3 = 0) must already end on the target: its residual is pd.
-        pd = err.pd0 + n1 * err.pd1
-        final = n3 > 0
-        inv_s = np.where(final, 1.0 / (dt * (n2 + 0.5 * (n1 + n3))), 0.0)
-        c = -pd * inv_s
-        p = (c - err.base) * (1.0 / (n1 * dt))
-        q = c * np.where(final, -1.0 / (np.maximum(n3, 1.0) * dt), 0.0)
-        at = err.at
-        if err.accel:
-            acc = p + at
-            ok = (np.abs(acc) <= amax) & (np.abs(q + at) <= amax)
+        pd = n1 * err.pd1
+        pd += err.pd0
+        final = np.greater(n3, t.zero)
+        neg_inv_s = n1 + n3
+        neg_inv_s *= t.half
+        neg_inv_s += n2
+        neg_inv_s *= t.dt
+        np.divide(s.neg_one, neg_inv_s, out=neg_inv_s)
+        c = pd * np.where(final, neg_inv_s, s.neg_zero)               # -pd / S (the same bits)
+        n1_dt = n1 * t.dt
+        p = c - err.base
+        p *= np.divide(t.one, n1_dt)
+        q_s = np.maximum(n3, t.one)
+        q_s *= t.dt
+        np.divide(s.neg_one, q_s, out=q_s)
+        q = c * np.where(final, q_s, t.zero)
+        # The bounds, one row (K, n) each, checked at once below: |value| <= limit rows first,
+        # then the stroke range as -x_end <= -lo and x_end <= hi.
+        at, accel = err.at, err.accel
+        key = (len(ticks), accel)
+        rows = s.scratch.get(key)
+        if rows is None:
+            rows = s.scratch[key] = np.empty((7 if accel else 5,) + pd.shape)
+        if accel:
+            acc = np.add(p, at, out=rows[0])
+            np.add(q, at, out=rows[1])
             # Knot velocities are linear between these: cruise start and end, plan end.
-            v_c = c + (err.vc0 + at * (n1 * dt))
-            ok &= np.abs(v_c) <= vmax
-            ok &= np.abs(c + (err.vc0 + at * ((n1 + n2) * dt))) <= vmax
+            v_c = np.multiply(at, n1_dt, out=rows[2])
+            v_c += err.vc0
+            v_c += c
+            v_e = np.multiply(at, n12 * t.dt, out=rows[3])
+            v_e += err.vc0
+            v_e += c
             # (the target model's own velocity is linear: the end of the plan bounds it)
-            ok &= np.abs(err.vt0 + at * (ticks * dt)) <= vmax
+            v_e = np.multiply(at, ticks * t.dt, out=rows[4])
+            v_e += err.vt0
+            k = 5
         else:
             acc = p
-            v_c = err.vt + c
-            ok = (np.abs(p) <= amax) & (np.abs(q) <= amax) & (np.abs(v_c) <= vmax)
+            np.abs(p, out=rows[0])
+            np.abs(q, out=rows[1])
+            v_c = np.add(err.vt, c, out=rows[2])
+            k = 3
         if err.moving:
-            # Stroke range: the target model at the plan's end.
-            span = (ticks - 1.0) * dt
-            x_end = err.xt + err.vt * span + (0.5 * at) * (span * span)
-            ok &= (x_end >= self._lo) & (x_end <= self._hi)
+            # Stroke range: the target model at the plan's end. (Without at its term is a
+            # zero, which cannot change a comparison.)
+            span = ticks - t.one
+            span *= t.dt
+            x_end = np.multiply(err.vt, span, out=rows[k + 1])
+            x_end += err.xt
+            if accel:
+                x_end += np.multiply(t.half, at) * (span * span)
+            np.negative(x_end, out=rows[k])
+            k += 2
         h = err.h
+        turn_ok = None
         if h.any():
             # Stroke range at the turning point of phase 1 when the initial velocity points
             # away from the cruise (an unavoidable overshoot).
             turn = (h * v_c < 0) & (acc != 0)
             if turn.any():
-                x_turn = err.x_half - (0.5 * h * h) / np.where(turn, acc, 1.0)
-                ok &= ~turn | ((x_turn >= self._lo) & (x_turn <= self._hi))
-        # (NaN or inf in p fails the comparisons above.)
-        ok = ok.all(axis=1) & ((final[:, 0]) | (np.abs(pd).max(axis=1) <= _END_RESIDUAL_M))
+                x_half = self._x + t.half_dt * self._v
+                x_turn = x_half - (0.5 * h * h) / np.where(turn, acc, 1.0)
+                turn_ok = ~turn | ((x_turn >= self._lo) & (x_turn <= self._hi))
+        if accel:
+            np.abs(rows[0:5], out=rows[0:5])
+        else:
+            np.abs(rows[2], out=rows[2])
+        # (NaN or inf in p fails the comparisons.)
+        ok = np.less_equal(rows[:k], s.limits[accel][:k]).all(axis=(0, 2))
+        if turn_ok is not None:
+            ok &= turn_ok.all(axis=1)
+        ok &= final[:, 0] | (_max(np.abs(pd), axis=1) <= _END_RESIDUAL_M)
         return ok, p, q, ticks[:, 0]
