@@ -11,37 +11,27 @@ joint_states. One node in the graph either way: in 'deadline' mode the guidance 
 belong to a callback group that no executor runs (:class:`TakenByTickThread`).
 """
 
-import functools
 import gc
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Accel, PoseStamped, PoseWithCovarianceStamped, TransformStamped, Twist
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 import rclpy.logging
 from rclpy.callback_groups import CallbackGroup
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
 from shield_ik_core import hold_check, machine_from_parameters, NODE_NAME
 from shield_ik_core.schema import ParameterError, ParameterSpec
-from trajectory_msgs.msg import JointTrajectory
-from visualization_msgs.msg import MarkerArray
 
 from .changes import ParameterChanges
-from .controller import PendingStep, RING_COMMANDS, RingChange, TickController
+from .controller import PendingStep, TickController
 from .deadline import DeadlineLoop
 from .declare import current_values, declare_schema
-from .diagnostics import DiagnosticsReporter
-from .markers import machine_markers
-from .messages import diagnostic_array, ring_transform, SetpointMessages
+from .messages import SetpointMessages
+from .node_io import NodeIO
 from .parameters import PARAMETERS
-from .process import init_with_stop_signals, spin_until_stopped, stamp_ns as _ns
-from .qos import INPUT_QOS, RING_QOS, SETPOINT_QOS
+from .process import init_with_stop_signals, spin_until_stopped
 from .realtime import lock_memory
 from .ring_build import build_config
 from .settings import NodeSettings
@@ -176,11 +166,13 @@ class ShieldIkNode(LifecycleNode):
                                           ring_number=values['ring.number'])
         if resume is not None and len(resume) == machine.cylinder_count:
             self._controller.decider.held = resume    # the cylinders stand there still
-        self._reporter = DiagnosticsReporter()
         self._stats = TickStats()
         self._last_logged_state = self._previous_state = self._controller.decider.state
         self._pause = InjectedPause(s.debug_tick_pause_every, s.debug_tick_pause_s)
-        self._create_entities(s)
+        self._io = NodeIO(self, self._controller, self._messages, self._throttle,
+                          TakenByTickThread() if s.tick_mode == 'deadline' else None,
+                          self.on_ring_step)
+        self._publishers_out = self._io.outputs
         if s.lock_memory:
             self._warn_if(lock_memory())
         self.grid = TickGrid(s.period_ns, self._clock.now().nanoseconds)
@@ -197,45 +189,11 @@ class ShieldIkNode(LifecycleNode):
         if s.tick_mode == 'deadline':
             # The node clock without sim time (refused above) is the system clock, which
             # time.time_ns reads as rcl does (CLOCK_REALTIME): no Time object per tick.
-            self._loop = DeadlineLoop(self, time.time_ns, self._takes,
+            self._loop = DeadlineLoop(self, time.time_ns, self._io.takes,
                                       s.realtime_priority, self._warn_if)
             self._loop.start()
         else:
             self._create_tick_timer()
-
-    def _create_entities(self, s):
-        group = TakenByTickThread() if s.tick_mode == 'deadline' else None
-        # (publisher, the SetpointMessages attribute holding its serialized message)
-        self._publishers_out = []
-        if s.output in ('trajectory', 'both'):
-            self._publishers_out.append((self.create_publisher(
-                JointTrajectory, 'cylinder_setpoints', SETPOINT_QOS), 'setpoints'))
-        if s.output in ('commands', 'both'):
-            self._publishers_out.append((self.create_publisher(
-                Float64MultiArray, 'commands', SETPOINT_QOS), 'commands'))
-        self._publishers_out.append((self.create_publisher(
-            JointState, 'cylinder_joint_states', SETPOINT_QOS), 'joint_states'))
-        self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._pub_estimate = self.create_publisher(PoseWithCovarianceStamped, 'estimated_pose',
-                                                   SETPOINT_QOS)
-        self._takes = [(self.create_subscription(
-            PoseStamped, 'target_pose', self.on_target_pose, INPUT_QOS, callback_group=group),
-            self.on_target_pose), (self.create_subscription(
-                Twist, 'target_twist', self.on_target_twist, INPUT_QOS, callback_group=group),
-            self.on_target_twist), (self.create_subscription(
-                Accel, 'target_accel', self.on_target_accel, INPUT_QOS, callback_group=group),
-            self.on_target_accel)]
-        # Feedback runs in the executor (both modes), off the tick's path: the tick reads only
-        # the latest Measurement, one atomic reference.
-        self._sub_feedback = self.create_subscription(JointState, 'joint_states',
-                                                      self.on_joint_states, INPUT_QOS)
-        self._pub_rings = self.create_publisher(TransformStamped, 'ring_transforms', RING_QOS)
-        self._pub_markers = self.create_publisher(MarkerArray, 'machine_markers', 10)
-        self._markers_timer = None
-        self._create_markers_timer(s.markers_period_s)
-        self._ring_services = [self.create_service(
-            Trigger, f'~/ring_build/{step}', functools.partial(self.on_ring_step, step))
-            for step in RING_COMMANDS]
 
     def _teardown(self):
         """Destroy what configure created (idempotent)."""
@@ -250,16 +208,7 @@ class ShieldIkNode(LifecycleNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
-        self._create_markers_timer(0.0)
-        for sub, _ in self._takes:
-            self.destroy_subscription(sub)
-        self.destroy_subscription(self._sub_feedback)
-        for service in self._ring_services:
-            self.destroy_service(service)
-        for pub in [p for p, _ in self._publishers_out] + [self._pub_diagnostics,
-                                                           self._pub_estimate, self._pub_rings,
-                                                           self._pub_markers]:
-            self.destroy_publisher(pub)
+        self._io.destroy()
 
     def _warn_if(self, problem):
         if problem:
@@ -292,7 +241,7 @@ class ShieldIkNode(LifecycleNode):
         settings, machine, names, build = change
         self._logger.info(f'parameters changed: {", ".join(sorted(names))}')
         if 'markers_period_s' in names:
-            self._create_markers_timer(settings.markers_period_s)     # (executor thread)
+            self._io.set_markers_period(settings.markers_period_s)     # (executor thread)
         if self._loop is not None:
             self._controller.request(settings, machine, build=build)
             self._loop.wake()
@@ -342,55 +291,13 @@ class ShieldIkNode(LifecycleNode):
         self.grid.restart(self._settings.period_ns, self._clock.now().nanoseconds)
         self._timer = self.create_timer(self.grid.period_ns * 1e-9, self.on_timer)
 
-    # ------------------------------------------------------------------ inputs
-    def _rejected(self, rejection):
-        if rejection is not None:
-            key = ('rejected', rejection.topic, rejection.reason)
-            if (n := self._throttle(key)) is not None:
-                self._logger.warning(f'rejected {rejection}{suppressed_text(n)}')
-
-    def on_target_pose(self, msg):
-        """A target pose: validated and held (see docs/node.md, bad input)."""
-        p, q = msg.pose.position, msg.pose.orientation
-        self._rejected(self._controller.on_pose(
-            msg.header.frame_id, _ns(msg.header.stamp), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w),
-            self._clock.now().nanoseconds))
-
-    def on_target_twist(self, msg):
-        """v and omega (frame per ``twist_frame``)."""
-        v, w = msg.linear, msg.angular
-        self._rejected(self._controller.on_twist((v.x, v.y, v.z, w.x, w.y, w.z),
-                                                 self._clock.now().nanoseconds))
-
-    def on_target_accel(self, msg):
-        """a and alpha (frame per ``twist_frame``)."""
-        a, b = msg.linear, msg.angular
-        self._rejected(self._controller.on_accel((a.x, a.y, a.z, b.x, b.y, b.z),
-                                                 self._clock.now().nanoseconds))
-
-    def on_joint_states(self, msg):
-        """Measured strokes: validated, held; the pose estimated from them and published."""
-        c = self._controller
-        rejection = c.on_joint_state(msg.name, msg.position, msg.velocity,
-                                     _ns(msg.header.stamp), self._clock.now().nanoseconds)
-        self._rejected(rejection)
-        if rejection is not None or c.estimate is None:
-            return
-        result = c.estimate_pose()
-        if result is None:
-            if (n := self._throttle('no pose estimate')) is not None:
-                self._logger.warning(f'no pose estimate: {c.estimate.error}{suppressed_text(n)}')
-            return
-        stamp = msg.header.stamp if c.feedback.latest.stamp_ns else self._clock.now().to_msg()
-        self._pub_estimate.publish(self._messages.estimate(result, stamp))
-
     # ------------------------------------------------------------------ the ring build
     def on_ring_step(self, step, request, response):
         """``~/ring_build/<step>``: success, or the refusal's reason (nothing changed)."""
         c = self._controller
         if self._loop is None:
             ok, message = c.ring_command(step, self._clock.now().nanoseconds)
-            self._drain_events()
+            self._io.drain_events()
         else:
             # The tick thread owns the build: it answers at the start of its next tick.
             pending = PendingStep()
@@ -400,22 +307,6 @@ class ShieldIkNode(LifecycleNode):
             ok, message = pending.wait(wait_s)
         response.success, response.message = ok, message
         return response
-
-    def _drain_events(self):
-        """Log the ring build's steps; publish each change of reference on ring_transforms."""
-        events = self._controller.events
-        while events:
-            event = events.popleft()
-            if isinstance(event, RingChange):
-                self._pub_rings.publish(ring_transform(event, self._settings.ring_frame_id))
-                self._logger.info(
-                    f'reference changed to ring {event.number}: target_pose in frame '
-                    f"{self._settings.ring_frame_id!r} now means ring {event.number} "
-                    f'(frame {self._settings.ring_frame_id}_{event.number})')
-            elif 'refused' in event:
-                self._logger.warning(event)
-            else:
-                self._logger.info(event)
 
     # ------------------------------------------------------------------ the tick
     def on_timer(self):
@@ -439,7 +330,7 @@ class ShieldIkNode(LifecycleNode):
             # Write time without a second clock read: now_ns was read just after start.
             self._stats.written(now_ns + time.perf_counter_ns() - start, for_ns)
         if self._controller.events:
-            self._drain_events()
+            self._io.drain_events()
         for topic in self._controller.expired:
             if (n := self._throttle(('stale', topic))) is not None:
                 self._logger.warning(f'{topic} stale: using zero{suppressed_text(n)}')
@@ -474,39 +365,12 @@ class ShieldIkNode(LifecycleNode):
             self._loop = None
 
     # ------------------------------------------------------------------ diagnostics
-    def _create_markers_timer(self, period_s):
-        """The machine_markers timer (none for 0), in the executor: the picture takes about
-        1.5 ms, never in the tick thread. Made anew at a change: the period counts from it."""
-        if self._markers_timer is not None:
-            self.destroy_timer(self._markers_timer)
-            self._markers_timer = None
-        if period_s:
-            self._markers_timer = self.create_timer(period_s, self.on_markers_timer)
-
-    def on_markers_timer(self):
-        """Publish machine_markers."""
-        self._pub_markers.publish(machine_markers(
-            self._controller.picture(), self._settings.ring_frame_id,
-            self._clock.now().to_msg()))
-
     def publish_diagnostics(self, stamp_ns):
-        """Publish the five status reports: inputs, feasibility, timing, stroke sensors, ring
-        build."""
+        """Publish the five status reports (docs/node.md, diagnostics); the next is due one
+        diagnostics period on."""
         self._diagnostics_last_ns = stamp_ns
         self.diagnostics_due_ns = stamp_ns + int(self._settings.diagnostics_period_s * 1e9)
-        now = self._clock.now()
-        c, s, reporter = self._controller, self._settings, self._reporter
-        reports = (reporter.inputs(c.inputs, c.decider.state, now.nanoseconds),
-                   reporter.feasibility(c.decider, c.following, c.lifecycle),
-                   reporter.timing(self._stats, s.rate_hz,
-                                   s.trajectory_lead_s if s.output != 'commands' else None,
-                                   c.in_force()),
-                   reporter.sensors(c.feedback, c.estimate, s, now.nanoseconds),
-                   reporter.ring_build(c.picture()))
-        msg = diagnostic_array(reports, now.to_msg(), self.get_name(),
-                               self.get_fully_qualified_name(),
-                               f'shield thrust mechanism ({c.machine.cylinder_count} cylinders)')
-        self._pub_diagnostics.publish(msg)
+        self._io.publish_diagnostics(self._stats)
 
     # ------------------------------------------------------------------ shutdown
     def destroy_node(self):

@@ -14,6 +14,7 @@ PACKAGE_DIR = Path(__file__).resolve().parents[1] / 'shield_ik_ros'
 #: The modules that may import rclpy at import time, each because it is ROS plumbing itself.
 ROS_MODULES = frozenset((
     'node',             # the lifecycle node: parameters, topics, timers; its decisions are logic
+    'node_io',          # the node's publishers, subscriptions and services (message types)
     'qos',              # rclpy QoS profiles of the topics, shared by the node and the tools
     'process',          # signal flag and spin loop of every executable (rclpy executor)
     'deadline',         # the deadline tick thread: takes messages from rclpy subscriptions
