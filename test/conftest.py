@@ -71,3 +71,21 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if 'ros' in item.fixturenames:
             item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=1))
+
+
+_RERUN_FAILURES = []
+
+
+def pytest_runtest_logreport(report):
+    """Keep the failure that each rerun retried: a rerun means a race, to be found and fixed."""
+    if report.outcome == 'rerun':
+        _RERUN_FAILURES.append(report)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Print each retried failure (rerunfailures itself names the test only)."""
+    if _RERUN_FAILURES:
+        terminalreporter.section('failures that were rerun')
+        for report in _RERUN_FAILURES:
+            terminalreporter.write_line(f'{report.nodeid} ({report.when}):')
+            terminalreporter.write_line(str(report.longrepr)[-4000:])

@@ -55,12 +55,13 @@ class NodeIO:
         self._pub_estimate = node.create_publisher(PoseWithCovarianceStamped, 'estimated_pose',
                                                    SETPOINT_QOS)
         #: (subscription, callback) of the guidance topics, for the deadline tick to take
-        self.takes = [(node.create_subscription(topic_type, topic, callback, INPUT_QOS,
-                                                callback_group=group), callback)
-                      for topic_type, topic, callback in (
-                          (PoseStamped, 'target_pose', self.on_target_pose),
-                          (Twist, 'target_twist', self.on_target_twist),
-                          (Accel, 'target_accel', self.on_target_accel))]
+        self.takes = [
+            (node.create_subscription(PoseStamped, 'target_pose', self.on_target_pose,
+                                      INPUT_QOS, callback_group=group), self.on_target_pose),
+            (node.create_subscription(Twist, 'target_twist', self.on_target_twist,
+                                      INPUT_QOS, callback_group=group), self.on_target_twist),
+            (node.create_subscription(Accel, 'target_accel', self.on_target_accel,
+                                      INPUT_QOS, callback_group=group), self.on_target_accel)]
         # Feedback runs in the executor (both modes), off the tick's path: the tick reads only
         # the latest Measurement, one atomic reference.
         self._sub_feedback = node.create_subscription(JointState, 'joint_states',

@@ -246,10 +246,17 @@ def _tool_parameters(exe):
 
 
 def _topics(exe):
-    """({topic: type} published, {topic: type} subscribed) by create_* calls in its module."""
-    path = Path(importlib.util.find_spec(_tool_module(exe)).origin)
+    """({topic: type} published, {topic: type} subscribed) by create_* calls in its module and
+    in the package modules it imports (the node's topics are in node_io.py)."""
+    module = _tool_module(exe)
+    trees = [ast.parse(Path(importlib.util.find_spec(module).origin).read_text(encoding='utf-8'))]
+    package = module.rsplit('.', 1)[0]
+    for node in list(trees[0].body):
+        if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
+            spec = importlib.util.find_spec(f'{package}.{node.module}')
+            trees.append(ast.parse(Path(spec.origin).read_text(encoding='utf-8')))
     found = {'create_publisher': {}, 'create_subscription': {}}
-    for call in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+    for call in (c for tree in trees for c in ast.walk(tree)):
         if isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute) \
                 and call.func.attr in found and len(call.args) >= 2 \
                 and isinstance(call.args[1], ast.Constant):
