@@ -153,11 +153,16 @@ def test_stamped_ramp_with_velocities_is_tracked_closely(hydraulics):
                                                 stamp=now))
     start = len(probe.joint_states)
 
-    def after_a_second():
-        return [s for s in probe.joint_states[start:] if stamp_ns(s) - t0 > 1.0e9]
-    # 50 states past the first second (the settling), however long a loaded machine takes.
-    assert probe.spin_until(lambda: len(after_a_second()) >= 50, every=send, period_s=0.02)
-    states = after_a_second()
+    def settled():
+        # The settling is counted from the first state that moved: on a loaded machine the
+        # first point can arrive late, with the ramp already some way off (caught up at the
+        # speed limit, then the first-order lag's decay).
+        states = probe.joint_states[start:]
+        moved = next((stamp_ns(s) for s in states if abs(s.position[0] - 0.2) > 1e-9), None)
+        return [] if moved is None else [s for s in states if stamp_ns(s) - moved > 2.0e9]
+    # 50 states past the settling, however long a loaded machine takes.
+    assert probe.spin_until(lambda: len(settled()) >= 50, every=send, period_s=0.02)
+    states = settled()
     t = np.array([stamp_ns(s) - t0 for s in states]) * 1e-9
     error = np.array([s.position for s in states]) - (0.2 + np.outer(t, speed))
     # Each point is due at its stamp and extrapolated with its velocity: the cylinders ride the

@@ -132,13 +132,18 @@ def test_one_node_in_the_graph_owns_every_topic_under_a_remapped_name(ros, tmp_p
         def graph():
             return [(n, ns) for n, ns in probe.node.get_node_names_and_namespaces()
                     if ns == f'/{namespace}' and not n.startswith('probe_')]
+        want_subs = {f'/{namespace}/target_pose', f'/{namespace}/target_twist',
+                     f'/{namespace}/target_accel', f'/{namespace}/joint_states'}
+        want_pubs = {f'/{namespace}/cylinder_setpoints', f'/{namespace}/cylinder_joint_states',
+                     '/diagnostics', f'/{namespace}/estimated_pose'}
+
+        def owned():
+            # Discovery is incremental: wait for every topic, not just the first one seen.
+            found = _topics(probe, namespace)
+            return found is not None and want_subs <= found[0] and want_pubs <= found[1]
         assert probe.spin_until(lambda: graph() == [('thrust_ik', f'/{namespace}')]
-                                and _topics(probe, namespace), timeout=TIMEOUT_S), graph()
-        subs, pubs = _topics(probe, namespace)
-        assert {f'/{namespace}/target_pose', f'/{namespace}/target_twist',
-                f'/{namespace}/target_accel', f'/{namespace}/joint_states'} <= subs
-        assert {f'/{namespace}/cylinder_setpoints', f'/{namespace}/cylinder_joint_states',
-                '/diagnostics', f'/{namespace}/estimated_pose'} <= pubs
+                                and owned(), timeout=TIMEOUT_S), (graph(),
+                                                                   _topics(probe, namespace))
         probe.spin_until(lambda: False, timeout=1.0)
         assert graph() == [('thrust_ik', f'/{namespace}')]     # still one
     finally:
@@ -152,5 +157,4 @@ def _topics(probe, namespace):
         pubs = probe.node.get_publisher_names_and_types_by_node('thrust_ik', f'/{namespace}')
     except Exception:  # noqa: BLE001 - not discovered yet
         return None
-    names = ({n for n, _ in subs}, {n for n, _ in pubs})
-    return names if f'/{namespace}/target_pose' in names[0] else None
+    return {n for n, _ in subs}, {n for n, _ in pubs}
