@@ -1,8 +1,10 @@
 """``shield_ik_node``: fixed-rate stroke, velocity and acceleration setpoints from guidance.
 
-The ROS wiring only: lifecycle, parameter declarations, message conversion, the timer or the
-deadline thread, publishing. Every decision is the ROS-free :class:`~.controller.TickController`
-(docs/architecture.md). Topics, parameters, QoS and semantics: docs/node.md.
+The ROS wiring only: lifecycle, parameter declarations, the timer or the deadline thread,
+publishing the setpoints; the topics and services of a configuration, and the conversion of
+their messages, are :class:`~.node_io.NodeIO`. Every decision is the ROS-free
+:class:`~.controller.TickController` (docs/architecture.md). Topics, parameters, QoS and
+semantics: docs/node.md.
 
 Two tick modes (``tick_mode``): 'timer', an rclpy timer whose callbacks share the executor with
 the input subscriptions; 'deadline', a tick thread that sleeps to absolute deadlines, takes the
