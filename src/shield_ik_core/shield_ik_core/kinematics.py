@@ -34,14 +34,13 @@ from typing import Optional
 import numpy as np
 
 from .machine import RATE_TOLERANCE, STROKE_TOLERANCE_M
-from .motion import extrapolate, rotation_exp_one, Target
+from .motion import extrapolate, extrapolate_one, Target
 from .rotations import check_quaternion, matrix_from_quaternion, QUATERNION_NORM_TOLERANCE
 
 __all__ = ['STROKE_TOLERANCE_M', 'RATE_TOLERANCE', 'ROTATION_TOLERANCE', 'IKSolution',
            'Violation', 'solve', 'solve_ahead', 'paper_stroke_accelerations', 'strokes',
-           'tail_gaps',
-           'as_rotation', 'ring_from_shield', 'rotation_entries', 'LIMITS', 'INPUT_LIMIT',
-           'MAX_INPUT_MAGNITUDE']
+           'tail_gaps', 'as_rotation', 'ring_from_shield', 'rotation_entries', 'LIMITS',
+           'INPUT_LIMIT', 'MAX_INPUT_MAGNITUDE']
 
 
 #: Limit names used in :class:`Violation` (besides :data:`INPUT_LIMIT`): the per-cylinder ones
@@ -1154,19 +1153,12 @@ def solve_ahead(machine, target, dt):
     if type(p) is type(v) is type(a) is type(w) is type(alpha) is np.ndarray \
             and p.shape == v.shape == a.shape == w.shape == alpha.shape == (3,) \
             and p.dtype == v.dtype == a.dtype == w.dtype == alpha.dtype == _FLOAT:
-        half = 0.5 * dt * dt               # extrapolate's one-target arithmetic, unchanged
-        (px, py, pz), (vx, vy, vz), (ax, ay, az) = p.tolist(), v.tolist(), a.tolist()
-        (wx, wy, wz), (bx, by, bz) = w.tolist(), alpha.tolist()
-        increment = rotation_exp_one(wx * dt + bx * half, wy * dt + by * half,
-                                      wz * dt + bz * half)
-        # (the matrix product stays numpy's: its rounding is extrapolate's)
-        rot = rotation_entries(increment @ target.rotation, QUATERNION_NORM_TOLERANCE)
+        position, rotation, velocity, angular_velocity, acceleration, angular_acceleration = \
+            extrapolate_one(target, dt)                     # extrapolate's own arithmetic
+        rot = rotation_entries(rotation, QUATERNION_NORM_TOLERANCE)
         if rot is not None:
-            sol = _single(machine, _tables(machine),
-                          (px + vx * dt + ax * half, py + vy * dt + ay * half,
-                           pz + vz * dt + az * half), rot,
-                          (vx + ax * dt, vy + ay * dt, vz + az * dt),
-                          (wx + bx * dt, wy + by * dt, wz + bz * dt), (ax, ay, az), (bx, by, bz))
+            sol = _single(machine, _tables(machine), position, rot, velocity, angular_velocity,
+                          acceleration, angular_acceleration)
             if sol is not None:
                 return sol
     return solve(machine, extrapolate(target, dt))

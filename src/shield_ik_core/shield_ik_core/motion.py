@@ -15,7 +15,7 @@ import numpy as np
 from .rotations import skew
 
 __all__ = ['Target', 'rotation_exp', 'rotation_exp_one', 'rotation_log', 'extrapolate',
-           'twist_from_poses', 'derivatives_from_samples']
+           'extrapolate_one', 'twist_from_poses', 'derivatives_from_samples']
 
 _FLOAT_MAX = sys.float_info.max
 
@@ -187,21 +187,12 @@ def extrapolate(target, dt):
     """
     p, v, a = target.position, target.velocity, target.acceleration
     w, alpha = target.angular_velocity, target.angular_acceleration
-    half = 0.5 * dt * dt
     if p.shape == v.shape == a.shape == w.shape == alpha.shape == (3,):
-        # One target (the node's tick) in Python floats: cheaper than numpy's per-call cost,
-        # and float arithmetic overflows to inf without a warning.
-        (px, py, pz), (vx, vy, vz), (ax, ay, az) = p.tolist(), v.tolist(), a.tolist()
-        (wx, wy, wz), (bx, by, bz) = w.tolist(), alpha.tolist()
-        increment = rotation_exp_one(wx * dt + bx * half, wy * dt + by * half,
-                                      wz * dt + bz * half)
-        return Target(
-            position=np.array([px + vx * dt + ax * half, py + vy * dt + ay * half,
-                               pz + vz * dt + az * half]),
-            rotation=increment @ target.rotation,
-            velocity=np.array([vx + ax * dt, vy + ay * dt, vz + az * dt]),
-            angular_velocity=np.array([wx + bx * dt, wy + by * dt, wz + bz * dt]),
-            acceleration=a, angular_acceleration=alpha)
+        position, rotation, velocity, angular_velocity, _, _ = extrapolate_one(target, dt)
+        return Target(position=np.array(position), rotation=rotation,
+                      velocity=np.array(velocity), angular_velocity=np.array(angular_velocity),
+                      acceleration=a, angular_acceleration=alpha)
+    half = 0.5 * dt * dt
     with np.errstate(all='ignore'):         # overflow gives inf or NaN, as above
         return Target(
             position=p + v * dt + a * half,
@@ -209,6 +200,38 @@ def extrapolate(target, dt):
             velocity=v + a * dt,
             angular_velocity=w + alpha * dt,
             acceleration=a, angular_acceleration=alpha)
+
+
+def extrapolate_one(target, dt):
+    """:func:`extrapolate` of one target (fields of shape (3,)), in Python floats.
+
+    The arithmetic :func:`extrapolate` itself wraps in arrays, for a caller that goes on in
+    floats (:func:`~shield_ik_core.solve_ahead`, the node's per-tick solve): cheaper than
+    numpy's per-call cost, and float arithmetic overflows to inf without a warning.
+
+    Parameters
+    ----------
+    target : Target
+        One target: every field of shape (3,) (the rotation (3, 3)).
+    dt : float
+        Time ahead (s), finite.
+
+    Returns
+    -------
+    position, rotation, velocity, angular_velocity, acceleration, angular_acceleration
+        Tuples of three floats; the rotation an ndarray (3, 3). The accelerations are the
+        target's, held.
+    """
+    half = 0.5 * dt * dt
+    (px, py, pz), (vx, vy, vz) = target.position.tolist(), target.velocity.tolist()
+    (ax, ay, az), (wx, wy, wz) = target.acceleration.tolist(), target.angular_velocity.tolist()
+    bx, by, bz = target.angular_acceleration.tolist()
+    increment = rotation_exp_one(wx * dt + bx * half, wy * dt + by * half, wz * dt + bz * half)
+    return ((px + vx * dt + ax * half, py + vy * dt + ay * half, pz + vz * dt + az * half),
+            increment @ target.rotation,
+            (vx + ax * dt, vy + ay * dt, vz + az * dt),
+            (wx + bx * dt, wy + by * dt, wz + bz * dt),
+            (ax, ay, az), (bx, by, bz))
 
 
 def twist_from_poses(position0, rotation0, position1, rotation1, dt):

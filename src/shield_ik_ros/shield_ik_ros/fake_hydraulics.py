@@ -12,7 +12,6 @@ arrival + ``time_from_start`` (the joint_trajectory_controller's meaning); the c
 the point extrapolated with its velocity and acceleration. Parameters and faults: docs/tools.md.
 """
 
-
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
