@@ -83,9 +83,12 @@ def test_markers_period_takes_effect_from_the_change_and_0_stops_them(launch):
         count = len(arrivals)
         probe.spin_until(lambda: False, timeout=seconds, every=guidance)
         return len(arrivals) == count
-    assert probe.spin_until(lambda: arrivals, every=guidance), proc.output()
-    namespaces = {m.ns for m in arrivals[-1].markers}
-    assert {'rings', 'shield', 'cylinders', 'tail_gap', 'label'} <= namespaces
+    # Markers made before the first pose arrived have no shield to draw: wait for one with
+    # the whole picture.
+    whole = {'rings', 'shield', 'cylinders', 'tail_gap', 'label'}
+    assert probe.spin_until(lambda: arrivals and whole <= {m.ns for m in arrivals[-1].markers},
+                            every=guidance), (proc.output(),
+                                              [{m.ns for m in a.markers} for a in arrivals])
     # 30 s in force: none for 3 s (0.2 s would have sent about 15).
     assert all(r.successful for r in set_parameters(
         probe, [Parameter('markers_period_s', value=30.0)]))
