@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Why the node's tick costs 2-3x its tight-loop time: the tick starts cold. A script, not a test.
 
-Two measurements, each in interleaved rounds, medians:
+Two measurements, each in interleaved rounds, medians, and a split of the second:
 
 (a) a toy of 14 numpy calls on (27,) arrays against the same arithmetic in a Python loop over
     the 27 elements: in a tight loop, and called once per period at 1 kHz and at 100 Hz,
@@ -9,7 +9,11 @@ Two measurements, each in interleaved rounds, medians:
 (b) ``TickController.step`` (ROS-free, the node's tick without messages) on the Eq. 37
     guidance at 10 Hz, ticking at 1 kHz and at 100 Hz on the real clock, sleeping to each
     deadline, or spinning to it (the CPU never idles), with its main parts timed inside:
-    ``solve_ahead``, the generator's ``step_setpoint`` and the output guard's ``admits``.
+    ``solve_ahead``, the generator's ``step_setpoint`` and the output guard's ``admits``;
+    timed after a warm-up of WARMUP_S, once the stream has caught up with the target;
+(c) the ticks of (b), sleeping, by what the stream did in them: tracked the target, re-solved
+    the remainder of its transition plan, or searched a new plan (after a guidance update the
+    plan did not predict). Their shares and percentiles show which ticks make the p99.
 
 Usage: ``python bench/bench_cold_start.py [--seconds 8] [--rounds 3] [--out FILE]``
 (default output bench/results_cold_start.md). Run in the project environment
@@ -48,6 +52,9 @@ ARRAYS = [RNG.uniform(1.0, 2.0, N) for _ in range(6)]
 LISTS = [a.tolist() for a in ARRAYS]
 SCRATCH = np.empty(N)
 TAKE = np.array([0, 5, 7])
+#: Untimed start of (b): the stream starts at rest at the first target's strokes and catches up
+#: with the moving Eq. 37 target in about 8 s; until then every tick is a transition.
+WARMUP_S = 10.0
 
 
 def toy_numpy():
@@ -125,6 +132,16 @@ class Parts:
         setattr(owner, name, timed)
         self._undo.append((owner, name, original))
 
+    def mark(self, owner, name, ran):
+        """Wrap a method to add ``name`` to the set ``ran`` when it runs (untimed)."""
+        original = getattr(owner, name)
+
+        def marked(*args, **kwargs):
+            ran.add(name)
+            return original(*args, **kwargs)
+        setattr(owner, name, marked)
+        self._undo.append((owner, name, original))
+
     def restore(self):
         for owner, name, original in reversed(self._undo):
             setattr(owner, name, original)
@@ -144,8 +161,18 @@ def make_controller(rate_hz):
     return machine, c
 
 
+def tick_kind(ran, status):
+    """What the stream did in a tick, a row of (c)."""
+    if '_search' in ran:
+        return 'full plan search'
+    if '_warm' in ran:
+        return 'plan re-solved'
+    return status.state.name.lower().replace('_', ' ')
+
+
 def tick_times(rate_hz, spin, seconds):
-    """Per-part ns lists of TickController.step at ``rate_hz`` on the real clock."""
+    """Per-part ns lists of TickController.step at ``rate_hz`` on the real clock; the step's
+    times also by tick kind, under the keys ``('kind', name)``."""
     machine, c = make_controller(rate_hz)
     trajectory = paper_trajectory(np.arange(0.0, 50.0, 0.1), machine=machine)
     parts = Parts()
@@ -153,27 +180,36 @@ def tick_times(rate_hz, spin, seconds):
     parts.wrap(SetpointGenerator, 'step_setpoint', 'step_setpoint')
     parts.wrap(OutputGuard, 'admits', 'guard admits (each)')
     step = parts.times['TickController.step']
+    ran = set()
+    parts.mark(SetpointGenerator, '_search', ran)
+    parts.mark(SetpointGenerator, '_warm', ran)
     period = int(1e9 / rate_hz)
     start = deadline = time.monotonic_ns()
     next_guidance, k = start, 0
-    warm_until = start + 2_000_000_000
+    warm_until = start + int(WARMUP_S * 1e9)
     try:
-        while deadline - start < (seconds + 2.0) * 1e9:
+        while deadline - start < (seconds + WARMUP_S) * 1e9:
             deadline += period
             wait(deadline, spin)
             now = time.monotonic_ns()
             if now >= next_guidance:        # the executor's part, not timed
+                # Stamped when due and received now, as the node receives fake_guidance's
+                # samples: after their stamp. (Stamped on receipt, after the wake-up, a pose
+                # would be dated one wake-up latency late: a small jump each sample.)
                 t = trajectory.target(k % len(trajectory.times))
                 k += 1
                 c.on_twist((*t.velocity, *t.angular_velocity), now)
                 c.on_accel((*t.acceleration, *t.angular_acceleration), now)
-                c.on_pose(c.settings.ring_frame_id, now, tuple(t.position),
+                c.on_pose(c.settings.ring_frame_id, next_guidance, tuple(t.position),
                           tuple(quaternion_from_matrix(t.rotation)), now)
                 next_guidance += 100_000_000
                 now = time.monotonic_ns()
+            ran.clear()
             t0 = time.perf_counter_ns()
-            c.step(now, deadline, period)
-            step.append(time.perf_counter_ns() - t0)
+            result = c.step(now, deadline, period)
+            elapsed = time.perf_counter_ns() - t0
+            step.append(elapsed)
+            parts.times['kind', tick_kind(ran, result.status)].append(elapsed)
             if now < warm_until:
                 for times in parts.times.values():
                     times.clear()
@@ -229,6 +265,9 @@ def main():
         '',
         '## (b) TickController.step on the Eq. 37 guidance, sleeping or spinning to each deadline',
         '',
+        f'Timed after {WARMUP_S:g} s, once the stream (started at rest) has caught up with the '
+        'moving target.',
+        '',
         '| part | 1 kHz, sleep | 1 kHz, spin | 100 Hz, sleep | 100 Hz, spin |',
         '|---|---|---|---|---|',
     ]
@@ -236,6 +275,25 @@ def main():
     for part in ('TickController.step', 'solve_ahead', 'step_setpoint', 'guard admits (each)'):
         cells = ' | '.join(f'{median_us(ticks[c][part]):.1f}' for c in columns)
         lines.append(f'| {part} | {cells} |')
+    lines += [
+        '',
+        '## (c) The ticks of (b), sleeping, by what the stream did',
+        '',
+        'Share of the ticks, and percentiles of TickController.step in each kind, us.',
+        '',
+        '| rate | ticks | share | p50 | p99 |',
+        '|---|---|---|---|---|',
+    ]
+    for rate, label in ((1000.0, '1 kHz'), (100.0, '100 Hz')):
+        times = ticks[rate, False]
+        kinds = {key[1]: v for key, v in times.items() if isinstance(key, tuple) and v}
+        total = sum(len(v) for v in kinds.values())
+        for name, values in sorted(kinds.items(), key=lambda kv: -len(kv[1])):
+            p50, p99 = np.percentile(values, [50, 99]) / 1000.0
+            lines.append(f'| {label} | {name} | {100.0 * len(values) / total:.2f} % | '
+                         f'{p50:.1f} | {p99:.1f} |')
+        p50, p99 = np.percentile(times['TickController.step'], [50, 99]) / 1000.0
+        lines.append(f'| {label} | all | 100 % | {p50:.1f} | {p99:.1f} |')
     text = '\n'.join(lines) + '\n'
     with open(args.out, 'w', encoding='utf-8') as fh:
         fh.write(text)
