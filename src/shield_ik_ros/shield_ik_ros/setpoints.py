@@ -96,8 +96,9 @@ class SetpointDecider:
         self._last_stamp_ns = None
         self._last_dt = None
         self._start_unsent = False    # the start sample is the next setpoint (bumpless)
-        self._rest = np.zeros(setpoint.shape[1])
-        self._rest.flags.writeable = False
+        # A target at rest: row 0 written per tick, rows 1 and 2 zero for ever (no per-tick
+        # allocation on the ring-build and frozen paths).
+        self._at_rest = np.zeros(setpoint.shape)
         self.machine = machine
         self.restart()
 
@@ -240,8 +241,8 @@ class SetpointDecider:
                 gen.set_limits(speeds, self.machine.limit_bounds.max_accel)
             if stop is not None:
                 return self._stop(stop, dt)
-            return self._follow(np.array((targets, self._rest, self._rest)), dt,
-                                TickState.RING_BUILD)
+            self._at_rest[0] = targets
+            return self._follow(self._at_rest, dt, TickState.RING_BUILD)
         except Exception as exc:  # noqa: BLE001 - as tick(): the cylinders get a setpoint
             self.fault = f'{type(exc).__name__}: {exc}'
             self.state = TickState.HOLD_FAULT
@@ -273,7 +274,8 @@ class SetpointDecider:
     def _follow(self, setpoint, dt, state, frozen=False):
         """Stream toward ``setpoint`` (3, n) (``frozen``: its strokes, at rest)."""
         if frozen:
-            setpoint = np.array((setpoint[0], self._rest, self._rest))
+            self._at_rest[0] = setpoint[0]
+            setpoint = self._at_rest
         guard = self.guard
         if not guard.admits(setpoint):
             self.infeasible = None
