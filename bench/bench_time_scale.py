@@ -14,8 +14,9 @@ the rates scaled). Either way the target's strokes run ahead of the stream. For 
 
 Limits 0.1 m/s, 0.02 m/s^2, 100 Hz. In (a) each run is repeated with the target pre-scaled as
 the node's scale_speed does (the same stream to rounding: both use time_scale). Every stream is
-checked with stream_violations (the violations at 0.9 and 0.95 are the tracking defect of
-test_stream's strict xfail, on the tick the target passes the speed limit).
+checked with stream_violations (none since the tracking check refuses a non-viable target:
+before, margins 0.9 and 0.95 broke the stroke step on the tick the target passed the speed
+limit).
 
 Usage: ``python bench/bench_time_scale.py``
 """

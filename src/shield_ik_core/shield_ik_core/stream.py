@@ -520,8 +520,8 @@ class SetpointGenerator:
         self._plan_dt = None     # its tick
         self._expect = None      # its next knot's error acceleration (n,)
         self._new = None         # the pending limits (set_limits), or None
-        self._buf = np.empty((7, n))
-        self._inv = np.empty((7, n))
+        self._buf = np.empty((8, n))
+        self._inv = np.empty((8, n))
         self._inv_dt = None      # the dt of _inv: the last tick's (s)
         self._dt = None          # the last tick's, kept when _inv is invalidated
         self._use(limits, limits)
@@ -818,9 +818,12 @@ class SetpointGenerator:
 
     def _step(self, dt, target):
         """The step toward ``target`` (3, n), its shape checked by the callers."""
-        # Every rule for the target as the next output, in one (7, n) buffer of
-        # |value| / bound: steps, consistency (docs/stream.md), speed, accel, range. A
-        # non-finite input fails it too, and is then named by _checked.
+        # Every rule for the target as the next output, in one (8, n) buffer of
+        # |value| / bound: steps, consistency (docs/stream.md), speed, accel, range, and
+        # viability: |vt + at dt / 2| <= max_speed, so that coasting from it keeps every rule.
+        # (A knot on the speed limit still accelerating has no next knot within max_speed
+        # dt: every one breaks the stroke step by up to max_accel dt^2 / 6.) A non-finite
+        # input fails it too, and is then named by _checked.
         b, inv = self._buf, self._bounds(dt)
         state = self._block
         with np.errstate(all='ignore'):
@@ -831,6 +834,8 @@ class SetpointGenerator:
             b[2:4] += b[0:2]
             b[4:6] = target[1:3]
             np.subtract(target[0], self._mid, out=b[6])
+            np.multiply(target[2], 0.5 * dt, out=b[7])
+            b[7] += target[1]
             np.abs(b, out=b)
             b *= inv
             if _max(b, axis=None) <= 1.0:
@@ -841,7 +846,7 @@ class SetpointGenerator:
                 if self._new is not None:
                     self._settle(dt)
                 return sample
-            in_limits = _max(b[4:], axis=None) <= 1.0
+            in_limits = _max(b[4:7], axis=None) <= 1.0
             xt, vt, at = target
             if not in_limits:
                 self._checked('target_strokes', xt)
@@ -935,6 +940,7 @@ class SetpointGenerator:
             inv[4] = 1.0 / (self._vmax * (1 + _RATE_TOL))
             inv[5] = 1.0 / (self._amax * (1 + _RATE_TOL))
             inv[6] = 1.0 / (self._half + STEP_TOLERANCE_M)
+            inv[7] = inv[4]
             # Cylinders this far inside the range can always stop in it (no range check).
             margin = vmax * vmax / (2.0 * amax) + 3.0 * vmax * dt
             self._safe = (lo_f + margin, hi_f - margin)

@@ -552,11 +552,10 @@ def test_a_smooth_target_that_accelerates_is_joined_exactly():
     np.testing.assert_array_equal(out['x'][-1], target(len(out['t']) - 1)[0])
 
 
-@pytest.mark.xfail(strict=True, reason='known defect: tracking admits a knot on the speed limit '
-                   'that accelerates beyond it (v + a dt / 2 > max_speed, not viable); no next '
-                   'knot then keeps the stroke step within max_speed dt (by up to max_accel '
-                   'dt^2 / 6, here 3e-9 m); a fix costs the tracking check one row')
 def test_tracking_up_to_the_speed_limit_while_accelerating_keeps_every_rule():
+    # A knot on the speed limit that still accelerates (v + a dt / 2 > max_speed) has no next
+    # knot within max_speed dt: every one breaks the stroke step by up to max_accel dt^2 / 6
+    # (here 3e-9 m). Tracking admits only viable targets, from which coasting keeps every rule.
     dt, vmax, accel = 0.01, 0.1, 0.01
     gen = SetpointGenerator(vmax, 0.02, -10.0, 10.0, n=1)
     v0 = vmax - 5 * accel * dt           # on the limit after 5 ticks, then beyond it
@@ -567,7 +566,10 @@ def test_tracking_up_to_the_speed_limit_while_accelerating_keeps_every_rule():
 
     gen.reset(*target(0))
     out = run(gen, dt, target, 20, stop_when_tracking=False)
-    assert out['modes'][5] is StreamMode.TRACKING and out['v'][5, 0] == pytest.approx(vmax)
+    assert out['modes'][4] is StreamMode.TRACKING        # v + a dt / 2 = 0.09995 m/s: viable
+    np.testing.assert_array_equal(out['x'][4], target(4)[0])
+    assert out['modes'][5] is StreamMode.TRANSITION      # on the limit, accelerating: refused
+    assert np.all(np.abs(out['v'] + 0.5 * dt * out['a']) <= vmax * (1 + 1e-9))
     assert_safe(gen, out)
 
 

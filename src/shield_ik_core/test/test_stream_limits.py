@@ -7,7 +7,7 @@ stream rules on every consecutive pair against the limits in force when the pair
 
 import math
 
-from hypothesis import event, given, note, settings, strategies as st
+from hypothesis import event, example, given, note, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -397,6 +397,16 @@ def limit_changes(draw):
 
 @settings(max_examples=60, deadline=None)
 @given(case=limit_changes())
+# A random run's case: max_accel falls to a third mid catch-up, so the stream passes the target
+# (4 mm ahead) and its new plan reverses to fall back behind it, with no limits pending: a
+# reversal of the plan's own, not of the braking onto new limits.
+@example(case=(1, np.array([0.06314077]), np.array([0.04049119]), np.array([0.00841204]), 0.01,
+               296, [(0, np.array([0.01641944]), np.array([0.02395176]), None),
+                     (0, np.array([0.15567381]), np.array([0.05625464]), None),
+                     (0, np.array([0.04489156]), np.array([0.0832506]), None),
+                     (130, np.array([0.02944936]), np.array([0.01413202]), None),
+                     (251, np.array([0.02718548]), np.array([0.0199939]), 35.15993566780755)],
+               [0]))
 def test_random_limit_changes_at_random_times_keep_every_rule(case):
     n, vmax, amax, vt, dt, ticks, changes, stops = case
     note(repr((n, vmax.tolist(), amax.tolist(), vt.tolist(), dt, ticks, changes, stops)))
@@ -427,4 +437,7 @@ def test_random_limit_changes_at_random_times_keep_every_rule(case):
                 deadline = None
     faults = rec.violations(dt)
     assert faults == [], faults[:3]
-    assert len(rec.sign_changes()) == 0, rec.sign_changes()[:3]
+    # Braking onto new limits never reverses a cylinder (the plan itself may, after the
+    # limits made it pass a moving target).
+    braking = [(k, i) for k, i in rec.sign_changes() if rec.pending[k] or rec.pending[k + 1]]
+    assert braking == [], braking[:3]
