@@ -61,6 +61,8 @@ _RATE_TOL = 1e-9
 #: divides small differences of strokes, which rounds at about 1e-16 m / error. The knot is then
 #: clipped onto the limits exactly (docs/stream.md).
 _PLAN_TOL = 1e-6
+#: Rounding of a re-solved plan's knot accelerations, in ulps of the strokes over dt^2 (_warm).
+_ROUNDING_ULPS = 8.0
 #: :func:`time_scale` brings a motion onto this fraction of the limits. Both users (the
 #: generator's transition, the node's scale_speed) hand the generator a scaled target whose
 #: strokes run ahead of the stream, which the plan follows with the room V - k v beside it:
@@ -319,7 +321,7 @@ class _Tick:
 
     __slots__ = ('key', 'dt', 'neg_dt', 'half_dt', 'half_dt2', 'dt2', 'dt2_3', 'dt2_6', 'k6',
                  'half', 'one', 'zero', 'eps', 'third', 'amax_dt', 'xv', 'x1', 'v1', 'rows',
-                 'views', 'expect_limit', 'search')
+                 'views', 'expect_limit', 'accel_limit', 'search')
 
     def __init__(self, dt):
         self.search = None       # the full search's _Search, made on its first use
@@ -970,6 +972,15 @@ class SetpointGenerator:
                           self._inv_speed, self._inv_speed])
         limit = np.ones((5, self.n))
         limit[0] = t.expect_limit
+        # The knot accelerations of a re-solved plan carry the rounding of the strokes
+        # themselves (an ulp of |x|, divided by the plan's tick times, at least dt^2): a few
+        # ulps over max_accel is the same plan, which _advance clips onto the limit. At 1 kHz
+        # on a 2 m stroke that is 2e-7 of 0.02 m/s^2, but at 0.2 ms ticks near a plan's end
+        # it exceeded the plan tolerance, and the plan was searched anew (rejoining late).
+        size_m = np.maximum(np.abs(self._lo), np.abs(self._hi))
+        t.accel_limit = 1.0 + float(np.max(_ROUNDING_ULPS * np.spacing(size_m) / (dt * dt)
+                                           * self._inv_accel))
+        limit[1:3] = t.accel_limit
         size, over = np.empty((5, self.n)), np.empty((5, self.n), dtype=bool)
         t.views = {k: (check[:k], size[:k], scale[:k], limit[:k], over[:k]) for k in (2, 4, 5)}
         self._tick = t
@@ -1186,7 +1197,7 @@ class SetpointGenerator:
         if np.count_nonzero(np.greater(size, limit, out=over)):
             # A bound is broken, unless NaN in its row: the row maxima decide, as always.
             m = size.max(axis=1)
-            if (m[0] > t.expect_limit or max(m[1], m[2] if n3 > 0 else 0.0) > 1.0
+            if (m[0] > t.expect_limit or max(m[1], m[2] if n3 > 0 else 0.0) > t.accel_limit
                     or (m[3:] > 1.0).any()):
                 return None
         self._keep(dt, (n1, n2, n3), p, q if n3 > 0 else p)

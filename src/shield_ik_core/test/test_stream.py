@@ -573,15 +573,12 @@ def test_tracking_up_to_the_speed_limit_while_accelerating_keeps_every_rule():
     assert_safe(gen, out)
 
 
-@pytest.mark.xfail(strict=True, reason='known defect: near the end of a plan its re-solve rounds '
-                   'beyond the plan tolerance (1e-6 of max_accel) for a sub-micrometre jump, the '
-                   'plan is searched anew, and the stream rejoins two ticks late after a 0.9 nm '
-                   'overshoot; a wider tolerance slows the catch-up test above, so the fix is in '
-                   'how the re-solve is accepted, not in the tolerance')
 def test_a_sub_micrometre_jump_keeps_its_first_plan():
     # Found by hypothesis in test_every_transition_is_safe_rejoins_exactly_and_keeps_its_plan
     # (a random run; CI draws derandomized examples): a 0.45 um jump from rest, dt = 0.18 ms.
-    # Four ticks before the end the re-solved phase-1 knot is 1.09e-6 over max_accel.
+    # Four ticks before the end the re-solved phase-1 knot is 1.09e-6 over max_accel: the
+    # rounding of strokes near 1.2 m over dt^2, which the re-solve now allows (the plan kept,
+    # the knot clipped onto the limit); the stream searched anew before, and rejoined late.
     vmax, amax, x0, jump = 0.25, 0.0625, 1.2308741296858083, -4.527857782454809e-07
     dt = ruckig_duration(np.array([-jump]), np.zeros(1), np.array([vmax]), np.array([amax]),
                          np.zeros(1)) / 30
@@ -592,3 +589,4 @@ def test_a_sub_micrometre_jump_keeps_its_first_plan():
     gen.reset(np.array([x0]))
     first = gen.step(dt, [x0 + jump], [0.0], [0.0])
     assert tracking_tick(out) == 1 + round(first.remaining_s / dt)      # 31, not 33
+    assert out['x'][:, 0].min() >= x0 + jump - np.spacing(x0)           # no 0.9 nm overshoot
