@@ -1094,6 +1094,16 @@ class SetpointGenerator:
             if result is not None:
                 return result
         err = _Errors(self, dt, xt, vt, at, accel)
+        if self._plan is not None and self._plan_dt != dt:
+            # A tick of another length (a missed tick, a new rate): the last plan's phases in
+            # whole ticks of this dt, exactly checked (_evaluate), before a full search. One
+            # missed tick cost two full searches in a row (the longer tick, then the next one
+            # back on the old dt), each several ticks' work: a chain of late ticks. Back on the
+            # old dt the regridded plan served in every case tested; on a coarser grid it
+            # serves in phase 1 and the cruise, not in a final phase braking at max_accel.
+            result = self._pick(err, self._regridded(dt))
+            if result is not None:
+                return result
         top, bracket = self._search(err)
         # The candidates (3, K), rows n1, n2, n3: the short plan, then the best of the coarse
         # pass (all three, or with a fine pass the best only), each also with n3 + 1, then the
@@ -1113,13 +1123,33 @@ class SetpointGenerator:
         cand[:, 0] = self._small[0]
         cand[:, -k:] = cand[:, -2 * k:-k]
         cand[2, -k:] += 1.0
+        return self._pick(err, cand)
+
+    def _pick(self, err, cand):
+        """The feasible candidate plan (3, K) with the fewest ticks, kept; (knot acceleration
+        a1, planned ticks), or None (no plan kept) if none is feasible."""
         ok, p, q, ticks = self._evaluate(err, cand)
         if not ok.any():
             self._plan = None
             return None
         j = int(np.argmin(np.where(ok, ticks, np.inf)))
-        self._keep(dt, cand[:, j].tolist(), p[j], q[j])
-        return (p[j] + at if accel else p[j]), float(ticks[j])
+        self._keep(err.dt, cand[:, j].tolist(), p[j], q[j])
+        return (p[j] + err.at if err.accel else p[j]), float(ticks[j])
+
+    def _regridded(self, dt):
+        """Candidates (3, K) for the last plan's remainder (n1, n2, n3) in ticks of ``dt``: the
+        same phase durations, each count rounded down and up, phases 1 and 3 also one (and
+        phase 3 two) ticks longer: a bang-bang plan needs the room on a coarser grid. Phase 1
+        has at least one tick, phase 3 only if the plan has one."""
+        ratio = self._plan_dt / dt
+        n1, n2, n3 = (n * ratio for n in self._plan)
+        up1, up3 = math.ceil(n1), math.ceil(n3)
+        cand = np.array(np.meshgrid(
+            (max(1.0, math.floor(n1)), max(1.0, up1), max(1.0, up1) + 1.0),
+            (math.floor(n2), math.ceil(n2)),
+            (max(1.0, math.floor(n3)), max(1.0, up3), max(1.0, up3) + 1.0, max(1.0, up3) + 2.0)
+            if n3 > 0 else (0.0,), indexing='ij'), dtype=float)
+        return cand.reshape(3, -1)
 
     def _keep(self, dt, plan, p, q):
         """Store the plan's remainder (n1, n2, n3) after this tick and the knot it expects next.

@@ -1,0 +1,149 @@
+"""A tick of another length in the middle of a transition (a missed tick, a new rate).
+
+The plan's phases are tried in whole ticks of the new dt (exactly checked) before a full
+search: back on the old dt after a missed tick that served in every case here, on a coarser
+grid in phase 1 and the cruise, on a ten times finer one in most cases.
+The stream stays safe and rejoins the target at about the time the plan said. (One missed tick
+used to cost two full searches in a row: the longer tick, then the one back on the old dt.)
+"""
+
+from hypothesis import given, note, settings, strategies as st
+import numpy as np
+import pytest
+
+from shield_ik_core.stream import SetpointGenerator, StreamMode, stream_violations
+
+N = 27
+X0 = np.linspace(0.8, 1.2, N)
+JUMP = np.linspace(-0.02, 0.03, N)
+ZERO = np.zeros(N)
+
+
+def transition(dts, target=lambda t: X0 + JUMP):
+    """Steps of the given lengths from rest at X0 toward ``target(t)`` (at rest); the output
+    times, samples and the number of full plan searches at each step."""
+    gen = SetpointGenerator(0.1, 0.02, 0.0, 2.15, n=N)
+    gen.reset(X0)
+    searches = []
+    search = gen._search
+
+    def counted(err, bracket=None):
+        searches[-1] += bracket is None          # a full search: its coarse pass
+        return search(err, bracket)
+    gen._search = counted
+    t, times, samples = 0.0, [0.0], [gen.reset(X0)]
+    for dt in dts:
+        searches.append(0)
+        t += dt
+        samples.append(gen.step(dt, target(t), ZERO, ZERO))
+        times.append(t)
+    return gen, np.array(times), samples, searches
+
+
+def assert_safe(gen, times, samples):
+    x, v, a = (np.array([getattr(s, name) for s in samples])
+               for name in ('strokes', 'velocities', 'accelerations'))
+    assert stream_violations(times, x, v, a, gen.max_speed, gen.max_accel, gen.stroke_min,
+                             gen.stroke_max) == []
+
+
+def rejoined_at(times, samples):
+    return next(t for t, s in zip(times, samples) if s.mode is StreamMode.TRACKING)
+
+
+@pytest.mark.parametrize('missed_at', [5, 20, 100, 150, 200, 230])
+def test_a_missed_tick_costs_at_most_one_search_and_keeps_the_arrival(missed_at):
+    dt = 0.01
+    steady = [dt] * 600
+    _, times, samples, _ = transition(steady)
+    planned = rejoined_at(times, samples)
+    assert planned > 2.3                                 # the whole range is mid transition
+    dts = steady[:missed_at] + [2 * dt] + steady[missed_at + 2:]
+    gen, times, samples, searches = transition(dts)
+    assert_safe(gen, times, samples)
+    assert searches[0] == 1                              # the first plan
+    assert searches[missed_at + 1] == 0                  # back on dt: the plan regridded
+    early = missed_at < 100                              # phase 1 (accelerating)
+    assert sum(searches) == (1 if early else searches[missed_at] + 1) <= 2
+    assert samples[missed_at].mode is StreamMode.TRANSITION
+    assert abs(rejoined_at(times, samples) - planned) <= 2 * dt
+    np.testing.assert_allclose(samples[-1].strokes, X0 + JUMP, rtol=0, atol=1e-12)
+
+
+def test_a_finer_rate_mid_transition_keeps_the_plan_mostly():
+    fast, slow = 0.001, 0.01
+    _, times, samples, _ = transition([slow] * 600)
+    planned = rejoined_at(times, samples)
+    kept = 0
+    for at in (10, 50, 100, 150, 200, 230):
+        gen, times, samples, searches = transition([slow] * at + [fast] * 6000)
+        assert_safe(gen, times, samples)
+        assert sum(searches) <= 2
+        kept += sum(searches) == 1                       # the first plan only
+        assert abs(rejoined_at(times, samples) - planned) <= 2 * slow
+    assert kept >= 4                                     # (4 of the 6 when written)
+
+
+def test_a_coarser_rate_mid_transition_is_safe_and_arrives():
+    fast, slow = 0.001, 0.01
+    _, times, samples, _ = transition([fast] * 6000)
+    planned = rejoined_at(times, samples)
+    for at in (100, 1000, 2000):
+        gen, times, samples, searches = transition([fast] * at + [slow] * 600)
+        assert_safe(gen, times, samples)
+        assert sum(searches) <= 2
+        assert abs(rejoined_at(times, samples) - planned) <= 2 * slow
+
+
+def test_a_plan_the_new_tick_cannot_keep_is_searched_anew():
+    """The target jumps back at the longer tick: no regridded plan gets there within
+    max_accel, so the stream searches a new one, and stays safe."""
+    dt = 0.01
+    dts = [dt] * 100 + [2 * dt] + [dt] * 900
+    jump_back = sum(dts[:101]) - 1e-9
+
+    def target(t):
+        return X0 + (JUMP if t < jump_back else -JUMP)
+    gen, times, samples, searches = transition(dts, target)
+    assert_safe(gen, times, samples)
+    assert searches[100] == 1 and sum(searches) == 2
+    np.testing.assert_allclose(samples[-1].strokes, X0 - JUMP, rtol=0, atol=1e-12)
+
+
+@st.composite
+def missed_ticks(draw):
+    n = draw(st.integers(1, 12))
+    rng = np.random.default_rng(draw(st.integers(0, 2 ** 32 - 1)))
+    vmax, amax = rng.uniform(0.02, 0.2, n), rng.uniform(0.005, 0.05, n)
+    x0 = rng.uniform(0.5, 1.5, n)
+    jump = rng.normal(0.0, 0.01, n)
+    vt = rng.uniform(-0.5, 0.5, n) * vmax * draw(st.sampled_from([0.0, 1.0]))
+    dt = draw(st.sampled_from([0.001, 0.01]))
+    # Each tick 1, 2 or 3 grid periods long (missed ticks), at a drawn rate of misses.
+    miss = draw(st.sampled_from([0.01, 0.05, 0.3]))
+    steps = rng.choice([1, 2, 3], size=4000, p=[1 - miss, 0.7 * miss, 0.3 * miss])
+    return n, vmax, amax, x0, jump, vt, dt, steps
+
+
+@settings(max_examples=40, deadline=None)
+@given(case=missed_ticks())
+def test_missed_ticks_in_any_transition_keep_every_rule_and_rejoin(case):
+    n, vmax, amax, x0, jump, vt, dt, steps = case
+    note(repr((n, vmax.tolist(), amax.tolist(), x0.tolist(), jump.tolist(), vt.tolist(), dt)))
+    zero = np.zeros(n)
+
+    def run(ticks):
+        gen = SetpointGenerator(vmax, amax, 0.0, 2.15)
+        out = [gen.reset(x0)]
+        t, times = 0.0, [0.0]
+        for k in ticks:
+            t += k * dt
+            out.append(gen.step(k * dt, x0 + jump + vt * t, vt, zero))
+            times.append(t)
+        return gen, np.array(times), out
+    _, times, samples = run(np.ones(len(steps), dtype=int))
+    planned = rejoined_at(times, samples)
+    gen, times, samples = run(steps)
+    assert_safe(gen, times, samples)
+    assert rejoined_at(times, samples) <= 1.1 * planned + 10 * dt
+    assert samples[-1].mode is StreamMode.TRACKING
