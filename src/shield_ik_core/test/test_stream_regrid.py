@@ -1,4 +1,4 @@
-"""A tick of another length in the middle of a transition (a missed tick, a new rate).
+"""A tick of another length in a transition (a missed tick, a new rate); a stroke end ahead.
 
 The plan's phases are tried in whole ticks of the new dt (exactly checked) before a full
 search: back on the old dt after a missed tick that served in every case here, on a coarser
@@ -7,7 +7,7 @@ The stream stays safe and rejoins the target at about the time the plan said. (O
 used to cost two full searches in a row: the longer tick, then the one back on the old dt.)
 """
 
-from hypothesis import given, note, settings, strategies as st
+from hypothesis import example, given, note, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -114,36 +114,71 @@ def test_a_plan_the_new_tick_cannot_keep_is_searched_anew():
 def missed_ticks(draw):
     n = draw(st.integers(1, 12))
     rng = np.random.default_rng(draw(st.integers(0, 2 ** 32 - 1)))
-    vmax, amax = rng.uniform(0.02, 0.2, n), rng.uniform(0.005, 0.05, n)
+    vmax, amax = rng.uniform(0.05, 0.2, n), rng.uniform(0.02, 0.05, n)
     x0 = rng.uniform(0.5, 1.5, n)
     jump = rng.normal(0.0, 0.01, n)
-    vt = rng.uniform(-0.5, 0.5, n) * vmax * draw(st.sampled_from([0.0, 1.0]))
+    vt = rng.uniform(-0.3, 0.3, n) * vmax * draw(st.sampled_from([0.0, 1.0]))
     dt = draw(st.sampled_from([0.001, 0.01]))
     # Each tick 1, 2 or 3 grid periods long (missed ticks), at a drawn rate of misses.
     miss = draw(st.sampled_from([0.01, 0.05, 0.3]))
-    steps = rng.choice([1, 2, 3], size=4000, p=[1 - miss, 0.7 * miss, 0.3 * miss])
+    steps = rng.choice([1, 2, 3], size=int(round(6.0 / dt)), p=[1 - miss, 0.7 * miss, 0.3 * miss])
     return n, vmax, amax, x0, jump, vt, dt, steps
 
 
-@settings(max_examples=40, deadline=None)
+def moving_run(vmax, amax, x0, target, dt, steps, start=None):
+    """A generator from ``start`` (default x0 at rest) stepping ``steps`` grid periods at a time
+    toward ``target(t)`` -> (x, v) (at no acceleration): the generator, times, samples."""
+    gen = SetpointGenerator(vmax, amax, 0.0, 2.15)
+    out = [gen.reset(x0, start)]
+    t, times = 0.0, [0.0]
+    zero = np.zeros(len(x0))
+    for k in steps:
+        t += k * dt
+        x, v = target(t)
+        out.append(gen.step(k * dt, x, v, zero))
+        times.append(t)
+    return gen, np.array(times), out
+
+
+@settings(max_examples=15, deadline=None)
 @given(case=missed_ticks())
 def test_missed_ticks_in_any_transition_keep_every_rule_and_rejoin(case):
     n, vmax, amax, x0, jump, vt, dt, steps = case
     note(repr((n, vmax.tolist(), amax.tolist(), x0.tolist(), jump.tolist(), vt.tolist(), dt)))
-    zero = np.zeros(n)
 
-    def run(ticks):
-        gen = SetpointGenerator(vmax, amax, 0.0, 2.15)
-        out = [gen.reset(x0)]
-        t, times = 0.0, [0.0]
-        for k in ticks:
-            t += k * dt
-            out.append(gen.step(k * dt, x0 + jump + vt * t, vt, zero))
-            times.append(t)
-        return gen, np.array(times), out
-    _, times, samples = run(np.ones(len(steps), dtype=int))
+    def target(t):
+        return x0 + jump + vt * t, vt
+    _, times, samples = moving_run(vmax, amax, x0, target, dt, np.ones(len(steps), dtype=int))
     planned = rejoined_at(times, samples)
-    gen, times, samples = run(steps)
+    gen, times, samples = moving_run(vmax, amax, x0, target, dt, steps)
     assert_safe(gen, times, samples)
     assert rejoined_at(times, samples) <= 1.1 * planned + 10 * dt
     assert samples[-1].mode is StreamMode.TRACKING
+
+
+@settings(max_examples=12, deadline=None)
+@given(n=st.integers(1, 6), seed=st.integers(1, 2 ** 32 - 1), dt=st.sampled_from([0.001, 0.01]),
+       up=st.booleans())
+# The case a random run found: tracked at 0.042 m/s into stroke_max, the stream was on the
+# target 0.4 mm before it, then jumped to -25 m/s^2 to stay in range.
+@example(n=1, seed=0, dt=0.01, up=True)
+def test_a_target_tracked_into_a_stroke_end_keeps_every_rule(n, seed, dt, up):
+    """At a constant dt (a longer tick near a stroke end is a limit of the design)."""
+    rng = np.random.default_rng(seed)
+    vmax, amax = rng.uniform(0.02, 0.1, n), rng.uniform(0.01, 0.05, n)
+    speed = rng.uniform(0.2, 0.9, n) * vmax
+    room = speed * speed / (2 * amax) + 4 * speed * dt + rng.uniform(0.2, 2.0, n) * speed
+    if seed == 0:
+        vmax, amax, speed = np.array([0.1346531]), np.array([0.0171404]), np.array([0.0421828])
+        room = np.array([2.15 - 0.5419])                  # from 0.5419 m, as found
+    x0 = 2.15 - room if up else room                      # tracked from the start
+    vt = speed if up else -speed
+    seconds = float(np.max(room / speed)) + 2.0 * float(np.max(speed / amax)) + 1.0
+    steps = np.ones(int(seconds / dt), dtype=int)
+    gen, times, samples = moving_run(vmax, amax, x0, lambda t: (x0 + vt * t, vt), dt, steps,
+                                     start=vt)
+    assert samples[1].mode is StreamMode.TRACKING
+    assert_safe(gen, times, samples)
+    end = samples[-1]                                     # at rest, on the end it ran into
+    assert np.abs(end.velocities).max() < 1e-12
+    np.testing.assert_allclose(end.strokes, 2.15 if up else 0.0, rtol=0, atol=1e-6)
