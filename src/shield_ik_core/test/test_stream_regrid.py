@@ -154,9 +154,9 @@ def test_missed_ticks_in_any_transition_keep_every_rule_and_rejoin(case):
     gen, times, samples = moving_run(vmax, amax, x0, target, dt, steps)
     assert_safe(gen, times, samples)
     if miss <= 0.05:
-        # Later, not stuck: in 40 random cases with 1-30 % missed, at most 10 % later (16 %
-        # with a full search at every new dt). With 30 % missed a moving target may not be
-        # rejoined within the run: every rule still holds.
+        # Later, not stuck: with 5 % of the ticks missed a transition took up to 11 % longer in
+        # a sample of 40 cases (the same order with a full search at every new dt). With 30 %
+        # missed, a moving target may not be rejoined at all: every rule still holds.
         assert rejoined_at(times, samples) <= 1.3 * planned + 30 * dt
         assert samples[-1].mode is StreamMode.TRACKING
 
