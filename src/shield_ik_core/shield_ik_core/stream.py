@@ -840,7 +840,7 @@ class SetpointGenerator:
             b[7] += target[1]
             np.abs(b, out=b)
             b *= inv
-            if _max(b, axis=None) <= 1.0 and self._stoppable(dt, target):
+            if _max(b, axis=None) <= 1.0 and self._stoppable(dt, target, b[6]):
                 self._plan = None
                 lo3, hi3, _, _ = self._clips
                 sample = self._set_block(np.minimum(np.maximum(target, lo3), hi3),
@@ -928,17 +928,16 @@ class SetpointGenerator:
                              f'(cylinder {i + 1})')
         return arr
 
-    def _stoppable(self, dt, target):
+    def _stoppable(self, dt, target, centred):
         """True if every cylinder of the target knot (3, n) can still stop in the stroke range
         at max_accel (the working limits). Far from the range ends this holds by itself; near
         one, a target tracked at speed into it would leave no knot that stops in range within
         max_accel (the knot after it broke max_accel by orders of magnitude to stay in range).
+        ``centred`` is the tracking check's range row, ``|xt - mid| / (half + tol)``.
         """
-        _, _, lo, hi = self._safe
-        x = target[0]
-        if np.count_nonzero((x >= lo) & (x <= hi)) == self.n:
+        if np.count_nonzero(centred <= self._safe[2]) == self.n:
             return True
-        xs = _stop_point(dt, x, target[1], target[2], self._amax)
+        xs = _stop_point(dt, target[0], target[1], target[2], self._amax)
         return np.count_nonzero((xs >= self._lo - STEP_TOLERANCE_M)
                                 & (xs <= self._hi + STEP_TOLERANCE_M)) == self.n
 
@@ -959,9 +958,10 @@ class SetpointGenerator:
             inv[7] = inv[4]
             # Cylinders this far inside the range can always stop in it (no range check).
             margin = vmax * vmax / (2.0 * amax) + 3.0 * vmax * dt
-            # The same for the tracking check (_stoppable), with the working limits.
+            # The same for the tracking check (_stoppable), with the working limits, as a
+            # bound on its range row (inv[6] times |xt - mid|): no second comparison per tick.
             work = self._vmax * self._vmax / (2.0 * self._amax) + 3.0 * self._vmax * dt
-            self._safe = (lo_f + margin, hi_f - margin, self._lo + work, self._hi - work)
+            self._safe = (lo_f + margin, hi_f - margin, (self._half - work) * inv[6])
             self._inv_dt = dt
         return self._inv
 
@@ -1030,7 +1030,7 @@ class SetpointGenerator:
         # Then into [-A, A]: lo >= -A and hi <= A already, so only -A can still bind.
         a1 = np.maximum(np.minimum(np.maximum(a1, lo), hi), self._neg_accel)
         drift = x0 + t.dt * v0 + t.dt2_3 * a0
-        safe_lo, safe_hi, _, _ = self._safe
+        safe_lo, safe_hi, _ = self._safe
         vmax_f, amax_f, lo_f, hi_f = self._lim
         x1, v1 = t.x1, t.v1                      # rows of t.xv: one finiteness check
         if np.count_nonzero((x0 >= safe_lo) & (x0 <= safe_hi)) != n:

@@ -19,11 +19,11 @@ JUMP = np.linspace(-0.02, 0.03, N)
 ZERO = np.zeros(N)
 
 
-def transition(dts, target=lambda t: X0 + JUMP):
-    """Steps of the given lengths from rest at X0 toward ``target(t)`` (at rest); the output
-    times, samples and the number of full plan searches at each step."""
-    gen = SetpointGenerator(0.1, 0.02, 0.0, 2.15, n=N)
-    gen.reset(X0)
+def run(vmax, amax, x0, target, dts, start=None):
+    """A generator from ``x0`` (velocities ``start``, default at rest) stepping ``dts`` (s)
+    toward ``target(t)`` -> (x, v), at no acceleration: the generator, the output times and
+    samples, and the number of full plan searches at each step."""
+    gen = SetpointGenerator(vmax, amax, 0.0, 2.15)
     searches = []
     search = gen._search
 
@@ -31,13 +31,20 @@ def transition(dts, target=lambda t: X0 + JUMP):
         searches[-1] += bracket is None          # a full search: its coarse pass
         return search(err, bracket)
     gen._search = counted
-    t, times, samples = 0.0, [0.0], [gen.reset(X0)]
+    t, times, samples = 0.0, [0.0], [gen.reset(x0, start)]
+    zero = np.zeros(len(x0))
     for dt in dts:
         searches.append(0)
         t += dt
-        samples.append(gen.step(dt, target(t), ZERO, ZERO))
+        x, v = target(t)
+        samples.append(gen.step(dt, x, v, zero))
         times.append(t)
     return gen, np.array(times), samples, searches
+
+
+def transition(dts, target=lambda t: X0 + JUMP):
+    """``run`` from rest at X0 toward ``target(t)`` at rest (0.1 m/s, 0.02 m/s^2)."""
+    return run(np.full(N, 0.1), np.full(N, 0.02), X0, lambda t: (target(t), ZERO), dts)
 
 
 def assert_safe(gen, times, samples):
@@ -125,21 +132,6 @@ def missed_ticks(draw):
     return n, vmax, amax, x0, jump, vt, dt, miss, steps
 
 
-def moving_run(vmax, amax, x0, target, dt, steps, start=None):
-    """A generator from ``start`` (default x0 at rest) stepping ``steps`` grid periods at a time
-    toward ``target(t)`` -> (x, v) (at no acceleration): the generator, times, samples."""
-    gen = SetpointGenerator(vmax, amax, 0.0, 2.15)
-    out = [gen.reset(x0, start)]
-    t, times = 0.0, [0.0]
-    zero = np.zeros(len(x0))
-    for k in steps:
-        t += k * dt
-        x, v = target(t)
-        out.append(gen.step(k * dt, x, v, zero))
-        times.append(t)
-    return gen, np.array(times), out
-
-
 @settings(max_examples=15, deadline=None)
 @given(case=missed_ticks())
 def test_missed_ticks_in_any_transition_keep_every_rule_and_rejoin(case):
@@ -149,9 +141,9 @@ def test_missed_ticks_in_any_transition_keep_every_rule_and_rejoin(case):
 
     def target(t):
         return x0 + jump + vt * t, vt
-    _, times, samples = moving_run(vmax, amax, x0, target, dt, np.ones(len(steps), dtype=int))
+    _, times, samples, _ = run(vmax, amax, x0, target, np.full(len(steps), dt))
     planned = rejoined_at(times, samples)
-    gen, times, samples = moving_run(vmax, amax, x0, target, dt, steps)
+    gen, times, samples, _ = run(vmax, amax, x0, target, steps * dt)
     assert_safe(gen, times, samples)
     if miss <= 0.05:
         # Later, not stuck: with 5 % of the ticks missed a transition took up to 11 % longer in
@@ -180,8 +172,8 @@ def test_a_target_tracked_into_a_stroke_end_keeps_every_rule(n, seed, dt, up):
     vt = speed if up else -speed
     seconds = float(np.max(room / speed)) + 2.0 * float(np.max(speed / amax)) + 1.0
     steps = np.ones(int(seconds / dt), dtype=int)
-    gen, times, samples = moving_run(vmax, amax, x0, lambda t: (x0 + vt * t, vt), dt, steps,
-                                     start=vt)
+    gen, times, samples, _ = run(vmax, amax, x0, lambda t: (x0 + vt * t, vt), steps * dt,
+                                 start=vt)
     assert samples[1].mode is StreamMode.TRACKING
     assert_safe(gen, times, samples)
     end = samples[-1]                                     # at rest, on the end it ran into
