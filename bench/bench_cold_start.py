@@ -281,7 +281,7 @@ def main():
         '',
         'Share of the ticks, and percentiles of TickController.step in each kind, us.',
         '',
-        '| rate | ticks | share | p50 | p99 |',
+        '| rate | kind | share | p50 | p99 |',
         '|---|---|---|---|---|',
     ]
     for rate, label in ((1000.0, '1 kHz'), (100.0, '100 Hz')):
