@@ -78,6 +78,13 @@ _FALLBACK_SPEED_FRACTION = 0.8
 #: A plan without a final phase is accepted if it ends this close to the target (m).
 _END_RESIDUAL_M = 1e-12
 _COARSE = 12          # geometric grid of phase-1 lengths, first pass
+#: Near a stroke end every knot can still stop in the range if the next tick is this many times
+#: as long as this one (a missed tick; the random runs of test_stream_regrid.py: three times). Judged with this tick's dt alone, a tracked knot
+#: 8 um from unstoppable, then a tick of 3 ms at 1 kHz, left no knot within max_accel: the
+#: stream reached the end at speed and jumped to 160 x max_accel to stay in range.
+_LATE_TICKS = 2.0
+#: Fractions of the way from the braking knot to the wanted one tried near a stroke end (_advance).
+_CREEP = np.array([0.5, 0.2, 0.05, 0.01, 0.0])[:, None]
 #: ndarray.max() without its Python wrapper (the same reduction, NaN propagates): the tick's path.
 _max = np.maximum.reduce
 _FINE = 8             # second pass, between the neighbours of the best
@@ -310,6 +317,18 @@ def _stop_point(dt, x, v, a, amax, tick=None, amax_dt=None):
     # Knots: a, then m1 knots of d, then 0 (the knot-model sum of docs/stream.md).
     return x + v * (ticks * t.dt) + t.dt2 * (a * (t.half * (ticks - t.third))
                                              + d * (m1 * ticks - (t.half * m1) * ticks))
+
+
+def _stops_in(dt, x, v, a, amax, lo, hi, tick=None, amax_dt=None):
+    """Mask of the cylinders of knot (x, v, a) that stop within [lo, hi] braking at ``amax``,
+    whether the next tick is ``dt`` long or ``_LATE_TICKS`` times as long (see there)."""
+    xs = _stop_point(dt, x, v, a, amax, tick, amax_dt)
+    late = _LATE_TICKS * dt
+    # The way a longer tick adds toward either end before the braking knot: its velocity and
+    # its acceleration toward that end (at rest, none: the stream still reaches the end).
+    up = np.maximum(v, 0.0) + np.maximum(a, 0.0) * late
+    down = np.minimum(v, 0.0) + np.minimum(a, 0.0) * late
+    return (xs + down * late >= lo) & (xs + up * late <= hi)
 
 
 class _Tick:
@@ -937,9 +956,9 @@ class SetpointGenerator:
         """
         if np.count_nonzero(centred <= self._safe[2]) == self.n:
             return True
-        xs = _stop_point(dt, target[0], target[1], target[2], self._amax)
-        return np.count_nonzero((xs >= self._lo - STEP_TOLERANCE_M)
-                                & (xs <= self._hi + STEP_TOLERANCE_M)) == self.n
+        return np.count_nonzero(_stops_in(dt, target[0], target[1], target[2], self._amax,
+                                          self._lo - STEP_TOLERANCE_M,
+                                          self._hi + STEP_TOLERANCE_M)) == self.n
 
     def _bounds(self, dt):
         """1 / bound of each row of the tracking check, for this dt (cached)."""
@@ -957,10 +976,12 @@ class SetpointGenerator:
             inv[6] = 1.0 / (self._half + STEP_TOLERANCE_M)
             inv[7] = inv[4]
             # Cylinders this far inside the range can always stop in it (no range check).
-            margin = vmax * vmax / (2.0 * amax) + 3.0 * vmax * dt
+            # (The next tick may be _LATE_TICKS as long: so many ticks at speed, two more.)
+            margin = vmax * vmax / (2.0 * amax) + (_LATE_TICKS + 2.0) * vmax * dt
             # The same for the tracking check (_stoppable), with the working limits, as a
             # bound on its range row (inv[6] times |xt - mid|): no second comparison per tick.
-            work = self._vmax * self._vmax / (2.0 * self._amax) + 3.0 * self._vmax * dt
+            work = (self._vmax * self._vmax / (2.0 * self._amax)
+                    + (_LATE_TICKS + 2.0) * self._vmax * dt)
             self._safe = (lo_f + margin, hi_f - margin, (self._half - work) * inv[6])
             self._inv_dt = dt
         return self._inv
@@ -1035,18 +1056,27 @@ class SetpointGenerator:
         x1, v1 = t.x1, t.v1                      # rows of t.xv: one finiteness check
         if np.count_nonzero((x0 >= safe_lo) & (x0 <= safe_hi)) != n:
             # Near a stroke limit: one tick in range, and still able to stop in range at
-            # max_accel; a cylinder that could not takes its own full-braking knot instead
-            # (whose stop point is the current one's): safety before the common scaling.
+            # max_accel after a next tick _LATE_TICKS as long; a cylinder that could not takes
+            # a knot toward its own full-braking one (whose stop point is the current one's):
+            # safety before the common scaling.
             # (The range and max_accel in force: the working ones may be tighter.)
             a1 = np.minimum(np.maximum(a1, (lo_f - drift) * t.k6), (hi_f - drift) * t.k6)
             np.add(v0, t.half_dt * (a0 + a1), out=v1)
             np.add(drift, t.dt2_6 * a1, out=x1)
-            xs = _stop_point(dt, x1, v1, a1, amax_f, t, t.amax_dt)
-            late = (xs < lo_f) | (xs > hi_f)
+            late = ~_stops_in(dt, x1, v1, a1, amax_f, lo_f, hi_f, t, t.amax_dt)
             if np.count_nonzero(late):
+                # The knot nearest a1 on the way to the full-braking one that still stops in
+                # range: near the end (a longer next tick in mind) the stream creeps onto it
+                # rather than stalling short of it.
                 m0 = np.ceil(np.abs(h) / t.amax_dt - 1e-9)
                 brake = np.where(m0 > 0, -h / (np.maximum(m0, 1.0) * dt), 0.0)
-                a1 = np.where(late, brake, a1)
+                tries = brake + _CREEP * (a1 - brake)                    # (k, n), last: brake
+                xs = drift + t.dt2_6 * tries
+                vs = v0 + t.half_dt * (a0 + tries)
+                ok = _stops_in(dt, xs, vs, tries, amax_f, lo_f, hi_f)
+                ok[-1] = True
+                pick = np.where(late, np.argmax(ok, axis=0), 0)
+                a1 = np.where(late, np.take_along_axis(tries, pick[None], axis=0)[0], a1)
                 np.add(v0, t.half_dt * (a0 + a1), out=v1)
                 np.add(drift, t.dt2_6 * a1, out=x1)
         else:

@@ -536,7 +536,9 @@ def test_no_input_makes_the_logic_publish_a_bad_value_or_raise():
                                         TickState.RING_BUILD}, states
     assert checked_values > 100
     # Enough of each to mean something (seeded: the counts are the same on every run).
-    assert min(reasons.values()) >= 100 and states[TickState.TRACKING] > 1000
+    # (Tracking: 797 ticks since the knots near a stroke end keep room for a longer tick,
+    # over 1000 before; the fuzzed targets run at the ends often.)
+    assert min(reasons.values()) >= 100 and states[TickState.TRACKING] > 500
     assert states[TickState.TRANSITION] > 1000 and counts['stop ticks'] > 1000
     assert counts['pairs'] > 0.9 * sum(states.values()) and counts['deactivations'] >= 3
     assert counts['limit changes'] >= 3
