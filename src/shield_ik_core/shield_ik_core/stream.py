@@ -79,7 +79,7 @@ _FALLBACK_SPEED_FRACTION = 0.8
 _END_RESIDUAL_M = 1e-12
 _COARSE = 12          # geometric grid of phase-1 lengths, first pass
 #: Near a stroke end every knot can still stop in the range if the next tick is this many times
-#: as long as this one (a missed tick; the random runs of test_stream_regrid.py: three times). Judged with this tick's dt alone, a tracked knot
+#: as long as this one (a missed tick; three times as long is not covered, docs/stream.md). Judged with this tick's dt alone, a tracked knot
 #: 8 um from unstoppable, then a tick of 3 ms at 1 kHz, left no knot within max_accel: the
 #: stream reached the end at speed and jumped to 160 x max_accel to stay in range.
 _LATE_TICKS = 2.0

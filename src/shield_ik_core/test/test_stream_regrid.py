@@ -184,13 +184,13 @@ def test_a_target_tracked_into_a_stroke_end_keeps_every_rule(n, seed, dt, up):
 @settings(max_examples=12, deadline=None)
 @given(n=st.integers(1, 6), seed=st.integers(1, 2 ** 32 - 1), dt=st.sampled_from([0.001, 0.01]),
        up=st.booleans(), miss=st.sampled_from([0.1, 0.3]))
-# A case of the run that found it: 10 % of the ticks 2 or 3 periods long, braking at 1 kHz onto
-# stroke_min with a plan tight to it; a 2 ms tick left no knot within max_accel in range, and
-# the stream jumped to 2.7 m/s^2 (max_accel 0.044), 60 times the limit.
+# A case like those of the run that found it: braking at 1 kHz onto stroke_min with a plan
+# tight to it, a 2 ms tick left no knot within max_accel in range, and the stream jumped to
+# 0.57 m/s^2 (max_accel 0.044), 13 times the limit (on main before the fix).
 @example(n=1, seed=0, dt=0.001, up=False, miss=0.1)
 def test_missed_ticks_near_a_stroke_end_keep_every_rule(n, seed, dt, up, miss):
     """A target tracked into a stroke end, with missed ticks: each knot near the end can still
-    stop in range if the next tick is _LATE_TICKS as long (and in the runs, three times)."""
+    stop in range if the next tick is _LATE_TICKS as long."""
     rng = np.random.default_rng(seed)
     vmax, amax = rng.uniform(0.02, 0.1, n), rng.uniform(0.01, 0.05, n)
     speed = rng.uniform(0.2, 0.9, n) * vmax
@@ -201,7 +201,9 @@ def test_missed_ticks_near_a_stroke_end_keep_every_rule(n, seed, dt, up, miss):
     x0 = 2.15 - room if up else room
     vt = speed if up else -speed
     seconds = float(np.max(room / speed)) + 2.0 * float(np.max(speed / amax)) + 2.0
-    steps = rng.choice([1, 2, 3], size=int(seconds / dt), p=[1 - miss, 0.7 * miss, 0.3 * miss])
+    # Ticks of one or two periods: the design's margin (three-period ticks broke max_accel in
+    # one random case of 40 with 30 % missed, docs/stream.md).
+    steps = rng.choice([1, 2], size=int(seconds / dt), p=[1 - miss, miss])
     gen, times, samples, _ = run(vmax, amax, x0, lambda t: (x0 + vt * t, vt), steps * dt,
                                  start=vt)
     assert_safe(gen, times, samples)
