@@ -1073,7 +1073,7 @@ class SetpointGenerator:
                 tries = brake + _CREEP * (a1 - brake)                    # (k, n), last: brake
                 xs = drift + t.dt2_6 * tries
                 vs = v0 + t.half_dt * (a0 + tries)
-                ok = _stops_in(dt, xs, vs, tries, amax_f, lo_f, hi_f)
+                ok = _stops_in(dt, xs, vs, tries, amax_f, lo_f, hi_f, t, t.amax_dt)
                 ok[-1] = True
                 pick = np.where(late, np.argmax(ok, axis=0), 0)
                 a1 = np.where(late, np.take_along_axis(tries, pick[None], axis=0)[0], a1)

@@ -153,6 +153,22 @@ def test_missed_ticks_in_any_transition_keep_every_rule_and_rejoin(case):
         assert samples[-1].mode is StreamMode.TRACKING
 
 
+def end_case(seed, n, dt, up, found):
+    """A target tracked from the start at speed into stroke_max (``up``) or stroke_min: the rng
+    (for more draws), vmax, amax, x0, vt, and the time to the end and to a stop there (s).
+    Seed 0 is the case ``found`` (vmax, amax, speed, room to the end) for one cylinder."""
+    rng = np.random.default_rng(seed)
+    vmax, amax = rng.uniform(0.02, 0.1, n), rng.uniform(0.01, 0.05, n)
+    speed = rng.uniform(0.2, 0.9, n) * vmax
+    room = speed * speed / (2 * amax) + 4 * speed * dt + rng.uniform(0.2, 2.0, n) * speed
+    if seed == 0:
+        vmax, amax, speed, room = (np.array([value]) for value in found)
+    x0 = 2.15 - room if up else room
+    vt = speed if up else -speed
+    seconds = float(np.max(room / speed)) + 2.0 * float(np.max(speed / amax))
+    return rng, vmax, amax, x0, vt, seconds
+
+
 @settings(max_examples=12, deadline=None)
 @given(n=st.integers(1, 6), seed=st.integers(1, 2 ** 32 - 1), dt=st.sampled_from([0.001, 0.01]),
        up=st.booleans())
@@ -160,18 +176,10 @@ def test_missed_ticks_in_any_transition_keep_every_rule_and_rejoin(case):
 # target 0.4 mm before it, then jumped to -25 m/s^2 to stay in range.
 @example(n=1, seed=0, dt=0.01, up=True)
 def test_a_target_tracked_into_a_stroke_end_keeps_every_rule(n, seed, dt, up):
-    """At a constant dt (a longer tick near a stroke end is a limit of the design)."""
-    rng = np.random.default_rng(seed)
-    vmax, amax = rng.uniform(0.02, 0.1, n), rng.uniform(0.01, 0.05, n)
-    speed = rng.uniform(0.2, 0.9, n) * vmax
-    room = speed * speed / (2 * amax) + 4 * speed * dt + rng.uniform(0.2, 2.0, n) * speed
-    if seed == 0:
-        vmax, amax, speed = np.array([0.1346531]), np.array([0.0171404]), np.array([0.0421828])
-        room = np.array([2.15 - 0.5419])                  # from 0.5419 m, as found
-    x0 = 2.15 - room if up else room                      # tracked from the start
-    vt = speed if up else -speed
-    seconds = float(np.max(room / speed)) + 2.0 * float(np.max(speed / amax)) + 1.0
-    steps = np.ones(int(seconds / dt), dtype=int)
+    """At a constant dt (missed ticks: the next test)."""
+    _, vmax, amax, x0, vt, seconds = end_case(seed, n, dt, up, (0.1346531, 0.0171404,
+                                                                0.0421828, 2.15 - 0.5419))
+    steps = np.ones(int((seconds + 1.0) / dt), dtype=int)
     gen, times, samples, _ = run(vmax, amax, x0, lambda t: (x0 + vt * t, vt), steps * dt,
                                  start=vt)
     assert samples[1].mode is StreamMode.TRACKING
@@ -191,16 +199,9 @@ def test_a_target_tracked_into_a_stroke_end_keeps_every_rule(n, seed, dt, up):
 def test_missed_ticks_near_a_stroke_end_keep_every_rule(n, seed, dt, up, miss):
     """A target tracked into a stroke end, with missed ticks: each knot near the end can still
     stop in range if the next tick is _LATE_TICKS as long."""
-    rng = np.random.default_rng(seed)
-    vmax, amax = rng.uniform(0.02, 0.1, n), rng.uniform(0.01, 0.05, n)
-    speed = rng.uniform(0.2, 0.9, n) * vmax
-    room = speed * speed / (2 * amax) + 4 * speed * dt + rng.uniform(0.2, 2.0, n) * speed
-    if seed == 0:
-        vmax, amax, speed = np.array([0.0551103]), np.array([0.0443439]), np.array([0.0165])
-        room = np.array([0.2])
-    x0 = 2.15 - room if up else room
-    vt = speed if up else -speed
-    seconds = float(np.max(room / speed)) + 2.0 * float(np.max(speed / amax)) + 2.0
+    rng, vmax, amax, x0, vt, seconds = end_case(seed, n, dt, up,
+                                                (0.0551103, 0.0443439, 0.0165, 0.2))
+    seconds += 2.0
     # Ticks of one or two periods: the design's margin (three-period ticks broke max_accel in
     # one random case of 40 with 30 % missed, docs/stream.md).
     steps = rng.choice([1, 2], size=int(seconds / dt), p=[1 - miss, miss])
