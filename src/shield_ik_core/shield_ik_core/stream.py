@@ -79,9 +79,10 @@ _FALLBACK_SPEED_FRACTION = 0.8
 _END_RESIDUAL_M = 1e-12
 _COARSE = 12          # geometric grid of phase-1 lengths, first pass
 #: Near a stroke end every knot can still stop in the range if the next tick is this many times
-#: as long as this one (a missed tick; three times as long is not covered, docs/stream.md). Judged with this tick's dt alone, a tracked knot
-#: 8 um from unstoppable, then a tick of 3 ms at 1 kHz, left no knot within max_accel: the
-#: stream reached the end at speed and jumped to 160 x max_accel to stay in range.
+#: as long as this one (a missed tick; three times as long is not covered, docs/stream.md).
+#: Judged with this tick's dt alone, a plan braking onto the end or a tracked knot was tight,
+#: and a tick two or three periods long left no knot within max_accel: the stream reached the
+#: end at speed and jumped to up to 270 x max_accel to stay in range.
 _LATE_TICKS = 2.0
 #: Fractions of the way from the braking knot to the wanted one tried near a stroke end (_advance).
 _CREEP = np.array([0.5, 0.2, 0.05, 0.01, 0.0])[:, None]
@@ -727,10 +728,10 @@ class SetpointGenerator:
                     return
                 # Viable (a1 = 0 is safe next), and able to stop in the range: otherwise the
                 # new limits' first knot might break a rule they set.
-                xs = _stop_point(dt, x, v, a, new.max_accel)
                 ok = ((np.abs(v + (0.5 * dt) * a) <= new.max_speed * tol).all()
-                      and ((xs >= new.stroke_min - STEP_TOLERANCE_M)
-                           & (xs <= new.stroke_max + STEP_TOLERANCE_M)).all())
+                      and _stops_in(dt, x, v, a, new.max_accel,
+                                    new.stroke_min - STEP_TOLERANCE_M,
+                                    new.stroke_max + STEP_TOLERANCE_M).all())
         if ok:
             self._new = None
             self._use(new, new)
